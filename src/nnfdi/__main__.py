@@ -1,0 +1,3 @@
+from nnfdi.cli import main
+
+main()

@@ -1,0 +1,221 @@
+"""Input signals of the actuator: CV, P1, P2, T1.
+
+Inputs are in engineering units: CV as a fraction (0..1, 1 closes the
+valve), P1 and P2 in Pa, T1 in degC. Three kinds exist:
+
+- the DGen sinusoids of the benchmark's Step I (the default);
+- a constant operating point;
+- a user time series (DataFrame, CSV or Parquet with columns ``t, CV, P1,
+  P2, T1``), interpolated linearly at the RK4 stage times; the real
+  actuator-3 hour of the Lublin sugar factory is one such series.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+__all__ = [
+    "INPUT_COLUMNS",
+    "InputError",
+    "InputSignals",
+    "constant_inputs",
+    "dgen_inputs",
+    "read_table",
+    "series_inputs",
+]
+
+INPUT_COLUMNS = ("CV", "P1", "P2", "T1")
+
+
+class InputError(ValueError):
+    """Input signals that cannot drive the simulator."""
+
+
+@dataclass(frozen=True)
+class InputSignals:
+    """Input signals in the form the compiled kernel takes.
+
+    Use :func:`dgen_inputs`, :func:`constant_inputs` or :func:`series_inputs`
+    rather than building this directly.
+
+    Attributes
+    ----------
+    kind : {"dgen", "constant", "series"}
+        What the inputs are.
+    sine : ndarray of shape (4, 3)
+        For ``dgen`` and ``constant``: per input (CV, P1, P2, T1) the
+        offset c, amplitude A and frequency f [Hz] of ``c + A sin(2 pi f t)``.
+    table_t : ndarray of shape (n,)
+        For ``series``: strictly increasing sample times [s].
+    table_values : ndarray of shape (n, 4)
+        For ``series``: CV, P1 [Pa], P2 [Pa], T1 [degC] at ``table_t``.
+    description : str
+        One line for reports.
+    """
+
+    kind: str
+    sine: np.ndarray = field(default_factory=lambda: np.zeros((4, 3)))
+    table_t: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    table_values: np.ndarray = field(default_factory=lambda: np.zeros((2, 4)))
+    description: str = ""
+
+    @property
+    def mode_code(self) -> int:
+        """0 for analytic sources, 1 for an interpolated table (kernel switch)."""
+        return 1 if self.kind == "series" else 0
+
+    @property
+    def end_s(self) -> float:
+        """Last time the inputs are defined at [s] (inf for analytic sources)."""
+        return float(self.table_t[-1]) if self.kind == "series" else math.inf
+
+    def at(self, t: float | np.ndarray) -> np.ndarray:
+        """Inputs at time(s) ``t`` [s]: array of shape (..., 4)."""
+        t = np.asarray(t, dtype=float)
+        if self.kind == "series":
+            cols = [np.interp(t, self.table_t, self.table_values[:, j]) for j in range(4)]
+        else:
+            cols = [c + a * np.sin(2.0 * np.pi * f * t) for c, a, f in self.sine]
+        return np.stack(cols, axis=-1)
+
+
+def dgen_inputs() -> InputSignals:
+    """The DGen sinusoids of the benchmark's Step I (spec §3.3).
+
+    CV = 0.5 + 0.25 sin(2 pi 0.01 t), P1 = 3.5e6 + 1.75e5 sin(2 pi 0.1 t) Pa,
+    P2 = 2.6e6 + 2.6e4 sin(2 t) Pa, T1 = 43 degC.
+    """
+    sine = np.array(
+        [
+            [0.5, 0.25, 0.01],
+            [3.5e6, 1.75e5, 0.1],
+            [2.6e6, 2.6e4, 1.0 / math.pi],
+            [43.0, 0.0, 0.0],
+        ]
+    )
+    return InputSignals(kind="dgen", sine=sine, description="DGen sinusoids (Step I)")
+
+
+def constant_inputs(
+    CV: float = 0.5, P1: float = 3.5e6, P2: float = 2.6e6, T1: float = 43.0
+) -> InputSignals:
+    """A constant operating point (defaults: the DGen means).
+
+    Parameters
+    ----------
+    CV : float
+        Control value, fraction in [0, 1].
+    P1, P2 : float
+        Valve inlet and outlet pressure [Pa].
+    T1 : float
+        Medium temperature [degC].
+    """
+    values = np.array([CV, P1, P2, T1], dtype=float)
+    _check_ranges(values[None, :], "constant inputs")
+    sine = np.zeros((4, 3))
+    sine[:, 0] = values
+    desc = f"constant CV={CV:g}, P1={P1:g} Pa, P2={P2:g} Pa, T1={T1:g} degC"
+    return InputSignals(kind="constant", sine=sine, description=desc)
+
+
+def read_table(path: str | Path) -> pd.DataFrame:
+    """Read a CSV or Parquet file into a DataFrame, with clear errors."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"input file not found: {path}")
+    suffix = path.suffix.lower()
+    try:
+        if suffix in (".parquet", ".pq"):
+            return pd.read_parquet(path)
+        if suffix in (".csv", ".txt"):
+            return pd.read_csv(path)
+    except Exception as exc:  # pandas/pyarrow raise many types for bad files
+        raise InputError(f"cannot read {path}: {exc}") from exc
+    raise InputError(f"{path}: unsupported file type {suffix!r} (use .csv or .parquet)")
+
+
+def series_inputs(data: pd.DataFrame | str | Path, description: str | None = None) -> InputSignals:
+    """Inputs from a time series, interpolated linearly between samples.
+
+    Parameters
+    ----------
+    data : DataFrame or path
+        Columns ``t`` [s], ``CV`` (fraction), ``P1``, ``P2`` [Pa], ``T1``
+        [degC]; a path to a ``.csv`` or ``.parquet`` file with those columns.
+        Other columns are ignored.
+    description : str, optional
+        One line for reports (default: the file name).
+
+    Raises
+    ------
+    InputError
+        Missing columns, non-numeric or NaN values, fewer than two rows,
+        non-increasing time, or values outside the physical ranges.
+    """
+    name = description
+    if not isinstance(data, pd.DataFrame):
+        name = name or f"series from {Path(data).name}"
+        data = read_table(data)
+    name = name or "user time series"
+    missing = [c for c in ("t", *INPUT_COLUMNS) if c not in data.columns]
+    if missing:
+        raise InputError(
+            f"input series is missing column(s) {', '.join(missing)}; "
+            "expected t, CV, P1, P2, T1 (s, fraction, Pa, Pa, degC)"
+        )
+    try:
+        t = data["t"].to_numpy(dtype=float)
+        values = data[list(INPUT_COLUMNS)].to_numpy(dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"input series has non-numeric values: {exc}") from exc
+    if len(t) < 2:
+        raise InputError("input series needs at least two rows")
+    bad = ~np.isfinite(t)
+    if bad.any():
+        raise InputError(f"input series: t is NaN or infinite at row {int(np.argmax(bad))}")
+    bad_rows = ~np.isfinite(values).all(axis=1)
+    if bad_rows.any():
+        row = int(np.argmax(bad_rows))
+        raise InputError(f"input series: NaN or infinite value at row {row} (t = {t[row]:g} s)")
+    steps = np.diff(t)
+    if (steps <= 0).any():
+        row = int(np.argmax(steps <= 0)) + 1
+        raise InputError(
+            f"input series: time is not strictly increasing at row {row} (t = {t[row]:g} s)"
+        )
+    _check_ranges(values, "input series")
+    return InputSignals(
+        kind="series",
+        table_t=np.ascontiguousarray(t),
+        table_values=np.ascontiguousarray(values),
+        description=name,
+    )
+
+
+def _check_ranges(values: np.ndarray, what: str) -> None:
+    """Refuse inputs far outside what the actuator model is defined for."""
+    limits = {
+        "CV": (0.0, 1.0),
+        "P1": (0.0, 4.0e6),
+        "P2": (0.0, 4.0e6),
+        "T1": (0.0, 200.0),
+    }
+    if values[:, 1].max() < 1e4:
+        raise InputError(
+            f"{what}: P1 never exceeds {values[:, 1].max():g} Pa; pressures must be in Pa "
+            "(this looks like kPa or MPa)"
+        )
+    for j, (name, (lo, hi)) in enumerate(limits.items()):
+        col = values[:, j]
+        if (col < lo).any() or (col > hi).any():
+            bad = col[(col < lo) | (col > hi)][0]
+            unit = {"CV": "fraction", "P1": "Pa", "P2": "Pa", "T1": "degC"}[name]
+            raise InputError(
+                f"{what}: {name} = {bad:g} is outside [{lo:g}, {hi:g}] {unit}"
+                + (" (pressures are in Pa, not kPa or MPa)" if name in ("P1", "P2") else "")
+            )
