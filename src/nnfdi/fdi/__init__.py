@@ -1,0 +1,136 @@
+"""Decision block of the FDI scheme: detection, isolation, probabilities.
+
+The decision engine of the seed paper (Kourd, Lefebvre, Guersi 2014, §4-§5;
+spec ``fdi-method.md`` §3-§4) on the residuals of a bank of models of
+fault-free and faulty behaviour (any object following
+:class:`~nnfdi.fdi.base.ResidualBank`).
+
+Calibration
+-----------
+calibrate
+    Thresholds and signature table from fault-free and faulty records; stored
+    in ``bank.calibration["fdi"]``.
+CalibrationSummary
+    What :func:`calibrate` learnt (thresholds, table, delays, false alarms).
+write_calibration, read_calibration
+    Store / load thresholds and signature table in ``bank.calibration``.
+
+Detection (thresholds on R_0)
+-----------------------------
+ThresholdDetector
+    S_k0 = kappa * sigma_k; three-valued residuals; tau_k and tau.
+Detection
+    Per-sample alarm, latched detection, tau_k, tau of one record.
+three_valued_residuals
+    +1 / -1 / 0 evaluation of residuals against thresholds.
+
+Signatures and groups
+---------------------
+SignatureTable
+    Binary signatures (paper Table 4) learnt from faulty runs; groups,
+    directly isolated and undetectable faults; DataFrame, CSV, text, dict.
+SignatureGroup
+    Faults sharing one signature.
+
+Probabilities
+-------------
+fault_distances
+    D_i = sqrt(sum_k rho_ki^2), eq. (9).
+fault_probabilities
+    P_i = (1/D_i) / sum_k (1/D_k) with the zero-distance rule, eqs. (11), (14).
+confidence_factor
+    CF = (P_max - P_second) / P_max, eq. (15).
+
+Diagnosis (batch and streaming)
+-------------------------------
+Diagnoser
+    Hierarchical, single-stage and combined schemes; ``run(record)``,
+    ``run_residuals(residuals)`` and ``monitor()``.
+DiagnosisResult
+    Per-sample decisions (``to_pandas()``) and the final ``diagnosis``.
+Diagnosis
+    Final diagnosis: detection, group, candidates, most probable fault,
+    probability, confidence, threshold isolation.
+Monitor, SampleDecision
+    Streaming twin of ``Diagnoser.run`` and its per-sample decision.
+
+Records
+-------
+prepare_record
+    Validate a record and put it on its time grid (gaps, NaN handling).
+compute_residuals
+    Validated record and the bank's residuals, NaN at missing samples.
+
+Errors and warnings
+-------------------
+RecordError, MissingColumnError, SamplingPeriodError, TimeGapError,
+OutOfRangeError, NotCalibratedError, CalibrationError (all ValueError),
+MissingSampleWarning (UserWarning).
+"""
+
+from ._calibration import CalibrationSummary, calibrate, read_calibration, write_calibration
+from ._detection import Detection, ThresholdDetector, three_valued_residuals
+from ._diagnoser import SCHEMES, Diagnoser, Diagnosis, DiagnosisResult, Monitor, SampleDecision
+from ._probabilities import confidence_factor, fault_distances, fault_probabilities
+from ._records import PreparedRecord, compute_residuals, prepare_record
+from ._signatures import SignatureGroup, SignatureTable
+from .base import (
+    CALIBRATION_KEY,
+    FAULT_FREE,
+    CalibrationError,
+    MissingColumnError,
+    MissingSampleWarning,
+    NotCalibratedError,
+    OutOfRangeError,
+    RecordError,
+    ResidualBank,
+    ResidualStreamer,
+    SamplingPeriodError,
+    TimeGapError,
+    entry_names,
+)
+
+__all__ = [
+    # calibration
+    "calibrate",
+    "CalibrationSummary",
+    "write_calibration",
+    "read_calibration",
+    "CALIBRATION_KEY",
+    # detection
+    "ThresholdDetector",
+    "Detection",
+    "three_valued_residuals",
+    # signatures
+    "SignatureTable",
+    "SignatureGroup",
+    "entry_names",
+    # probabilities
+    "fault_distances",
+    "fault_probabilities",
+    "confidence_factor",
+    # diagnosis
+    "Diagnoser",
+    "DiagnosisResult",
+    "Diagnosis",
+    "Monitor",
+    "SampleDecision",
+    "SCHEMES",
+    "FAULT_FREE",
+    # records
+    "prepare_record",
+    "compute_residuals",
+    "PreparedRecord",
+    # protocol
+    "ResidualBank",
+    "ResidualStreamer",
+    # errors
+    "RecordError",
+    "MissingColumnError",
+    "SamplingPeriodError",
+    "TimeGapError",
+    "OutOfRangeError",
+    "NotCalibratedError",
+    "CalibrationError",
+    "MissingSampleWarning",
+]

@@ -1,0 +1,277 @@
+"""Calibration of the decision engine and its layout in ``bank.calibration``.
+
+Layout of ``bank.calibration["fdi"]`` (JSON-able)::
+
+    {
+      "format": "nnfdi.fdi/1",
+      "dt": 1.0,                        # sampling period (s)
+      "thresholds": {                   # ThresholdDetector.to_dict()
+        "kappa": 10.0, "confirmation": 1, "outputs": ["X", "F"],
+        "sigma": [sigma_X, sigma_F],    # std of NNFM(0) residuals, fault-free data
+        "thresholds": [S_X0, S_F0],     # kappa * sigma
+        "n_samples": 12000
+      },
+      "signatures": {                   # SignatureTable.to_dict()
+        "min_count": 1, "outputs": ["X", "F"], "entries": ["X+", "X-", "F+", "F-"],
+        "faults": ["f1", ..., "f19"],
+        "table": [[1, 1, 1, 1], ...],   # one row of 2n ints per fault
+        "counts": [[57, 12, 80, 33], ...],
+        "groups": [{"name": "G0", "kind": "undetectable",
+                    "members": ["fault-free", "f5"], "signature": [0, 0, 0, 0]}, ...]
+      }
+    }
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from ._detection import ThresholdDetector
+from ._records import compute_residuals
+from ._signatures import SignatureTable
+from .base import (
+    CALIBRATION_FORMAT,
+    CALIBRATION_KEY,
+    FAULT_FREE,
+    OUTPUT_COLUMNS,
+    CalibrationError,
+    NotCalibratedError,
+)
+
+__all__ = ["calibrate", "CalibrationSummary", "write_calibration", "read_calibration"]
+
+
+def write_calibration(bank, thresholds, signatures=None, dt=1.0):
+    """Store thresholds and signature table in ``bank.calibration["fdi"]``.
+
+    Parameters
+    ----------
+    bank : ResidualBank
+        Bank whose ``calibration`` dict is updated in place.
+    thresholds : ThresholdDetector
+        Fitted detector.
+    signatures : SignatureTable, optional
+        Fitted table.
+    dt : float, default 1.0
+        Sampling period in s.
+
+    Returns
+    -------
+    dict
+        The section written.
+    """
+    section = {
+        "format": CALIBRATION_FORMAT,
+        "dt": float(dt),
+        "thresholds": thresholds.to_dict(),
+    }
+    if signatures is not None:
+        section["signatures"] = signatures.to_dict()
+    if getattr(bank, "calibration", None) is None:
+        bank.calibration = {}
+    bank.calibration[CALIBRATION_KEY] = section
+    return section
+
+
+def read_calibration(bank, require=True):
+    """Read thresholds and signature table from ``bank.calibration["fdi"]``.
+
+    Parameters
+    ----------
+    bank : ResidualBank
+        Calibrated bank.
+    require : bool, default True
+        Raise :class:`NotCalibratedError` when the thresholds are absent;
+        otherwise return ``(None, None, 1.0)``.
+
+    Returns
+    -------
+    thresholds : ThresholdDetector or None
+    signatures : SignatureTable or None
+    dt : float
+    """
+    calibration = getattr(bank, "calibration", None) or {}
+    section = calibration.get(CALIBRATION_KEY)
+    if not section or "thresholds" not in section:
+        if require:
+            raise NotCalibratedError(
+                "the bank has no detection thresholds (bank.calibration['fdi']); run "
+                "nnfdi.fdi.calibrate(bank, fault_free_records, faulty_records) first"
+            )
+        return None, None, 1.0
+    fmt = section.get("format", CALIBRATION_FORMAT)
+    if fmt != CALIBRATION_FORMAT:
+        raise CalibrationError(f"unsupported calibration format {fmt!r}")
+    thresholds = ThresholdDetector.from_dict(section["thresholds"])
+    signatures = None
+    if section.get("signatures"):
+        signatures = SignatureTable.from_dict(section["signatures"])
+        if signatures.n_outputs != len(thresholds.thresholds_):
+            raise CalibrationError("signature table and thresholds disagree on the outputs")
+    return thresholds, signatures, float(section.get("dt", 1.0))
+
+
+@dataclass
+class CalibrationSummary:
+    """What :func:`calibrate` learnt.
+
+    Attributes
+    ----------
+    thresholds : ThresholdDetector
+        Fitted thresholds.
+    signatures : SignatureTable
+        Fitted signature table and groups.
+    fault_free_samples : int
+        Finite fault-free residual samples.
+    fault_free_alarms : int
+        Of those, samples with some |r_k0| > S_k0 (false alarms).
+    runs : pandas.DataFrame
+        One row per faulty run: fault, run, onset (s), tau (s, first detection
+        at or after onset with the detector's confirmation, NaN if none),
+        delay (s), alarms_before_onset.
+    faults_without_runs : list of str
+        Faulty models of the bank with no run; they are not in the table.
+    """
+
+    thresholds: ThresholdDetector
+    signatures: SignatureTable
+    fault_free_samples: int
+    fault_free_alarms: int
+    runs: pd.DataFrame
+    faults_without_runs: list = field(default_factory=list)
+
+    def to_dict(self):
+        """JSON-able summary."""
+        return {
+            "thresholds": self.thresholds.to_dict(),
+            "signatures": self.signatures.to_dict(),
+            "fault_free_samples": int(self.fault_free_samples),
+            "fault_free_alarms": int(self.fault_free_alarms),
+            "runs": [
+                {k: (None if isinstance(v, float) and np.isnan(v) else v) for k, v in row.items()}
+                for row in self.runs.to_dict(orient="records")
+            ],
+            "faults_without_runs": list(self.faults_without_runs),
+        }
+
+    def __str__(self):
+        s = self.thresholds
+        lines = [
+            f"thresholds: kappa = {s.kappa:g}; "
+            + ", ".join(
+                f"S_{o}0 = {t:.4g} (sigma {g:.4g})"
+                for o, t, g in zip(s.to_dict()["outputs"], s.thresholds_, s.sigma_, strict=True)
+            ),
+            f"fault-free alarms: {self.fault_free_alarms} of {self.fault_free_samples} samples",
+            "",
+            self.signatures.to_text(),
+        ]
+        return "\n".join(lines)
+
+
+def calibrate(
+    bank,
+    fault_free_records,
+    faulty_records,
+    kappa=10.0,
+    min_count=1,
+    confirmation=1,
+    dt=1.0,
+    mode=None,
+    fill_gaps=True,
+    range_tolerance=0.0,
+    write=True,
+):
+    """Learn thresholds and the signature table and store them in the bank.
+
+    Parameters
+    ----------
+    bank : ResidualBank
+        Model bank; ``bank.calibration["fdi"]`` is written when ``write``.
+    fault_free_records : list of pandas.DataFrame
+        Fault-free records not used for training the models.
+    faulty_records : dict of str to list of (pandas.DataFrame, float)
+        Fault label -> runs, each a record and the fault's onset time in s.
+    kappa : float, default 10.0
+        S_k0 = kappa * sigma_k.
+    min_count : int, default 1
+        Exceeding samples needed for a signature entry.
+    confirmation : int, default 1
+        Stored with the thresholds; used for the detection delays of the summary.
+    dt : float, default 1.0
+        Sampling period in s.
+    mode : optional
+        Passed to ``bank.residuals``.
+    fill_gaps, range_tolerance
+        Record handling, see :func:`nnfdi.fdi.prepare_record`.
+    write : bool, default True
+        Write the result into ``bank.calibration``.
+
+    Returns
+    -------
+    CalibrationSummary
+    """
+    labels = list(bank.fault_labels)
+    if not fault_free_records:
+        raise ValueError("calibrate needs at least one fault-free record")
+    unknown = [lab for lab in faulty_records if lab not in labels or lab == FAULT_FREE]
+    if unknown:
+        raise CalibrationError(
+            f"faulty runs for {unknown}, which are not faulty models of the bank ({labels[1:]})"
+        )
+    outputs = OUTPUT_COLUMNS
+    r0_free = []
+    for record in fault_free_records:
+        _, residuals = compute_residuals(bank, record, dt, mode, fill_gaps, range_tolerance)
+        r0_free.append(residuals[:, 0, :])
+    detector = ThresholdDetector(kappa=kappa, confirmation=confirmation, outputs=outputs)
+    detector.fit(r0_free)
+    alarms = sum(int(detector.detect(r).alarm[np.isfinite(r).all(axis=1)].sum()) for r in r0_free)
+    runs = {}
+    rows = []
+    for label, fault_runs in faulty_records.items():
+        runs[label] = []
+        for j, (record, onset_time) in enumerate(fault_runs):
+            prepared, residuals = compute_residuals(
+                bank, record, dt, mode, fill_gaps, range_tolerance
+            )
+            t = prepared.frame["t"].to_numpy()
+            after = np.flatnonzero(t >= float(onset_time) - 1e-9 * dt)
+            if len(after) == 0:
+                raise ValueError(
+                    f"onset {onset_time} s of run {j} of {label!r} is after the record's end"
+                )
+            onset = int(after[0])
+            r0 = residuals[:, 0, :]
+            runs[label].append((r0, onset))
+            detection = detector.detect(r0[onset:], timepts=t[onset:])
+            rows.append(
+                {
+                    "fault": label,
+                    "run": j,
+                    "onset": float(t[onset]),
+                    "tau": detection.tau,
+                    "delay": detection.tau - float(t[onset]),
+                    "alarms_before_onset": int(detector.detect(r0[:onset]).alarm.sum())
+                    if onset
+                    else 0,
+                }
+            )
+    if not runs:
+        raise ValueError("calibrate needs faulty runs to learn the signature table")
+    table = SignatureTable(min_count=min_count, outputs=outputs).fit(runs, detector.thresholds_)
+    if write:
+        write_calibration(bank, detector, table, dt=dt)
+    return CalibrationSummary(
+        thresholds=detector,
+        signatures=table,
+        fault_free_samples=int(detector.n_samples_),
+        fault_free_alarms=alarms,
+        runs=pd.DataFrame(
+            rows, columns=["fault", "run", "onset", "tau", "delay", "alarms_before_onset"]
+        ),
+        faults_without_runs=[lab for lab in labels[1:] if lab not in runs],
+    )

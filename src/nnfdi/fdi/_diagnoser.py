@@ -1,0 +1,908 @@
+"""The decision block: detection, group tracking, isolation and probabilities."""
+
+from __future__ import annotations
+
+import math
+import numbers
+import operator
+import warnings
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from . import _kernels as K
+from ._calibration import read_calibration
+from ._records import SampleReader, compute_residuals
+from .base import FAULT_FREE, CalibrationError, MissingSampleWarning, NotCalibratedError
+
+__all__ = ["Diagnoser", "DiagnosisResult", "Diagnosis", "Monitor", "SampleDecision", "SCHEMES"]
+
+#: Decision schemes, see :class:`Diagnoser`.
+SCHEMES = {
+    "hierarchical": K.SCHEME_HIERARCHICAL,
+    "single-stage": K.SCHEME_SINGLE_STAGE,
+    "combined": K.SCHEME_COMBINED,
+}
+_CACHE_LIMIT = 1024
+_packed_kernel = K._diagnose_sample_packed
+_O_ALARM, _O_DETECTED, _O_DET_IDX, _O_TAU = K.O_ALARM, K.O_DETECTED, K.O_DET_IDX, K.O_TAU
+_O_MISSING, _O_BEST, _O_ISOLATED, _O_ISO_IDX = K.O_MISSING, K.O_BEST, K.O_ISOLATED, K.O_ISO_IDX
+_O_GROUP, _O_UNKNOWN = K.O_GROUP, K.O_UNKNOWN
+
+
+def _probability_getter(idx):
+    """Function picking the candidates' entries from a list of P (always a tuple)."""
+    if not idx:
+        return lambda p: ()
+    if len(idx) == 1:
+        m = idx[0]
+        return lambda p: (p[m],)
+    return operator.itemgetter(*idx)
+
+
+def _none_if_nan(value):
+    if value is None:
+        return None
+    value = float(value)
+    return None if math.isnan(value) else value
+
+
+@dataclass
+class Diagnosis:
+    """Final diagnosis over a record (or so far, for a monitor).
+
+    Attributes
+    ----------
+    detected : bool
+        A fault was detected.
+    detection_time : float or None
+        Time of the first detection in s.
+    detection_method : {"threshold", "probability"} or None
+        Thresholds on R_0, or the single-stage probability test.
+    group : list of str
+        Members of the signature group the candidates form (with
+        ``"fault-free"`` for the undetectable group); the candidates
+        themselves when they span several groups; empty before detection.
+    group_name : str or None
+        ``"G0"``, ``"G1"``, ... or the label of a directly isolated fault.
+    candidates : list of str
+        Candidates at the last sample.
+    remaining : list of str
+        Candidates not eliminated by threshold isolation.
+    most_probable : str
+        Label with the smallest distance D_i at the last sample, or
+        ``"fault-free"`` when no fault was detected.
+    probability : float or None
+        Its probability P_i at the last sample (None when not computed).
+    confidence : float or None
+        Confidence factor CF at the last sample.
+    isolated_threshold : str or None
+        The single candidate left by threshold isolation.
+    isolation_time : float or None
+        Time in s since which it is the only one left.
+    scheme : str
+        Decision scheme.
+    window : float or None
+        Window T in s (None: unlimited, delayed diagnosis).
+    """
+
+    detected: bool
+    detection_time: float | None
+    detection_method: str | None
+    group: list = field(default_factory=list)
+    group_name: str | None = None
+    candidates: list = field(default_factory=list)
+    remaining: list = field(default_factory=list)
+    most_probable: str = FAULT_FREE
+    probability: float | None = None
+    confidence: float | None = None
+    isolated_threshold: str | None = None
+    isolation_time: float | None = None
+    scheme: str = "combined"
+    window: float | None = None
+
+    def to_dict(self):
+        """JSON-able dict of the fields."""
+        return asdict(self)
+
+
+class SampleDecision:
+    """Decision of the monitor at one sample.
+
+    Attributes
+    ----------
+    t : float
+        Time in s.
+    alarm : bool
+        Raw alarm: some |r_k0| > S_k0 at this sample.
+    detected : bool
+        Latched detection.
+    detection_time : float or None
+        Time of the first detection in s.
+    missing : bool
+        Some residual of this sample was NaN and was skipped.
+    candidates : tuple of str
+        Models considered by the decision at this sample.
+    group : str
+        Name of the group the candidates form, or ``""``.
+    isolated : str
+        Label isolated by thresholds, or ``""``.
+    candidate_probabilities : tuple of float
+        P_i of each candidate, in the order of ``candidates``.
+    confidence : float
+        CF (NaN when no probabilities are computed).
+    most_probable : str
+        Smallest-distance candidate, ``"fault-free"`` before any probability.
+    unknown_signature : bool
+        The observed entries are contained in no signature.
+    """
+
+    __slots__ = (
+        "t",
+        "alarm",
+        "detected",
+        "detection_time",
+        "missing",
+        "candidates",
+        "group",
+        "isolated",
+        "candidate_probabilities",
+        "confidence",
+        "most_probable",
+        "unknown_signature",
+    )
+
+    def __init__(
+        self,
+        t,
+        alarm,
+        detected,
+        detection_time,
+        missing,
+        candidates,
+        group,
+        isolated,
+        candidate_probabilities,
+        confidence,
+        most_probable,
+        unknown_signature,
+    ):
+        self.t = t
+        self.alarm = alarm
+        self.detected = detected
+        self.detection_time = detection_time
+        self.missing = missing
+        self.candidates = candidates
+        self.group = group
+        self.isolated = isolated
+        self.candidate_probabilities = candidate_probabilities
+        self.confidence = confidence
+        self.most_probable = most_probable
+        self.unknown_signature = unknown_signature
+
+    @property
+    def probabilities(self):
+        """dict of str to float: P_i of each candidate."""
+        return dict(zip(self.candidates, self.candidate_probabilities, strict=True))
+
+    def to_dict(self):
+        """Dict of the fields, with ``probabilities`` as a dict and NaN CF as None."""
+        d = {name: getattr(self, name) for name in self.__slots__}
+        del d["candidate_probabilities"]
+        d["candidates"] = list(self.candidates)
+        d["probabilities"] = self.probabilities
+        d["confidence"] = _none_if_nan(self.confidence)
+        return d
+
+    def __eq__(self, other):
+        if not isinstance(other, SampleDecision):
+            return NotImplemented
+        return all(_same(getattr(self, name), getattr(other, name)) for name in self.__slots__)
+
+    __hash__ = None
+
+    def __repr__(self):
+        fields = ", ".join(f"{name}={getattr(self, name)!r}" for name in self.__slots__)
+        return f"SampleDecision({fields})"
+
+
+def _same(a, b):
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    if isinstance(a, tuple) and isinstance(b, tuple):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    return a == b
+
+
+class _Plan:
+    """Constant arrays of one diagnoser configuration, as the kernel wants them."""
+
+    def __init__(self, diagnoser):
+        d = diagnoser
+        d._validate_params()
+        bank = d.bank
+        self.labels = [str(lab) for lab in bank.fault_labels]
+        numbers_ = list(bank.fault_numbers)
+        self.n_models = len(self.labels)
+        if len(bank) != self.n_models or len(numbers_) != self.n_models:
+            raise CalibrationError("bank length, fault_numbers and fault_labels disagree")
+        if self.n_models == 0 or numbers_[0] != 0:
+            raise CalibrationError(
+                "model 0 of the bank must be the fault-free model NNFM(0) "
+                f"(fault_numbers start {numbers_[:3]})"
+            )
+        self.scheme_name = d.scheme
+        scheme = SCHEMES[d.scheme]
+        detector, table, cal_dt = read_calibration(bank, require=scheme != K.SCHEME_SINGLE_STAGE)
+        if table is None and scheme != K.SCHEME_SINGLE_STAGE:
+            raise NotCalibratedError(
+                f"scheme {d.scheme!r} needs the signature table in bank.calibration['fdi']; "
+                "run nnfdi.fdi.calibrate first"
+            )
+        self.dt = float(d.dt) if d.dt is not None else cal_dt
+        if detector is None:
+            self.thresholds = np.full(2, np.inf)
+        else:
+            self.thresholds = np.ascontiguousarray(detector.thresholds_, dtype=np.float64)
+        self.n_outputs = len(self.thresholds)
+        self.table = table
+        if table is not None:
+            absent = [f for f in table.faults_ if f not in self.labels]
+            if absent:
+                raise CalibrationError(f"signature table has faults {absent} with no model")
+            self.sig_masks = np.ascontiguousarray(table.masks(), dtype=np.int64)
+            self.sig_model = np.array([self.labels.index(f) for f in table.faults_], np.int64)
+            self.sig_group = np.array(
+                [table.groups_.index(table.group_of(f)) for f in table.faults_], np.int64
+            )
+            self.group_size = np.array([len(g.faults) for g in table.groups_], np.int64)
+            self.group_names = [g.name for g in table.groups_]
+            self.group_members = [list(g.members) for g in table.groups_]
+            min_count = int(table.min_count)
+        else:
+            self.sig_masks = np.zeros(0, np.int64)
+            self.sig_model = np.zeros(0, np.int64)
+            self.sig_group = np.zeros(0, np.int64)
+            self.group_size = np.zeros(1, np.int64)
+            self.group_names, self.group_members = [], []
+            min_count = 1
+        # models of the single stage: NNFM(0) plus the undetectable group (default)
+        if d.single_stage_faults is not None:
+            ss_faults = list(d.single_stage_faults)
+        elif table is not None:
+            ss_faults = [f for f in table.undetectable_faults if f in self.labels]
+        else:
+            ss_faults = self.labels[1:]
+        absent = [f for f in ss_faults if f not in self.labels or f == FAULT_FREE]
+        if absent:
+            raise ValueError(f"single_stage_faults {absent} are not faulty models of the bank")
+        self.ss_models = np.zeros(self.n_models, dtype=np.int64)
+        self.ss_models[0] = 1
+        self.ss_models[[self.labels.index(f) for f in ss_faults]] = 1
+        ss_group = -1
+        if table is not None and set(ss_faults) == set(table.undetectable_faults):
+            ss_group = 0
+        if d.window is None or math.isinf(d.window):
+            self.window = None
+            window_samples = 0
+        else:
+            self.window = float(d.window)
+            window_samples = int(round(self.window / self.dt)) + 1
+        self.window_samples = window_samples
+        self.iparams = np.zeros(K.N_IPARAMS, dtype=np.int64)
+        self.iparams[K.P_WINDOW] = window_samples
+        self.iparams[K.P_CONFIRM] = d.confirmation
+        self.iparams[K.P_TOLERANCE] = d.outlier_tolerance
+        self.iparams[K.P_MIN_COUNT] = min_count
+        self.iparams[K.P_SCHEME] = scheme
+        self.iparams[K.P_SS_GROUP] = ss_group
+        self.iparams[K.P_RECOMPUTE] = max(window_samples, 1)
+        self.fparams = np.zeros(K.N_FPARAMS, dtype=np.float64)
+        self.fparams[K.F_DT] = self.dt
+        self.fparams[K.F_RATIO] = d.single_stage_ratio
+        self.p_columns = [f"P_{lab}" for lab in self.labels]
+        # index -1 (none) maps to the last entry
+        self.labels_or_ff = np.array(self.labels + [FAULT_FREE], dtype=object)
+        self.group_or_empty = np.array(self.group_names + [""], dtype=object)
+        self.isolated_or_empty = np.array(self.labels + [""], dtype=object)
+        self.labels_or_ff_list = self.labels + [FAULT_FREE]
+        self.group_or_empty_list = self.group_names + [""]
+        self.isolated_or_empty_list = self.labels + [""]
+
+    def constants(self):
+        return (
+            self.thresholds,
+            self.sig_masks,
+            self.sig_model,
+            self.sig_group,
+            self.group_size,
+            self.ss_models,
+            self.iparams,
+            self.fparams,
+        )
+
+    def new_state(self):
+        return K.new_state(self.n_models, self.n_outputs, self.window_samples)
+
+    def allocate(self, n):
+        m, k = self.n_models, self.n_outputs
+        return (
+            np.empty((n, m)),
+            np.empty((n, m)),
+            np.empty((n, m, k)),
+            np.empty(n),
+            np.empty((n, K.N_OUT_I), dtype=np.int64),
+            np.empty((n, k), dtype=np.int64),
+            np.empty((n, m), dtype=np.int64),
+        )
+
+    def check_residuals(self, residuals):
+        r = np.ascontiguousarray(residuals, dtype=np.float64)
+        if r.ndim != 3 or r.shape[1:] != (self.n_models, self.n_outputs):
+            raise ValueError(
+                f"residuals must have shape (n_samples, {self.n_models}, {self.n_outputs}); "
+                f"got {r.shape}"
+            )
+        return r
+
+    def final(self, last_p, last_cf, last_i, last_cand, time_of):
+        """Diagnosis from the outputs of the last sample."""
+        det_idx = int(last_i[K.O_DET_IDX])
+        tau = int(last_i[K.O_TAU])
+        detected = det_idx >= 0
+        method = None
+        if detected:
+            method = "threshold" if tau >= 0 and tau == det_idx else "probability"
+        cand = [self.labels[m] for m in np.flatnonzero(last_cand & K.C_CANDIDATE)]
+        rem = [self.labels[m] for m in np.flatnonzero(last_cand & K.C_REMAINING)]
+        g = int(last_i[K.O_GROUP])
+        best = int(last_i[K.O_BEST])
+        iso = int(last_i[K.O_ISOLATED])
+        iso_idx = int(last_i[K.O_ISO_IDX])
+        if detected:
+            most = self.labels[best] if best >= 0 else FAULT_FREE
+        else:
+            most = FAULT_FREE
+        m_most = self.labels.index(most)
+        probability = _none_if_nan(last_p[m_most])
+        confidence = _none_if_nan(last_cf) if best == m_most else None
+        if not detected:
+            cand, rem = [], []
+        return Diagnosis(
+            detected=detected,
+            detection_time=time_of(det_idx) if detected else None,
+            detection_method=method,
+            group=(list(self.group_members[g]) if g >= 0 else cand) if detected else [],
+            group_name=self.group_names[g] if (detected and g >= 0) else None,
+            candidates=cand,
+            remaining=rem,
+            most_probable=most,
+            probability=probability,
+            confidence=confidence,
+            isolated_threshold=self.labels[iso] if iso >= 0 else None,
+            isolation_time=time_of(iso_idx) if iso >= 0 else None,
+            scheme=self.scheme_name,
+            window=self.window,
+        )
+
+
+class DiagnosisResult:
+    """Per-sample decisions and final diagnosis of one record.
+
+    Attributes
+    ----------
+    timepts : ndarray of shape (n_samples,)
+        Time in s (on the regular grid; filled gaps included).
+    fault_labels : list of str
+        Labels of the bank's models, in model order.
+    residuals : ndarray of shape (n_samples, n_models, n_outputs)
+        Residuals r_ki (NaN: missing or warm-up).
+    three_valued : ndarray of shape (n_samples, n_outputs), int8
+        +1 / -1 / 0 evaluation of R_0.
+    alarm : ndarray of shape (n_samples,), bool
+        Raw per-sample alarm.
+    detected : ndarray of shape (n_samples,), bool
+        Latched detection.
+    detection_time : ndarray of shape (n_samples,)
+        Time of the first detection in s, NaN before it.
+    tau : ndarray of shape (n_samples,)
+        Threshold detection time tau in s, NaN before it.
+    missing : ndarray of shape (n_samples,), bool
+        Some residual of the sample was NaN and was skipped.
+    candidates : ndarray of shape (n_samples, n_models), bool
+        Models considered by the decision.
+    remaining : ndarray of shape (n_samples, n_models), bool
+        Candidates not eliminated by threshold isolation.
+    probabilities : ndarray of shape (n_samples, n_models)
+        P_i(t, T, tau) of the candidates, NaN for other models.
+    distances : ndarray of shape (n_samples, n_models)
+        D_i(t, T, tau) of every model under the active stage (NaN before).
+    rho : ndarray of shape (n_samples, n_models, n_outputs)
+        Cumulative residuals rho_ki(t, T, tau).
+    confidence : ndarray of shape (n_samples,)
+        CF(t, T, tau).
+    most_probable : ndarray of shape (n_samples,), object
+        Label of the smallest-distance candidate (``"fault-free"`` before
+        any probability is computed).
+    group : ndarray of shape (n_samples,), object
+        Name of the group the candidates form, or ``""``.
+    isolated : ndarray of shape (n_samples,), object
+        Label isolated by thresholds, or ``""``.
+    unknown_signature : ndarray of shape (n_samples,), bool
+        Observed entries contained in no signature.
+    stage : ndarray of shape (n_samples,), int8
+        0 none, 1 hierarchical, 2 single stage.
+    diagnosis : Diagnosis
+        Final diagnosis.
+    """
+
+    def __init__(self, plan, timepts, residuals, outputs, missing_record=None):
+        out_p, out_d, out_rho, out_cf, out_i, out_tv, out_cand = outputs
+        self._plan = plan
+        self.timepts = timepts
+        self.fault_labels = list(plan.labels)
+        self.residuals = residuals
+        self.three_valued = out_tv.astype(np.int8)
+        self.alarm = out_i[:, K.O_ALARM].astype(bool)
+        self.detected = out_i[:, K.O_DETECTED].astype(bool)
+
+        def times(idx):
+            return np.where(idx >= 0, timepts[np.maximum(idx, 0)], np.nan)
+
+        self.detection_time = times(out_i[:, K.O_DET_IDX])
+        self.tau = times(out_i[:, K.O_TAU])
+        self.missing = out_i[:, K.O_MISSING].astype(bool)
+        if missing_record is not None:
+            self.missing |= missing_record
+        self.candidates = (out_cand & K.C_CANDIDATE).astype(bool)
+        self.remaining = (out_cand & K.C_REMAINING).astype(bool)
+        self.probabilities = out_p
+        self.distances = out_d
+        self.rho = out_rho
+        self.confidence = out_cf
+        self.most_probable = plan.labels_or_ff[out_i[:, K.O_BEST]]
+        self.group = plan.group_or_empty[out_i[:, K.O_GROUP]]
+        self.isolated = plan.isolated_or_empty[out_i[:, K.O_ISOLATED]]
+        self.unknown_signature = out_i[:, K.O_UNKNOWN].astype(bool)
+        self.stage = out_i[:, K.O_STAGE].astype(np.int8)
+        self._observed = out_i[:, K.O_OBSERVED]
+        if len(timepts):
+            self.diagnosis = plan.final(
+                out_p[-1],
+                out_cf[-1],
+                out_i[-1],
+                out_cand[-1],
+                lambda i: float(timepts[i]),
+            )
+        else:
+            self.diagnosis = Diagnosis(False, None, None, scheme=plan.scheme_name)
+        self._table = None
+
+    @property
+    def n_samples(self):
+        """int: number of samples."""
+        return len(self.timepts)
+
+    def candidate_labels(self):
+        """Per-sample candidates as tuples of labels, ndarray of shape (n_samples,)."""
+        if self.n_samples == 0:
+            return np.empty(0, dtype=object)
+        unique, inverse = np.unique(self.candidates, axis=0, return_inverse=True)
+        labels = np.array(self.fault_labels, dtype=object)
+        tuples = np.empty(len(unique), dtype=object)
+        for j, row in enumerate(unique):
+            tuples[j] = tuple(labels[row])
+        return tuples[np.ravel(inverse)]
+
+    def to_pandas(self):
+        """Per-sample decision table.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns t, alarm, detected, tau (time of the first detection, s),
+            missing, candidates (tuple of labels), group, isolated,
+            unknown_signature, one column ``P_<label>`` per model of the bank
+            (NaN when not a candidate), CF, most_probable.
+        """
+        if self._table is None:
+            data = {
+                "t": self.timepts,
+                "alarm": self.alarm,
+                "detected": self.detected,
+                "tau": self.detection_time,
+                "missing": self.missing,
+                "candidates": self.candidate_labels(),
+                "group": self.group,
+                "isolated": self.isolated,
+                "unknown_signature": self.unknown_signature,
+            }
+            for j, col in enumerate(self._plan.p_columns):
+                data[col] = self.probabilities[:, j]
+            data["CF"] = self.confidence
+            data["most_probable"] = self.most_probable
+            self._table = pd.DataFrame(data)
+        return self._table
+
+    @property
+    def table(self):
+        """pandas.DataFrame: :meth:`to_pandas`."""
+        return self.to_pandas()
+
+    def to_dict(self):
+        """JSON-able final diagnosis and settings."""
+        plan = self._plan
+        return {
+            "diagnosis": self.diagnosis.to_dict(),
+            "n_samples": int(self.n_samples),
+            "n_missing": int(self.missing.sum()),
+            "fault_labels": list(self.fault_labels),
+            "settings": {
+                "scheme": plan.scheme_name,
+                "window": plan.window,
+                "window_samples": int(plan.window_samples),
+                "dt": plan.dt,
+                "confirmation": int(plan.iparams[K.P_CONFIRM]),
+                "outlier_tolerance": int(plan.iparams[K.P_TOLERANCE]),
+                "thresholds": [float(s) for s in plan.thresholds],
+            },
+        }
+
+    def __repr__(self):
+        d = self.diagnosis
+        return (
+            f"DiagnosisResult(n_samples={self.n_samples}, detected={d.detected}, "
+            f"detection_time={d.detection_time}, most_probable={d.most_probable!r}, "
+            f"probability={d.probability}, confidence={d.confidence})"
+        )
+
+
+class Diagnoser:
+    """Decision block of the FDI scheme with models of faulty behaviour.
+
+    Parameters
+    ----------
+    bank : ResidualBank
+        Bank of models NNFM(0..p), calibrated with :func:`calibrate` (thresholds
+        and signature table in ``bank.calibration["fdi"]``).
+    window : float or None, default 50.0
+        Window T of the cumulative residuals in s; ``None`` or ``inf`` for
+        everything since tau (delayed diagnosis), 0 for the current sample only
+        (immediate diagnosis).
+    scheme : {"combined", "hierarchical", "single-stage"}, default "combined"
+        ``"hierarchical"``: thresholds on R_0 detect and give the signature
+        group; probabilities and CF over the group's faulty models counted from
+        tau. ``"single-stage"``: NNFM(0) and the single-stage faults from t = 0,
+        probabilities including model 0; detection when some P_j, j >= 1,
+        exceeds ``single_stage_ratio * P_0``. ``"combined"``: hierarchical,
+        plus the single stage for the undetectable group until thresholds
+        detect.
+    confirmation : int, default 1
+        Consecutive samples needed to detect (thresholds: per output; single
+        stage: of the probability test).
+    outlier_tolerance : int, default 0
+        Exceeding samples of a faulty model tolerated after tau before it is
+        eliminated by threshold isolation.
+    single_stage_faults : list of str, optional
+        Faults of the single stage; default the undetectable group (all-zero
+        signature), or every faulty model when the bank has no signature table.
+    single_stage_ratio : float, default 1.0
+        Single-stage detection when max_j P_j > ratio * P_0.
+    dt : float, optional
+        Sampling period in s; default the calibration's (1 s).
+    fill_gaps : bool, default True
+        Absent samples are inserted as missing instead of raising.
+    range_tolerance : float, default 0.0
+        Tolerance on the range [0, 1] of the normalised signals.
+    mode : optional
+        Passed to ``bank.residuals`` and ``bank.streamer``.
+
+    Notes
+    -----
+    rho_ki(t, T, tau)^2 is the sum of r_ki(u)^2 dt over the samples u in
+    (max(tau, t - T) - dt, t], i.e. the last T/dt + 1 samples since tau (T = 0:
+    the current sample); D_i = sqrt(sum_k rho_ki^2); P_i = (1/D_i) / sum(1/D_k)
+    over the candidates; CF = (P_max - P_second) / P_max. **Reading**: the
+    single-stage test starts once the window holds T/dt + 1 valid samples (a
+    single noisy sample would otherwise decide it). Sums are running
+    sums (Neumaier-compensated, recomputed exactly from the ring buffer every
+    T/dt + 1 samples), O(1) per sample and model. NaN residuals are skipped
+    and the sample is flagged missing.
+
+    References
+    ----------
+    Kourd, Lefebvre, Guersi (2014), "Neural networks and fault probability
+    evaluation for diagnosis issues", Computational Intelligence and
+    Neuroscience, article 370486, §4-§5.
+    """
+
+    _parameter_constraints = {
+        "confirmation": ("int", 1),
+        "outlier_tolerance": ("int", 0),
+        "single_stage_ratio": ("real>", 0.0),
+        "range_tolerance": ("real>=", 0.0),
+    }
+
+    def __init__(
+        self,
+        bank,
+        window=50.0,
+        scheme="combined",
+        confirmation=1,
+        outlier_tolerance=0,
+        single_stage_faults=None,
+        single_stage_ratio=1.0,
+        dt=None,
+        fill_gaps=True,
+        range_tolerance=0.0,
+        mode=None,
+    ):
+        self.bank = bank
+        self.window = window
+        self.scheme = scheme
+        self.confirmation = confirmation
+        self.outlier_tolerance = outlier_tolerance
+        self.single_stage_faults = single_stage_faults
+        self.single_stage_ratio = single_stage_ratio
+        self.dt = dt
+        self.fill_gaps = fill_gaps
+        self.range_tolerance = range_tolerance
+        self.mode = mode
+
+    def _validate_params(self):
+        if self.scheme not in SCHEMES:
+            raise ValueError(
+                f"parameter 'scheme' must be one of {list(SCHEMES)}; got {self.scheme!r}"
+            )
+        for name, (kind, low) in self._parameter_constraints.items():
+            v = getattr(self, name)
+            if kind == "int":
+                ok = isinstance(v, numbers.Integral) and not isinstance(v, bool) and v >= low
+                what = f"an int >= {low}"
+            else:
+                ok = isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
+                ok = ok and (v > low if kind == "real>" else v >= low)
+                what = f"a finite real {'>' if kind == 'real>' else '>='} {low}"
+            if not ok:
+                raise ValueError(f"parameter {name!r} must be {what}; got {v!r}")
+        w = self.window
+        if w is not None and not (
+            isinstance(w, numbers.Real) and not isinstance(w, bool) and w >= 0 and not np.isnan(w)
+        ):
+            raise ValueError(f"parameter 'window' must be None or a real >= 0 (s); got {w!r}")
+        if self.dt is not None and not (
+            isinstance(self.dt, numbers.Real) and math.isfinite(self.dt) and self.dt > 0
+        ):
+            raise ValueError(f"parameter 'dt' must be None or a real > 0 (s); got {self.dt!r}")
+
+    def run(self, record):
+        """Diagnose a whole record.
+
+        Parameters
+        ----------
+        record : pandas.DataFrame
+            Columns t, CV, P1, P2, T1, X, F (normalised, 1 s sampling).
+
+        Returns
+        -------
+        DiagnosisResult
+
+        Warns
+        -----
+        MissingSampleWarning
+            When NaN or absent samples were flagged missing.
+        """
+        plan = _Plan(self)
+        prepared, residuals = compute_residuals(
+            self.bank, record, plan.dt, self.mode, self.fill_gaps, self.range_tolerance
+        )
+        if prepared.n_nan or prepared.n_filled:
+            warnings.warn(
+                f"{prepared.n_nan} sample(s) with NaN values and {prepared.n_filled} absent "
+                "sample(s) are flagged missing and skipped in the sums",
+                MissingSampleWarning,
+                stacklevel=2,
+            )
+        residuals = plan.check_residuals(residuals)
+        return self._run(plan, residuals, prepared.frame["t"].to_numpy(), prepared.missing)
+
+    def run_residuals(self, residuals, timepts=None):
+        """Diagnose precomputed residuals of the bank's models.
+
+        Parameters
+        ----------
+        residuals : array_like of shape (n_samples, n_models, n_outputs)
+            Residuals on the regular grid (NaN: missing).
+        timepts : array_like of shape (n_samples,), optional
+            Time in s; ``dt * arange(n_samples)`` by default.
+
+        Returns
+        -------
+        DiagnosisResult
+        """
+        plan = _Plan(self)
+        r = plan.check_residuals(residuals)
+        if timepts is None:
+            timepts = plan.dt * np.arange(len(r), dtype=np.float64)
+        timepts = np.asarray(timepts, dtype=np.float64)
+        if timepts.shape != (len(r),):
+            raise ValueError(f"timepts must have shape ({len(r)},); got {timepts.shape}")
+        return self._run(plan, r, timepts, None)
+
+    def _run(self, plan, residuals, timepts, missing_record):
+        outputs = plan.allocate(len(residuals))
+        K._diagnose_record(residuals, *plan.constants(), *plan.new_state(), *outputs)
+        return DiagnosisResult(plan, timepts, residuals, outputs, missing_record)
+
+    def monitor(self):
+        """A streaming twin of :meth:`run` (same results, sample by sample).
+
+        Returns
+        -------
+        Monitor
+        """
+        return Monitor(self)
+
+
+class Monitor:
+    """Streaming decision block; create with :meth:`Diagnoser.monitor`.
+
+    Its state is proportional to the number of models (and to the window
+    length in samples, a fixed-size ring buffer); nothing grows with the
+    record.
+
+    Parameters
+    ----------
+    diagnoser : Diagnoser
+        Configuration and bank.
+    """
+
+    def __init__(self, diagnoser):
+        self._plan = _Plan(diagnoser)
+        self._diagnoser = diagnoser
+        self._streamer = None
+        self._reader = SampleReader(self._plan.dt, diagnoser.fill_gaps, diagnoser.range_tolerance)
+        self._cand_cache = {}
+        self._nan_row = np.full((self._plan.n_models, self._plan.n_outputs), np.nan)
+        self.reset()
+
+    def reset(self):
+        """Start a new record: clear the state and reset the bank's streamer."""
+        plan = self._plan
+        names = (
+            "thresholds",
+            "sig_masks",
+            "sig_model",
+            "sig_group",
+            "group_size",
+            "ss_models",
+            "iparams",
+            "fparams",
+        )
+        arrays = dict(zip(names, plan.constants(), strict=True))
+        arrays.update(zip(("istate", "elim", "sums", "ring"), plan.new_state(), strict=True))
+        outputs = ("out_p", "out_d", "out_rho", "out_cf", "out_i", "out_tv", "out_cand")
+        arrays.update(zip(outputs, plan.allocate(1), strict=True))
+        self._fbuf, self._ibuf, self._offsets, self._views = K.pack(arrays)
+        self._row_i = self._views["out_i"][0]
+        self._row_cand = self._views["out_cand"][0]
+        self._row_p = self._views["out_p"][0]
+        self._row_cf = self._views["out_cf"]
+        self._times = {}
+        self._t = None
+        self._n = 0
+        self._reader.reset()
+        if self._streamer is not None:
+            self._streamer.reset()
+
+    @property
+    def n_samples(self):
+        """int: samples processed since the last reset (filled gaps included)."""
+        return self._n
+
+    def _streamer_update(self, values):
+        if self._streamer is None:
+            self._streamer = self._diagnoser.bank.streamer(mode=self._diagnoser.mode)
+        r = self._streamer.update(np.array(values[:4]), np.array(values[4:]))
+        r = np.ascontiguousarray(r, dtype=np.float64)
+        if r.shape != self._nan_row.shape:
+            raise ValueError(
+                f"bank streamer returned residuals of shape {r.shape}; expected "
+                f"{self._nan_row.shape}"
+            )
+        return r
+
+    def update(self, sample):
+        """Process one sample of the record.
+
+        Parameters
+        ----------
+        sample : mapping or sequence
+            t, CV, P1, P2, T1, X, F (a dict, a pandas Series or a sequence in
+            that order). Absent samples before it (time gap) are processed as
+            missing samples first.
+
+        Returns
+        -------
+        SampleDecision
+        """
+        t, values, missing, n_absent, gap_values = self._reader.read(sample)
+        last_t = self._t
+        for j in range(n_absent):
+            self._streamer_update(gap_values)
+            self._step(self._nan_row, last_t + (j + 1) * self._plan.dt)
+        r = self._streamer_update(values)
+        if missing:
+            r = self._nan_row
+        return self._step(r, t)
+
+    def update_residuals(self, residuals, t=None):
+        """Process one sample of precomputed residuals.
+
+        Parameters
+        ----------
+        residuals : array_like of shape (n_models, n_outputs)
+            Residuals of the sample (NaN: missing).
+        t : float, optional
+            Time in s; ``dt * sample number`` by default.
+
+        Returns
+        -------
+        SampleDecision
+        """
+        r = np.ascontiguousarray(residuals, dtype=np.float64)
+        if r.shape != self._nan_row.shape:
+            raise ValueError(f"residuals must have shape {self._nan_row.shape}; got {r.shape}")
+        if t is None:
+            t = self._n * self._plan.dt
+        return self._step(r, float(t))
+
+    def _step(self, r, t):
+        plan = self._plan
+        _packed_kernel(r, self._fbuf, self._ibuf, self._offsets)
+        n = self._n
+        self._n = n + 1
+        self._t = t
+        row = self._row_i.tolist()
+        times = self._times
+        if row[_O_DET_IDX] == n:
+            times[_O_DET_IDX] = (n, t)
+        if row[_O_TAU] == n:
+            times[_O_TAU] = (n, t)
+        if row[_O_ISO_IDX] == n:
+            times[_O_ISO_IDX] = (n, t)
+        key = self._row_cand.tobytes()
+        cached = self._cand_cache.get(key)
+        if cached is None:
+            idx = [int(m) for m in np.flatnonzero(self._row_cand)]
+            labels = tuple(plan.labels[m] for m in idx)
+            cached = (labels, _probability_getter(idx))
+            if len(self._cand_cache) < _CACHE_LIMIT:
+                self._cand_cache[key] = cached
+        labels, getter = cached
+        return SampleDecision(
+            t,
+            row[_O_ALARM] == 1,
+            row[_O_DETECTED] == 1,
+            times[_O_DET_IDX][1] if row[_O_DET_IDX] >= 0 else None,
+            row[_O_MISSING] == 1,
+            labels,
+            plan.group_or_empty_list[row[_O_GROUP]],
+            plan.isolated_or_empty_list[row[_O_ISOLATED]],
+            getter(self._row_p.tolist()),
+            self._row_cf.tolist()[0],
+            plan.labels_or_ff_list[row[_O_BEST]],
+            row[_O_UNKNOWN] == 1,
+        )
+
+    @property
+    def diagnosis(self):
+        """Diagnosis so far (as :attr:`DiagnosisResult.diagnosis` at this sample)."""
+        if self._n == 0:
+            return Diagnosis(False, None, None, scheme=self._plan.scheme_name)
+        v = self._views
+        by_index = dict(self._times.values())
+        return self._plan.final(
+            v["out_p"][0], v["out_cf"][0], v["out_i"][0], v["out_cand"][0], by_index.__getitem__
+        )

@@ -1,0 +1,145 @@
+"""Contracts of the decision engine: the bank protocol, names and exceptions.
+
+The decision engine of `nnfdi.fdi` consumes residuals of a bank of neural
+models of behaviour (NNFM(0) for the fault-free behaviour, NNFM(i) for fault
+f_i). It only relies on the small protocol :class:`ResidualBank` below, so any
+object with these members can be diagnosed.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = [
+    "RECORD_COLUMNS",
+    "INPUT_COLUMNS",
+    "OUTPUT_COLUMNS",
+    "FAULT_FREE",
+    "CALIBRATION_KEY",
+    "CALIBRATION_FORMAT",
+    "ResidualBank",
+    "ResidualStreamer",
+    "RecordError",
+    "MissingColumnError",
+    "SamplingPeriodError",
+    "TimeGapError",
+    "OutOfRangeError",
+    "NotCalibratedError",
+    "CalibrationError",
+    "MissingSampleWarning",
+    "entry_names",
+]
+
+#: Columns of a record: time in s, then the normalised transducer outputs in [0, 1].
+RECORD_COLUMNS = ("t", "CV", "P1", "P2", "T1", "X", "F")
+#: Input columns U(t) of the models, in the order the streamer expects them.
+INPUT_COLUMNS = ("CV", "P1", "P2", "T1")
+#: Measured outputs Y(t); residual index k follows this order (k = 0: X, k = 1: F).
+OUTPUT_COLUMNS = ("X", "F")
+#: Label of the fault-free model NNFM(0) and of the fault-free signature.
+FAULT_FREE = "fault-free"
+#: Key of the decision-engine section in ``bank.calibration``.
+CALIBRATION_KEY = "fdi"
+#: Format tag stored in that section.
+CALIBRATION_FORMAT = "nnfdi.fdi/1"
+
+
+def entry_names(outputs=OUTPUT_COLUMNS):
+    """Names of the 2n signature entries for outputs ``outputs``.
+
+    Parameters
+    ----------
+    outputs : sequence of str
+        Output names, in residual order.
+
+    Returns
+    -------
+    list of str
+        ``[y1 + "+", y1 + "-", y2 + "+", ...]``: entry 2k is "r_k0 went above
+        +S_k0", entry 2k + 1 is "r_k0 went below -S_k0".
+
+    Examples
+    --------
+    >>> entry_names(("X", "F"))
+    ['X+', 'X-', 'F+', 'F-']
+    """
+    names = []
+    for name in outputs:
+        names.extend([f"{name}+", f"{name}-"])
+    return names
+
+
+@runtime_checkable
+class ResidualStreamer(Protocol):
+    """One-sample-at-a-time residual generator of a bank."""
+
+    def update(self, u: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Residuals (n_models, n_outputs) of one sample of inputs u and outputs y."""
+
+    def reset(self) -> None:
+        """Forget the models' past (start a new record)."""
+
+
+@runtime_checkable
+class ResidualBank(Protocol):
+    """What the decision engine needs from a model bank.
+
+    Attributes
+    ----------
+    fault_numbers : list of int
+        0 for the fault-free model NNFM(0), i for the model of fault f_i.
+    fault_labels : list of str
+        ``"fault-free"``, ``"f1"``, ... in model order.
+    max_lag : int
+        Residuals are NaN for the first ``max_lag`` samples.
+    calibration : dict
+        JSON-able dictionary saved with the bank; the decision engine keeps
+        its thresholds and signature table under ``calibration["fdi"]``.
+    """
+
+    fault_numbers: list
+    fault_labels: list
+    max_lag: int
+    calibration: dict
+
+    def __len__(self) -> int: ...
+
+    def residuals(self, record: Any, mode: Any = None) -> np.ndarray:
+        """Residuals of shape (n_samples, n_models, n_outputs), measured minus estimate."""
+
+    def streamer(self, mode: Any = None) -> ResidualStreamer:
+        """A streaming residual generator equal to :meth:`residuals` sample by sample."""
+
+
+class RecordError(ValueError):
+    """A record cannot be diagnosed as given."""
+
+
+class MissingColumnError(RecordError):
+    """A record lacks one of the columns t, CV, P1, P2, T1, X, F."""
+
+
+class SamplingPeriodError(RecordError):
+    """Time is not increasing on the grid of the sampling period."""
+
+
+class TimeGapError(RecordError):
+    """Samples are missing from the time grid and gap filling is off."""
+
+
+class OutOfRangeError(RecordError):
+    """A normalised transducer output lies outside [0, 1] (plus tolerance)."""
+
+
+class NotCalibratedError(ValueError):
+    """The bank carries no thresholds or signature table for the decision engine."""
+
+
+class CalibrationError(ValueError):
+    """Calibration data are inconsistent with the bank or with each other."""
+
+
+class MissingSampleWarning(UserWarning):
+    """Some samples of a record were NaN or absent; they are flagged and skipped."""

@@ -1,0 +1,30 @@
+"""Slow reference implementations to check the kernels against."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def window_sums(residuals, window_samples, start=0, dt=1.0):
+    """Brute-force rho^2: sum of r^2 dt over the last window samples since ``start``.
+
+    residuals (n, M, K); NaN skipped; window_samples 0 means unlimited.
+    Returns (n, M, K) with NaN before ``start``.
+    """
+    r = np.asarray(residuals, dtype=np.float64)
+    sq = np.where(np.isfinite(r), r * r * dt, 0.0)
+    out = np.full(r.shape, np.nan)
+    for n in range(start, len(r)):
+        lo = start if window_samples == 0 else max(start, n - window_samples + 1)
+        out[n] = sq[lo : n + 1].sum(axis=0)
+    return out
+
+
+def probabilities(distances):
+    """P_i from D_i by the paper's formula, with the zero-distance rule."""
+    d = np.asarray(distances, dtype=np.float64)
+    zero = d == 0
+    if zero.any():
+        return zero / zero.sum()
+    inv = 1.0 / d
+    return inv / inv.sum()
