@@ -1,0 +1,135 @@
+"""Simulated records for training and calibrating the models of behaviour.
+
+NNFM(0) learns from fault-free records and NNFM(i) from records in which
+fault f_i acts from t = 0 at its training strength (paper §3.3-3.4). Each
+record is driven by one excitation: the DGen sinusoids, random-phase
+multisines or random CV steps (:mod:`nnfdi.damadics.excitation`). Seeds are
+derived from a base seed, the fault, the purpose and the record index, so
+that training, calibration and test records never share noise or inputs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import pandas as pd
+
+from nnfdi.damadics.excitation import multisine_inputs, random_step_inputs
+from nnfdi.damadics.faults import FaultProfile, fault_info
+from nnfdi.damadics.inputs import InputSignals, dgen_inputs
+from nnfdi.damadics.simulator import simulate
+
+__all__ = ["EXCITATIONS", "PURPOSES", "RecordSettings", "fault_records", "record_seed"]
+
+EXCITATIONS = ("dgen", "multisine", "steps")
+PURPOSES = ("train", "calibrate", "test")
+RECORD_COLUMNS = ["t", "CV", "P1", "P2", "T1", "X", "F"]
+
+
+@dataclass(frozen=True)
+class RecordSettings:
+    """How the records of one model are generated.
+
+    Parameters
+    ----------
+    duration_s : float
+        Length of each record [s] before the start-up is discarded.
+    excitations : tuple of str
+        One record per entry, from ``"dgen"``, ``"multisine"``, ``"steps"``.
+    noise : bool
+        Transducer noise on or off.
+    discard_s : float
+        Start-up transient dropped from each record [s] (the rod is at rest
+        for the first seconds).
+    random_state : int
+        Base seed.
+    """
+
+    duration_s: float = 2000.0
+    excitations: tuple[str, ...] = ("dgen", "multisine", "steps")
+    noise: bool = True
+    discard_s: float = 20.0
+    random_state: int = 0
+
+    def __post_init__(self) -> None:
+        unknown = [e for e in self.excitations if e not in EXCITATIONS]
+        if unknown or not self.excitations:
+            raise ValueError(
+                f"excitations must be a non-empty subset of {EXCITATIONS}, got {self.excitations}"
+            )
+        if not self.duration_s > self.discard_s >= 0:
+            raise ValueError(
+                f"need duration_s > discard_s >= 0, got {self.duration_s} and {self.discard_s}"
+            )
+
+    def to_dict(self) -> dict:
+        """Plain-data form (for the model bank's data settings)."""
+        d = asdict(self)
+        d["excitations"] = list(self.excitations)
+        return d
+
+
+def record_seed(random_state: int, fault_number: int, purpose: str, index: int) -> int:
+    """Seed of one record, distinct for every (base seed, fault, purpose, index)."""
+    if purpose not in PURPOSES:
+        raise ValueError(f"purpose must be one of {PURPOSES}, got {purpose!r}")
+    seq = np.random.SeedSequence([int(random_state), int(fault_number), PURPOSES.index(purpose),
+                                  int(index)])  # fmt: skip
+    return int(seq.generate_state(1)[0])
+
+
+def _excitation(kind: str, duration_s: float, seed: int) -> InputSignals:
+    if kind == "dgen":
+        return dgen_inputs()
+    if kind == "multisine":
+        return multisine_inputs(duration_s, seed)
+    return random_step_inputs(duration_s, seed)
+
+
+def fault_records(
+    fault_number: int,
+    settings: RecordSettings | None = None,
+    strength: float | None = None,
+    purpose: str = "train",
+) -> list[pd.DataFrame]:
+    """Records for the model of fault ``fault_number`` (0 = fault-free).
+
+    Parameters
+    ----------
+    fault_number : int
+        0 for the fault-free behaviour, i for fault f_i (active from t = 0).
+    settings : RecordSettings, optional
+        Durations, excitations, noise and base seed.
+    strength : float, optional
+        Fault strength (default: the fault's training strength, 0.75 where it
+        has abrupt modes and 1.0 otherwise), in the DGen direction.
+    purpose : {"train", "calibrate", "test"}
+        Selects disjoint seeds.
+
+    Returns
+    -------
+    list of DataFrame
+        One per excitation, columns ``t, CV, P1, P2, T1, X, F``, the start-up
+        dropped.
+    """
+    settings = settings or RecordSettings()
+    profiles = []
+    if fault_number != 0:
+        info = fault_info(fault_number)
+        s = info.training_strength if strength is None else strength
+        profiles = [FaultProfile(info.label, s, onset_s=0.0)]
+    out = []
+    for index, kind in enumerate(settings.excitations):
+        seed = record_seed(settings.random_state, fault_number, purpose, index)
+        df = simulate(
+            settings.duration_s,
+            profiles,
+            _excitation(kind, settings.duration_s, seed),
+            noise=settings.noise,
+            seed=seed,
+        )
+        df = df.loc[df["t"] >= settings.discard_s, RECORD_COLUMNS].reset_index(drop=True)
+        df.attrs.update({"excitation": kind, "fault_number": fault_number, "seed": seed})
+        out.append(df)
+    return out

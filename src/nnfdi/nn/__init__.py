@@ -1,0 +1,148 @@
+"""Neural models of behaviour: MLPs, Levenberg-Marquardt, NARX models, model bank.
+
+Networks
+--------
+mlp_n_weights
+    Number of weights and biases of an MLP with given layer sizes.
+mlp_layer_slices, unpack_weights
+    Layout of the flat weight vector (per layer: W row-major, then b).
+mlp_forward
+    Forward pass (tanh hidden layers, linear output layer).
+mlp_jacobian
+    Outputs and analytic Jacobian of all outputs w.r.t. all weights.
+nguyen_widrow
+    Seeded Nguyen-Widrow initial weights.
+MapMinMax
+    MATLAB ``mapminmax`` scaling to [-1, 1] and its inverse.
+
+Training
+--------
+train_lm
+    Levenberg-Marquardt with early stopping, MATLAB ``trainlm`` semantics.
+LM_DEFAULTS, STOP_MESSAGES
+    ``trainlm`` defaults; stop-reason codes and MATLAB messages.
+LMResult, TrainingRecord
+    Result of ``train_lm`` and its per-epoch record.
+MLPRegressorLM
+    Estimator: scaling + Nguyen-Widrow + ``trainlm``; ``to_dict``/``from_dict``.
+
+NARX models of the actuator
+---------------------------
+INPUT_COLUMNS, OUTPUT_COLUMNS, MODES
+    ``(CV, P1, P2, T1)``, ``(X, F)``, ``("series-parallel", "parallel")``.
+build_regressors, regressor_names, record_arrays
+    Regressor matrices from records (DataFrames), never across records.
+split_records
+    Contiguous train / validation / test blocks of each record.
+NARXModel
+    NARX estimator (one 2-output network or one network per output),
+    series-parallel or parallel (free-run) estimates.
+NARXEvaluator
+    Compiled evaluation of several NARX models (used by the bank).
+derive_seed
+    Reproducible child seeds (per model, per output).
+
+Structure selection and pruning
+-------------------------------
+select_structure, StructureSelection, DEFAULT_CANDIDATES
+    Train candidate structures (paper Table 3) and pick the smallest adequate.
+prune_hidden_units, PruningResult
+    Backward elimination of hidden units with warm-started retraining.
+
+Model bank NNFM(0..p)
+---------------------
+ModelBank
+    Models of fault-free and faulty behaviour: estimates, residuals,
+    streaming, ``save``/``load``.
+BankModel, fault_label
+    One model of the bank with its fault number and metadata; labels.
+BankStreamer
+    Sample-by-sample residuals (single or batched streams).
+train_bank
+    Train a bank, optionally in parallel processes.
+BankFormatError
+    Raised for missing, damaged, truncated or foreign bank files.
+NotFittedError
+    Raised when a model is used before ``fit``.
+"""
+
+from ._estimator import MLPRegressorLM, NotFittedError
+from ._lm import LM_DEFAULTS, STOP_MESSAGES, LMResult, TrainingRecord, train_lm
+from ._mlp import (
+    mlp_forward,
+    mlp_jacobian,
+    mlp_layer_slices,
+    mlp_n_weights,
+    nguyen_widrow,
+    unpack_weights,
+)
+from ._narx import (
+    INPUT_COLUMNS,
+    MODES,
+    OUTPUT_COLUMNS,
+    NARXEvaluator,
+    NARXModel,
+    build_regressors,
+    derive_seed,
+    record_arrays,
+    regressor_names,
+    split_records,
+)
+from ._scaling import MapMinMax
+from ._selection import (
+    DEFAULT_CANDIDATES,
+    PruningResult,
+    StructureSelection,
+    prune_hidden_units,
+    select_structure,
+)
+from .bank import (
+    BANK_FORMAT,
+    BANK_FORMAT_VERSION,
+    BankFormatError,
+    BankModel,
+    BankStreamer,
+    ModelBank,
+    fault_label,
+    train_bank,
+)
+
+__all__ = [
+    "BANK_FORMAT",
+    "BANK_FORMAT_VERSION",
+    "DEFAULT_CANDIDATES",
+    "INPUT_COLUMNS",
+    "LM_DEFAULTS",
+    "MODES",
+    "OUTPUT_COLUMNS",
+    "STOP_MESSAGES",
+    "BankFormatError",
+    "BankModel",
+    "BankStreamer",
+    "LMResult",
+    "MLPRegressorLM",
+    "MapMinMax",
+    "ModelBank",
+    "NARXEvaluator",
+    "NARXModel",
+    "NotFittedError",
+    "PruningResult",
+    "StructureSelection",
+    "TrainingRecord",
+    "build_regressors",
+    "derive_seed",
+    "fault_label",
+    "mlp_forward",
+    "mlp_jacobian",
+    "mlp_layer_slices",
+    "mlp_n_weights",
+    "nguyen_widrow",
+    "prune_hidden_units",
+    "record_arrays",
+    "regressor_names",
+    "select_structure",
+    "split_records",
+    "train_bank",
+    "train_lm",
+    "unpack_weights",
+]

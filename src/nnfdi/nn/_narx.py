@@ -1,0 +1,764 @@
+"""NARX regressors, contiguous data split and the NARX model of the actuator."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._estimator import (
+    _LM_CONSTRAINTS,
+    MLPRegressorLM,
+    NotFittedError,
+    _check_hidden,
+    _is_int,
+    check_params,
+)
+from ._kernels import _narx_run
+from ._lm import LM_DEFAULTS
+from ._mlp import mlp_n_weights, unpack_weights
+
+__all__ = [
+    "INPUT_COLUMNS",
+    "OUTPUT_COLUMNS",
+    "MODES",
+    "NARXEvaluator",
+    "NARXModel",
+    "build_regressors",
+    "derive_seed",
+    "record_arrays",
+    "regressor_names",
+    "split_records",
+]
+
+#: Input signals of the actuator models, in regressor order.
+INPUT_COLUMNS = ("CV", "P1", "P2", "T1")
+#: Output signals of the actuator models (X = rod position, F = flow).
+OUTPUT_COLUMNS = ("X", "F")
+#: Evaluation modes of a NARX model.
+MODES = ("series-parallel", "parallel")
+
+
+def derive_seed(random_state, *keys):
+    """Derive a reproducible child seed from a seed and integer keys.
+
+    Parameters
+    ----------
+    random_state : int >= 0 or None
+        Parent seed; None gives None (fresh entropy downstream).
+    *keys : int >= 0
+        Keys such as a fault number or an output index.
+
+    Returns
+    -------
+    int or None
+        ``SeedSequence([random_state, *keys]).generate_state(1)[0]``.
+    """
+    if random_state is None:
+        return None
+    if not _is_int(random_state) or random_state < 0:
+        raise ValueError(f"random_state must be an int >= 0 or None, got {random_state!r}")
+    ss = np.random.SeedSequence([int(random_state), *(int(k) for k in keys)])
+    return int(ss.generate_state(1, dtype=np.uint32)[0])
+
+
+def _check_lags(input_lags, output_lags):
+    try:
+        il = tuple(int(v) for v in input_lags)
+        ol = tuple(int(v) for v in output_lags)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"input_lags and output_lags must be sequences of ints, got {input_lags!r}, "
+            f"{output_lags!r}"
+        ) from None
+    if len(il) == 0:
+        raise ValueError("input_lags must not be empty")
+    if any(v < 0 for v in il) or len(set(il)) != len(il):
+        raise ValueError(f"input_lags must be distinct ints >= 0, got {input_lags!r}")
+    if any(v < 1 for v in ol) or len(set(ol)) != len(ol):
+        raise ValueError(f"output_lags must be distinct ints >= 1, got {output_lags!r}")
+    return il, ol
+
+
+def _max_lag(il, ol):
+    return max(max(il), max(ol) if ol else 0)
+
+
+def regressor_names(input_lags=(0,), output_lags=(1,)) -> list[str]:
+    """Names of the regressor columns, e.g. ``"CV(t-0)"``, ``"X(t-1)"``.
+
+    Parameters
+    ----------
+    input_lags, output_lags : sequence of int
+
+    Returns
+    -------
+    list of str
+        For each input lag, the 4 inputs; then for each output lag, X and F.
+    """
+    il, ol = _check_lags(input_lags, output_lags)
+    names = [f"{c}(t-{lag})" for lag in il for c in INPUT_COLUMNS]
+    names += [f"{c}(t-{lag})" for lag in ol for c in OUTPUT_COLUMNS]
+    return names
+
+
+def record_arrays(record) -> tuple[np.ndarray, np.ndarray]:
+    """Inputs and outputs of one record as float arrays.
+
+    Parameters
+    ----------
+    record : pandas.DataFrame
+        Columns ``CV, P1, P2, T1, X, F`` (``t`` optional), one row per sample.
+
+    Returns
+    -------
+    U : ndarray of shape (n_samples, 4)
+        CV, P1, P2, T1.
+    Y : ndarray of shape (n_samples, 2)
+        X, F.
+    """
+    cols = getattr(record, "columns", None)
+    if cols is None:
+        raise TypeError(f"record must be a pandas DataFrame, got {type(record).__name__}")
+    missing = [c for c in (*INPUT_COLUMNS, *OUTPUT_COLUMNS) if c not in cols]
+    if missing:
+        raise ValueError(f"record is missing columns {missing}")
+    U = np.ascontiguousarray(record[list(INPUT_COLUMNS)].to_numpy(dtype=np.float64))
+    Y = np.ascontiguousarray(record[list(OUTPUT_COLUMNS)].to_numpy(dtype=np.float64))
+    return U, Y
+
+
+def _as_record_list(records):
+    if hasattr(records, "columns"):
+        return [records]
+    if records is None:
+        return []
+    out = list(records)
+    for r in out:
+        if not hasattr(r, "columns"):
+            raise TypeError(f"records must be DataFrames, got {type(r).__name__}")
+    return out
+
+
+def _regressors_arrays(U, Y, il, ol):
+    n = U.shape[0]
+    L = _max_lag(il, ol)
+    rows = np.arange(L, n)
+    if rows.size == 0:
+        d = 4 * len(il) + 2 * len(ol)
+        return np.zeros((0, d)), np.zeros((0, 2)), rows
+    parts = [U[rows - lag] for lag in il] + [Y[rows - lag] for lag in ol]
+    return np.hstack(parts), Y[rows], rows
+
+
+def build_regressors(records, input_lags=(0,), output_lags=(1,)):
+    """Regressor matrix and targets of one or several records.
+
+    Parameters
+    ----------
+    records : DataFrame or list of DataFrame
+        Records with columns ``CV, P1, P2, T1, X, F``. Regressor rows never use
+        samples of another record.
+    input_lags : sequence of int >= 0, default (0,)
+        Lags of the inputs ``[CV, P1, P2, T1](t - lag)``.
+    output_lags : sequence of int >= 1, default (1,)
+        Lags of the fed-back outputs ``[X, F](t - lag)``; empty for a model
+        without output feedback.
+
+    Returns
+    -------
+    Phi : ndarray of shape (n_rows, 4 * len(input_lags) + 2 * len(output_lags))
+        Regressors, columns as ``regressor_names``.
+    T : ndarray of shape (n_rows, 2)
+        Targets ``[X, F](t)``.
+    index : ndarray of shape (n_rows, 2) of int
+        ``(record number, sample number)`` of each row; sample numbers start at
+        ``max_lag`` in each record.
+    """
+    il, ol = _check_lags(input_lags, output_lags)
+    P, T, idx = [], [], []
+    for i, rec in enumerate(_as_record_list(records)):
+        U, Y = record_arrays(rec)
+        p, t, rows = _regressors_arrays(U, Y, il, ol)
+        P.append(p)
+        T.append(t)
+        idx.append(np.column_stack([np.full(rows.size, i), rows]))
+    d = 4 * len(il) + 2 * len(ol)
+    if not P:
+        return np.zeros((0, d)), np.zeros((0, 2)), np.zeros((0, 2), dtype=np.int64)
+    return np.vstack(P), np.vstack(T), np.vstack(idx).astype(np.int64)
+
+
+def split_records(records, fractions=(0.7, 0.15, 0.15)):
+    """Contiguous train / validation / test blocks of each record.
+
+    Parameters
+    ----------
+    records : DataFrame or list of DataFrame
+        Time-ordered records.
+    fractions : sequence of 2 or 3 floats, default (0.7, 0.15, 0.15)
+        Fractions of each record for training, validation and (the rest) test.
+        They must be >= 0 and sum to at most 1; the test block is what remains.
+
+    Returns
+    -------
+    train, val, test : list of DataFrame
+        For each record, its first ``round(f_train * n)`` samples go to
+        ``train``, the next ``round(f_val * n)`` to ``val`` and the rest to
+        ``test`` (empty blocks are left out). Blocks are never shuffled, so no
+        neighbouring samples leak across the split.
+    """
+    fr = [float(f) for f in fractions]
+    if len(fr) not in (2, 3) or any(f < 0 for f in fr) or sum(fr[:2]) > 1 + 1e-12:
+        raise ValueError(f"fractions must be 2 or 3 values >= 0 summing to <= 1, got {fractions}")
+    train, val, test = [], [], []
+    for rec in _as_record_list(records):
+        n = len(rec)
+        n_tr = int(round(fr[0] * n))
+        n_va = min(int(round(fr[1] * n)), n - n_tr)
+        for lst, blk in (
+            (train, rec.iloc[:n_tr]),
+            (val, rec.iloc[n_tr : n_tr + n_va]),
+            (test, rec.iloc[n_tr + n_va :]),
+        ):
+            if len(blk) > 0:
+                lst.append(blk)
+    return train, val, test
+
+
+# ----------------------------------------------------------------------------- evaluator
+def _effective_mlp(networks, d):
+    """One MLP on the full raw regressor with 2 raw outputs, from 1 or 2 networks.
+
+    Returns ``(sizes, w, xoff, xgain, yoff, ygain)``. Removed (constant) input
+    columns get zero weights, zero offset and zero gain. Two single-output
+    networks are combined block-diagonally (exact: the off-diagonal weights
+    are zeros).
+    """
+    ref = networks[0]
+    mask = ref.input_mask_
+    for net in networks[1:]:
+        if not (
+            np.array_equal(net.input_mask_, mask)
+            and np.array_equal(net.x_scaler_.x_min_, ref.x_scaler_.x_min_)
+            and np.array_equal(net.x_scaler_.x_max_, ref.x_scaler_.x_max_)
+        ):
+            raise ValueError("networks of one NARX model must share the input scaling")
+        if len(net.layer_sizes_) != len(ref.layer_sizes_):
+            raise ValueError("networks of one NARX model must have the same number of layers")
+    xoff = np.zeros(d)
+    xgain = np.zeros(d)
+    xoff[mask] = ref.x_scaler_.x_offset_
+    xgain[mask] = ref.x_scaler_.gain_
+    n_layers = len(ref.layer_sizes_) - 1
+    widths = [sum(net.layer_sizes_[l] for net in networks) for l in range(1, n_layers + 1)]
+    sizes = (d, *widths)
+    w = np.zeros(mlp_n_weights(sizes))
+    layers = unpack_weights(w, sizes)
+    r0 = [0] * (n_layers + 1)  # running offsets of each network's block per layer
+    for net in networks:
+        for l, (Wn, bn) in enumerate(unpack_weights(net.weights_, net.layer_sizes_)):
+            We, be = layers[l]
+            nout, nin = Wn.shape
+            rows = slice(r0[l + 1], r0[l + 1] + nout)
+            if l == 0:
+                We[rows, np.flatnonzero(mask)] = Wn
+            else:
+                We[rows, r0[l] : r0[l] + nin] = Wn
+            be[rows] = bn
+        for l in range(1, n_layers + 1):
+            r0[l] += net.layer_sizes_[l]
+    yoff = np.concatenate([net.y_scaler_.x_offset_ for net in networks])
+    ygain = np.concatenate([net.y_scaler_.gain_ for net in networks])
+    return sizes, w, xoff, xgain, yoff, ygain
+
+
+class NARXEvaluator:
+    """Compiled evaluation of several NARX models with common lags.
+
+    Models with the same (effective) layer sizes are stacked and evaluated
+    together by one numba kernel.
+
+    Parameters
+    ----------
+    models : list of NARXModel
+        Fitted models with identical ``input_lags`` and ``output_lags``.
+    """
+
+    def __init__(self, models):
+        if len(models) == 0:
+            raise ValueError("at least one model is needed")
+        il, ol = models[0].input_lags_, models[0].output_lags_
+        for m in models:
+            if m.input_lags_ != il or m.output_lags_ != ol:
+                raise ValueError("all models must share input_lags and output_lags")
+        self.input_lags = il
+        self.output_lags = ol
+        self.max_lag = _max_lag(il, ol)
+        self.n_models = len(models)
+        d = 4 * len(il) + 2 * len(ol)
+        groups = {}
+        for i, m in enumerate(models):
+            sizes, w, xoff, xgain, yoff, ygain = _effective_mlp(m.networks_, d)
+            groups.setdefault(sizes, []).append((i, w, xoff, xgain, yoff, ygain))
+        self._groups = []
+        for sizes, items in groups.items():
+            self._groups.append(
+                {
+                    "index": np.array([it[0] for it in items], dtype=np.int64),
+                    "sizes": np.array(sizes, dtype=np.int64),
+                    "W": np.ascontiguousarray(np.stack([it[1] for it in items])),
+                    "xoff": np.ascontiguousarray(np.stack([it[2] for it in items])),
+                    "xgain": np.ascontiguousarray(np.stack([it[3] for it in items])),
+                    "yoff": np.ascontiguousarray(np.stack([it[4] for it in items])),
+                    "ygain": np.ascontiguousarray(np.stack([it[5] for it in items])),
+                }
+            )
+        self._il = np.array(il, dtype=np.int64)
+        self._ol = np.array(ol, dtype=np.int64)
+        self._Lu = max(il)
+        self._Ly = max(ol) if ol else 0
+
+    def new_state(self, n_streams):
+        """Fresh evaluation state for ``n_streams`` streams (per model group)."""
+        S = int(n_streams)
+        return [
+            {
+                "u_hist": np.zeros((S, self._Lu, 4)),
+                "y_hist": np.zeros((S, self._Ly, 2)),
+                "yhat_hist": np.zeros((S, g["index"].size, self._Ly, 2)),
+                "count": np.zeros(1, dtype=np.int64),
+            }
+            for g in self._groups
+        ]
+
+    @staticmethod
+    def resync(state):
+        """Make every model's past outputs equal to the measured ones (free-run restart)."""
+        for st in state:
+            st["yhat_hist"][...] = st["y_hist"][:, None, :, :]
+
+    def run(self, U, Y, state, parallel, free_from=0):
+        """Estimates for a block of steps.
+
+        Parameters
+        ----------
+        U : ndarray of shape (n_steps, n_streams, 4)
+        Y : ndarray of shape (n_steps, n_streams, 2)
+        state : list
+            From ``new_state`` (updated in place).
+        parallel : bool
+            Free-run (True) or one-step-ahead (False).
+        free_from : int
+            First sample number (counted from the start of the state) to
+            estimate; earlier samples give NaN and feed measured outputs.
+
+        Returns
+        -------
+        ndarray of shape (n_steps, n_streams, n_models, 2)
+        """
+        U = np.ascontiguousarray(U, dtype=np.float64)
+        Y = np.ascontiguousarray(Y, dtype=np.float64)
+        T, S = U.shape[0], U.shape[1]
+        if len(self._groups) == 1:
+            g = self._groups[0]
+            out = np.empty((T, S, self.n_models, 2))
+            self._run_group(g, state[0], U, Y, parallel, free_from, out)
+            return out
+        out = np.empty((T, S, self.n_models, 2))
+        for g, st in zip(self._groups, state, strict=True):
+            o = np.empty((T, S, g["index"].size, 2))
+            self._run_group(g, st, U, Y, parallel, free_from, o)
+            out[:, :, g["index"], :] = o
+        return out
+
+    def _run_group(self, g, st, U, Y, parallel, free_from, out):
+        _narx_run(
+            U,
+            Y,
+            st["u_hist"],
+            st["y_hist"],
+            st["yhat_hist"],
+            st["count"],
+            bool(parallel),
+            int(free_from),
+            int(self.max_lag),
+            self._il,
+            self._ol,
+            g["sizes"],
+            g["W"],
+            g["xoff"],
+            g["xgain"],
+            g["yoff"],
+            g["ygain"],
+            out,
+        )
+
+    def estimates(self, U, Y, mode="series-parallel", start=None):
+        """Batch estimates of one record.
+
+        Parameters
+        ----------
+        U : ndarray of shape (n_samples, 4)
+        Y : ndarray of shape (n_samples, 2)
+        mode : {"series-parallel", "parallel"}
+        start : int or None
+            First sample to estimate (default ``max_lag``); in parallel mode
+            the free run starts there from the measured past outputs.
+
+        Returns
+        -------
+        ndarray of shape (n_samples, n_models, 2)
+            NaN before ``max(start, max_lag)``.
+        """
+        parallel = _check_mode(mode)
+        start = self.max_lag if start is None else int(start)
+        if start < 0:
+            raise ValueError(f"start must be >= 0, got {start}")
+        state = self.new_state(1)
+        return self.run(U[:, None, :], Y[:, None, :], state, parallel, start)[:, 0]
+
+
+def _check_mode(mode):
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    return mode == "parallel"
+
+
+# ----------------------------------------------------------------------------- model
+class NARXModel:
+    """NARX neural model of the actuator: ``[CV, P1, P2, T1, X, F] -> [X, F](t)``.
+
+    Parameters
+    ----------
+    hidden_layer_sizes : tuple of int, default (6, 3)
+        Hidden layer widths of each network.
+    input_lags : tuple of int, default (0,)
+        Lags of the inputs ``CV, P1, P2, T1``.
+    output_lags : tuple of int, default (1,)
+        Lags of the outputs ``X, F`` fed back; ``()`` for no output feedback.
+    separate_outputs : bool, default False
+        False: one network with two outputs; True: one network per output.
+    epochs, goal, max_fail, min_grad, mu, mu_dec, mu_inc, mu_max
+        Levenberg-Marquardt parameters (see ``MLPRegressorLM``).
+    random_state : int >= 0 or None, default 0
+        Seed of the initialisation (per-output networks use
+        ``derive_seed(random_state, k)``).
+
+    Attributes
+    ----------
+    networks_ : list of MLPRegressorLM
+        One network (2 outputs) or two (X, then F).
+    input_lags_, output_lags_ : tuple of int
+        Validated lags.
+    max_lag_ : int
+        Largest lag; the first ``max_lag_`` samples of a record have no estimate.
+    n_regressors_ : int
+        Regressor length ``4 * len(input_lags) + 2 * len(output_lags)``.
+    records_ : list of TrainingRecord
+        Training record of each network.
+    stop_reasons_ : list of str
+        Stop reason of each network.
+    n_epochs_ : list of int
+        Epochs of each network.
+
+    Notes
+    -----
+    The regressor of sample t is, for each input lag ``d``,
+    ``CV, P1, P2, T1`` at ``t - d``, then for each output lag ``d``, ``X, F`` at
+    ``t - d`` (``regressor_names`` gives the column names). Regressor
+    columns that are constant in the training data are removed by the
+    networks. Training is always series-parallel (measured past outputs in the
+    regressors), with early stopping on the validation records. Estimates can
+    be computed series-parallel (one step ahead) or parallel (free run on the
+    model's own past estimates, initialised from measured outputs).
+    """
+
+    _PARAM_NAMES = (
+        "hidden_layer_sizes",
+        "input_lags",
+        "output_lags",
+        "separate_outputs",
+        *LM_DEFAULTS,
+        "random_state",
+    )
+
+    def __init__(
+        self,
+        hidden_layer_sizes=(6, 3),
+        input_lags=(0,),
+        output_lags=(1,),
+        separate_outputs=False,
+        epochs=1000,
+        goal=0.0,
+        max_fail=6,
+        min_grad=1e-7,
+        mu=0.001,
+        mu_dec=0.1,
+        mu_inc=10.0,
+        mu_max=1e10,
+        random_state=0,
+    ):
+        self.hidden_layer_sizes = hidden_layer_sizes
+        self.input_lags = input_lags
+        self.output_lags = output_lags
+        self.separate_outputs = separate_outputs
+        self.epochs = epochs
+        self.goal = goal
+        self.max_fail = max_fail
+        self.min_grad = min_grad
+        self.mu = mu
+        self.mu_dec = mu_dec
+        self.mu_inc = mu_inc
+        self.mu_max = mu_max
+        self.random_state = random_state
+
+    def get_params(self, deep=True):
+        """Constructor parameters as a dict."""
+        return {k: getattr(self, k) for k in self._PARAM_NAMES}
+
+    def set_params(self, **params):
+        """Set constructor parameters; returns self."""
+        for k, v in params.items():
+            if k not in self._PARAM_NAMES:
+                raise ValueError(f"unknown parameter {k!r}")
+            setattr(self, k, v)
+        return self
+
+    def _validate_params(self):
+        check_params(self.get_params(), _LM_CONSTRAINTS)
+        if not _check_hidden(self.hidden_layer_sizes):
+            raise ValueError(
+                "parameter 'hidden_layer_sizes' must be a non-empty sequence of ints >= 1, "
+                f"got {self.hidden_layer_sizes!r}"
+            )
+        if not isinstance(self.separate_outputs, (bool, np.bool_)):
+            raise ValueError(
+                f"parameter 'separate_outputs' must be a bool, got {self.separate_outputs!r}"
+            )
+        rs = self.random_state
+        if not (rs is None or (_is_int(rs) and rs >= 0)):
+            raise ValueError(f"parameter 'random_state' must be an int >= 0 or None, got {rs!r}")
+        return _check_lags(self.input_lags, self.output_lags)
+
+    def _network(self, random_state):
+        lm = {k: getattr(self, k) for k in LM_DEFAULTS}
+        return MLPRegressorLM(
+            hidden_layer_sizes=tuple(int(h) for h in self.hidden_layer_sizes),
+            random_state=random_state,
+            **lm,
+        )
+
+    def fit(self, records, val_records=None):
+        """Train series-parallel on the training records.
+
+        Parameters
+        ----------
+        records : DataFrame or list of DataFrame
+            Training records (columns ``CV, P1, P2, T1, X, F``).
+        val_records : DataFrame, list of DataFrame or None
+            Validation records for early stopping.
+
+        Returns
+        -------
+        self : NARXModel
+        """
+        il, ol = self._validate_params()
+        Phi, T, _ = build_regressors(records, il, ol)
+        if Phi.shape[0] == 0:
+            raise ValueError("the training records are too short for the lags")
+        Pv = Tv = None
+        if val_records is not None and len(_as_record_list(val_records)) > 0:
+            Pv, Tv, _ = build_regressors(val_records, il, ol)
+            if Pv.shape[0] == 0:
+                Pv = Tv = None
+        if self.separate_outputs:
+            nets = []
+            for k in range(2):
+                net = self._network(derive_seed(self.random_state, k))
+                net.fit(Phi, T[:, k], Pv, None if Tv is None else Tv[:, k])
+                nets.append(net)
+        else:
+            nets = [self._network(self.random_state).fit(Phi, T, Pv, Tv)]
+        self._set_networks(nets, il, ol)
+        return self
+
+    def _set_networks(self, nets, il, ol):
+        self.networks_ = list(nets)
+        self.input_lags_ = tuple(il)
+        self.output_lags_ = tuple(ol)
+        self.max_lag_ = _max_lag(il, ol)
+        self.n_regressors_ = 4 * len(il) + 2 * len(ol)
+        self.records_ = [n.record_ for n in nets]
+        self.stop_reasons_ = [n.stop_reason_ for n in nets]
+        self.n_epochs_ = [n.n_epochs_ for n in nets]
+        self._evaluator = None
+        return self
+
+    def _check_fitted(self):
+        if not hasattr(self, "networks_"):
+            raise NotFittedError("this NARXModel is not fitted yet; call fit before using it")
+
+    @property
+    def structure_(self) -> list[tuple[int, ...]]:
+        """Layer sizes ``(n_inputs_used, *hidden, n_outputs)`` of each network."""
+        self._check_fitted()
+        return [tuple(n.layer_sizes_) for n in self.networks_]
+
+    @property
+    def n_weights_(self) -> int:
+        """Total number of weights and biases of the networks."""
+        self._check_fitted()
+        return sum(n.n_weights_ for n in self.networks_)
+
+    def evaluator(self) -> NARXEvaluator:
+        """Compiled evaluator of this model (cached)."""
+        self._check_fitted()
+        if getattr(self, "_evaluator", None) is None:
+            self._evaluator = NARXEvaluator([self])
+        return self._evaluator
+
+    def predict_regressors(self, Phi):
+        """Estimates ``[X, F](t)`` from a regressor matrix (series-parallel).
+
+        Parameters
+        ----------
+        Phi : ndarray of shape (n_rows, n_regressors_)
+
+        Returns
+        -------
+        ndarray of shape (n_rows, 2)
+        """
+        self._check_fitted()
+        if len(self.networks_) == 1:
+            return self.networks_[0].predict(Phi)
+        return np.column_stack([n.predict(Phi) for n in self.networks_])
+
+    def predict(self, record, mode="series-parallel", start=None):
+        """Estimates of X and F for every sample of one record.
+
+        Parameters
+        ----------
+        record : DataFrame
+            Columns ``CV, P1, P2, T1, X, F``.
+        mode : {"series-parallel", "parallel"}, default "series-parallel"
+            One-step-ahead on measured past outputs, or free run on the model's
+            own past estimates.
+        start : int or None
+            First sample to estimate (default ``max_lag_``); in parallel mode
+            the free run starts there, initialised from the measured outputs.
+
+        Returns
+        -------
+        ndarray of shape (n_samples, 2)
+            Estimates of X and F, NaN before ``max(start, max_lag_)``.
+        """
+        U, Y = record_arrays(record)
+        return self.evaluator().estimates(U, Y, mode, start)[:, 0, :]
+
+    def mse(self, records, mode="series-parallel"):
+        """Mean squared error of the estimates over records and both outputs.
+
+        Parameters
+        ----------
+        records : DataFrame or list of DataFrame
+        mode : {"series-parallel", "parallel"}
+
+        Returns
+        -------
+        float
+            Mean of ``(Y - estimate)**2`` over all estimated samples and both
+            outputs, in the units of the records (NaN if no sample).
+        """
+        se, n = 0.0, 0
+        for rec in _as_record_list(records):
+            U, Y = record_arrays(rec)
+            if U.shape[0] == 0:
+                continue
+            e = Y - self.evaluator().estimates(U, Y, mode)[:, 0, :]
+            ok = np.all(np.isfinite(e), axis=1)
+            se += float(np.sum(e[ok] ** 2))
+            n += int(ok.sum()) * 2
+        return se / n if n else float("nan")
+
+    # ------------------------------------------------------------------ serialisation
+    def to_dict(self) -> dict:
+        """Plain-data form: ``{"meta": JSON-able dict, "arrays": dict of ndarray}``.
+
+        The arrays of network ``k`` are stored under ``net{k}/<name>`` (see
+        ``MLPRegressorLM.to_dict``).
+        """
+        self._check_fitted()
+        params = self.get_params()
+        params["hidden_layer_sizes"] = [int(h) for h in params["hidden_layer_sizes"]]
+        params["input_lags"] = [int(v) for v in params["input_lags"]]
+        params["output_lags"] = [int(v) for v in params["output_lags"]]
+        params["separate_outputs"] = bool(params["separate_outputs"])
+        for k in LM_DEFAULTS:
+            v = params[k]
+            params[k] = int(v) if _is_int(v) else float(v)
+        rs = params["random_state"]
+        params["random_state"] = None if rs is None else int(rs)
+        nets_meta, arrays = [], {}
+        for k, net in enumerate(self.networks_):
+            d = net.to_dict()
+            nets_meta.append(d["meta"])
+            for name, arr in d["arrays"].items():
+                arrays[f"net{k}/{name}"] = arr
+        meta = {
+            "class": "NARXModel",
+            "params": params,
+            "input_lags": list(self.input_lags_),
+            "output_lags": list(self.output_lags_),
+            "networks": nets_meta,
+        }
+        return {"meta": meta, "arrays": arrays}
+
+    @classmethod
+    def from_dict(cls, data) -> NARXModel:
+        """Rebuild a fitted model from ``to_dict`` output."""
+        meta, arrays = data["meta"], data["arrays"]
+        if meta.get("class") != "NARXModel":
+            raise ValueError(f"not a NARXModel dict (class={meta.get('class')!r})")
+        params = dict(meta["params"])
+        params["hidden_layer_sizes"] = tuple(params["hidden_layer_sizes"])
+        params["input_lags"] = tuple(params["input_lags"])
+        params["output_lags"] = tuple(params["output_lags"])
+        model = cls(**params)
+        nets = []
+        for k, nm in enumerate(meta["networks"]):
+            pre = f"net{k}/"
+            arrs = {n[len(pre) :]: a for n, a in arrays.items() if n.startswith(pre)}
+            nets.append(MLPRegressorLM.from_dict({"meta": nm, "arrays": arrs}))
+        if len(nets) not in (1, 2):
+            raise ValueError(f"a NARXModel has 1 or 2 networks, got {len(nets)}")
+        il, ol = _check_lags(meta["input_lags"], meta["output_lags"])
+        for net in nets:
+            if net.n_features_in_ != 4 * len(il) + 2 * len(ol):
+                raise ValueError("network inputs do not match the lags")
+        if sum(n.n_outputs_ for n in nets) != 2:
+            raise ValueError("the networks must have 2 outputs in total")
+        return model._set_networks(nets, il, ol)
+
+
+def _remove_hidden_unit(weights, sizes, layer, unit):
+    """Weights and sizes of the network without hidden unit ``unit`` of ``layer``.
+
+    ``layer`` counts hidden layers from 1. Row ``unit`` of ``W_layer`` and
+    ``b_layer`` and column ``unit`` of ``W_{layer+1}`` are dropped.
+    """
+    sizes = tuple(sizes)
+    new_sizes = list(sizes)
+    new_sizes[layer] -= 1
+    new_sizes = tuple(new_sizes)
+    old = unpack_weights(np.asarray(weights), sizes)
+    w = np.empty(mlp_n_weights(new_sizes))
+    new = unpack_weights(w, new_sizes)
+    for l, ((Wo, bo), (Wn, bn)) in enumerate(zip(old, new, strict=True)):
+        Wt, bt = Wo, bo
+        if l == layer - 1:
+            Wt = np.delete(Wt, unit, axis=0)
+            bt = np.delete(bt, unit)
+        if l == layer:
+            Wt = np.delete(Wt, unit, axis=1)
+        Wn[...] = Wt
+        bn[...] = bt
+    return w, new_sizes

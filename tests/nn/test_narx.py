@@ -1,0 +1,140 @@
+import numpy as np
+import pandas as pd
+import pytest
+
+from nnfdi.nn import (
+    NARXModel,
+    build_regressors,
+    regressor_names,
+    split_records,
+)
+
+from ._data import toy_record
+from ._reference import narx_parallel_reference
+
+
+@pytest.fixture(scope="module")
+def linear_model():
+    rec = toy_record(600, seed=1, linear=True)
+    train, val, _ = split_records(rec)
+    return NARXModel((6, 3), epochs=200, random_state=0).fit(train, val)
+
+
+def test_regressor_layout_and_names():
+    rec = toy_record(10, seed=0)
+    Phi, T, idx = build_regressors(rec, input_lags=(0, 2), output_lags=(1, 3))
+    assert regressor_names((0, 2), (1, 3)) == [
+        "CV(t-0)", "P1(t-0)", "P2(t-0)", "T1(t-0)",
+        "CV(t-2)", "P1(t-2)", "P2(t-2)", "T1(t-2)",
+        "X(t-1)", "F(t-1)", "X(t-3)", "F(t-3)",
+    ]  # fmt: skip
+    assert Phi.shape == (7, 12) and T.shape == (7, 2)
+    U, Y = rec[["CV", "P1", "P2", "T1"]].to_numpy(), rec[["X", "F"]].to_numpy()
+    row = 2  # sample t = 5
+    np.testing.assert_array_equal(Phi[row], np.r_[U[5], U[3], Y[4], Y[2]])
+    np.testing.assert_array_equal(T[row], Y[5])
+    np.testing.assert_array_equal(idx[:, 1], np.arange(3, 10))
+
+
+def test_regressors_do_not_straddle_records():
+    a, b = toy_record(8, seed=0), toy_record(6, seed=1)
+    Phi, T, idx = build_regressors([a, b], (0,), (1, 2))
+    assert Phi.shape[0] == (8 - 2) + (6 - 2)
+    first_b = np.flatnonzero(idx[:, 0] == 1)[0]
+    Yb = b[["X", "F"]].to_numpy()
+    np.testing.assert_array_equal(Phi[first_b, 4:], np.r_[Yb[1], Yb[0]])
+    np.testing.assert_array_equal(T[first_b], Yb[2])
+
+
+def test_no_output_feedback_regressors():
+    rec = toy_record(5, seed=0)
+    Phi, _, _ = build_regressors(rec, (0, 1), ())
+    assert Phi.shape == (4, 8)
+
+
+def test_split_is_contiguous_per_record():
+    recs = [toy_record(100, seed=0), toy_record(40, seed=1)]
+    train, val, test = split_records(recs, (0.7, 0.15, 0.15))
+    assert [len(r) for r in train] == [70, 28]
+    assert [len(r) for r in val] == [15, 6]
+    assert [len(r) for r in test] == [15, 6]
+    for tr, va, te, rec in zip(train, val, test, recs, strict=True):
+        joined = pd.concat([tr, va, te])
+        np.testing.assert_array_equal(joined["t"].to_numpy(), rec["t"].to_numpy())
+    with pytest.raises(ValueError, match="fractions"):
+        split_records(recs, (0.8, 0.5))
+
+
+def test_series_parallel_matches_network_on_regressors(linear_model):
+    rec = toy_record(300, seed=7, linear=True)
+    est = linear_model.predict(rec, "series-parallel")
+    Phi, _, idx = build_regressors(rec)
+    assert np.all(np.isnan(est[:1]))
+    np.testing.assert_allclose(est[idx[:, 1]], linear_model.predict_regressors(Phi), atol=1e-13)
+
+
+@pytest.mark.parametrize("start", [None, 50])
+def test_parallel_matches_step_by_step_reference(linear_model, start):
+    rec = toy_record(300, seed=8, linear=True)
+    est = linear_model.predict(rec, "parallel", start=start)
+    ref = narx_parallel_reference(linear_model, rec, start=start)
+    np.testing.assert_array_equal(np.isnan(est), np.isnan(ref))
+    np.testing.assert_allclose(est, ref, atol=1e-12, equal_nan=True)
+
+
+def test_series_parallel_vs_parallel_on_linear_system(linear_model):
+    rec = toy_record(400, seed=9, linear=True)
+    Y = rec[["X", "F"]].to_numpy()
+    e_sp = Y - linear_model.predict(rec, "series-parallel")
+    e_p = Y - linear_model.predict(rec, "parallel")
+    mse_sp, mse_p = np.nanmean(e_sp**2), np.nanmean(e_p**2)
+    assert mse_sp < 1e-5  # one-step-ahead fits the linear system closely
+    assert mse_p < 1e-3  # the free run stays on the trajectory
+    assert mse_p > mse_sp  # but accumulates error
+    assert linear_model.mse(rec, "parallel") == pytest.approx(mse_p, rel=1e-12)
+    # a persistent gain change of the plant: the one-step-ahead residual sees only
+    # (1 - a) of the steady-state deviation that the free run shows (a = 0.7)
+    faulty = toy_record(400, seed=9, fault=2, linear=True)
+    Yf = faulty[["X", "F"]].to_numpy()
+    r_sp = np.abs(Yf - linear_model.predict(faulty, "series-parallel"))[200:, 0]
+    r_p = np.abs(Yf - linear_model.predict(faulty, "parallel"))[200:, 0]
+    assert np.median(r_p) > 2.5 * np.median(r_sp)
+
+
+def test_without_output_feedback_both_modes_agree():
+    rec = toy_record(300, seed=2)
+    train, val, test = split_records(rec)
+    m = NARXModel((4,), input_lags=(0, 1, 2), output_lags=(), epochs=20).fit(train, val)
+    assert m.max_lag_ == 2 and m.n_regressors_ == 12
+    a, b = m.predict(rec, "series-parallel"), m.predict(rec, "parallel")
+    np.testing.assert_array_equal(a, b)
+    assert np.isnan(a[:2]).all() and not np.isnan(a[2:]).any()
+
+
+def test_separate_outputs_and_round_trip():
+    rec = toy_record(300, seed=3)
+    train, val, _ = split_records(rec)
+    m = NARXModel((5, 2), separate_outputs=True, epochs=15, random_state=4).fit(train, val)
+    assert len(m.networks_) == 2 and [s[-1] for s in m.structure_] == [1, 1]
+    assert not np.array_equal(m.networks_[0].weights_[:5], m.networks_[1].weights_[:5])
+    Phi, _, idx = build_regressors(rec)
+    est = m.predict(rec)
+    np.testing.assert_allclose(est[idx[:, 1]], m.predict_regressors(Phi), atol=1e-13)
+    m2 = NARXModel.from_dict(m.to_dict())
+    np.testing.assert_array_equal(m2.predict(rec, "parallel"), m.predict(rec, "parallel"))
+
+
+def test_narx_seed_reproducibility():
+    rec = toy_record(200, seed=5)
+    a = NARXModel((3,), epochs=10, random_state=9).fit(rec)
+    b = NARXModel((3,), epochs=10, random_state=9).fit(rec)
+    np.testing.assert_array_equal(a.networks_[0].weights_, b.networks_[0].weights_)
+
+
+def test_bad_lags_and_mode_raise():
+    rec = toy_record(50, seed=0)
+    with pytest.raises(ValueError, match="output_lags"):
+        NARXModel(output_lags=(0,)).fit(rec)
+    m = NARXModel((2,), epochs=2).fit(rec)
+    with pytest.raises(ValueError, match="mode"):
+        m.predict(rec, mode="free")
