@@ -27,7 +27,8 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-out = Console()
+# Piped output gets a wide console so that tables are not squeezed to 80 columns.
+out = Console(width=None if sys.stdout.isatty() else 160)
 err = Console(stderr=True, soft_wrap=True)
 
 # Shared options, defined once.
@@ -209,6 +210,309 @@ def scenarios(
     out.print(table)
     if csv is not None:
         write_table(df, csv)
+
+
+# --------------------------------------------------------------------------- models
+StructureOpt = Annotated[
+    str, typer.Option("--structure", help="Hidden units per layer, e.g. 6,3 (the paper's 6,3,2).")
+]
+JobsOpt = Annotated[int, typer.Option("--jobs", help="Worker processes.", min=1)]
+
+
+def _structure(text: str) -> tuple[int, ...]:
+    try:
+        sizes = tuple(int(x) for x in text.replace(" ", "").split(",") if x)
+    except ValueError:
+        raise ValueError(
+            f"--structure must be integers separated by commas, got {text!r}"
+        ) from None
+    if not sizes or min(sizes) < 1:
+        raise ValueError(f"--structure needs at least one positive layer size, got {text!r}")
+    return sizes
+
+
+def _load_bank(path: Path):
+    from nnfdi.nn import ModelBank
+
+    return ModelBank.load(path)
+
+
+@app.command()
+@handle_errors
+def train(
+    out_path: Annotated[Path, typer.Option("--out", help="Directory to write the bank to.")],
+    faults: Annotated[
+        str, typer.Option("--faults", help="Faulty models: all, none or a list f1,f3,...")
+    ] = "all",
+    structure: StructureOpt = "6,3",
+    noise: NoiseOpt = True,
+    seed: SeedOpt = 0,
+    jobs: JobsOpt = 1,
+    data: Annotated[
+        Path | None,
+        typer.Option("--data", help="Folder of records to train on instead of simulating."),
+    ] = None,
+    duration: Annotated[
+        float, typer.Option("--duration", help="Length of each simulated record [s].")
+    ] = 2000.0,
+    mode: Annotated[
+        str, typer.Option("--mode", help="Residual mode: series-parallel or parallel.")
+    ] = "series-parallel",
+) -> None:
+    """Train the model bank NNFM(0) and NNFM(i) (records simulated unless --data)."""
+    from nnfdi.damadics.records import RecordSettings
+    from nnfdi.workflows import ModelSettings, bank_summary, parse_faults, train_damadics_bank
+
+    n_models = 1 + len(parse_faults(faults))
+    model = ModelSettings(hidden_layer_sizes=_structure(structure), residual_mode=mode)
+    records = RecordSettings(duration_s=duration, noise=noise, random_state=seed)
+    with progress_bar(f"training {n_models} models") as update:
+        bank = train_damadics_bank(
+            faults, model, records, data=data, jobs=jobs, random_state=seed,
+            progress=lambda done, total, label: update(done, total),
+        )  # fmt: skip
+    bank.save(out_path)
+    err.print(f"wrote a bank of {len(bank)} models to {out_path}")
+    _print_frame(bank_summary(bank), "model bank")
+
+
+def _print_frame(df, title: str | None = None) -> None:
+    table = Table(*[str(c) for c in df.columns], title=title)
+    for row in df.itertuples(index=False):
+        table.add_row(*(_fmt(v) for v in row))
+    out.print(table)
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return "" if v != v else f"{v:.4g}"
+    return str(v)
+
+
+@app.command("bank-info")
+@handle_errors
+def bank_info(
+    bank: Annotated[Path, typer.Argument(help="Bank directory.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+) -> None:
+    """Describe a bank: per model fault, strength, structure, epochs, stop reason, MSEs."""
+    import json
+
+    from nnfdi.workflows import bank_summary
+
+    b = _load_bank(bank)
+    df = bank_summary(b)
+    if as_json:
+        rows = json.loads(df.to_json(orient="records"))
+        calibrated = "fdi" in b.calibration
+        print(json.dumps({"residual_mode": b.residual_mode, "calibrated": calibrated,
+                          "models": rows}, indent=2))  # fmt: skip
+        return
+    _print_frame(df, f"{bank} ({b.residual_mode}, "
+                 f"{'calibrated' if 'fdi' in b.calibration else 'not calibrated'})")  # fmt: skip
+
+
+@app.command("select-structure")
+@handle_errors
+def select_structure(
+    structures: Annotated[
+        list[str] | None,
+        typer.Option("--structures", help="Candidates, e.g. --structures 6,3 --structures 10,8."),
+    ] = None,
+    extra: Annotated[
+        list[str] | None, typer.Argument(help="More candidates (6,3 10,8 ...).")
+    ] = None,
+    out_path: Annotated[Path | None, typer.Option("--out", help="Write the table (CSV).")] = None,
+    noise: NoiseOpt = False,
+    seed: SeedOpt = 0,
+    duration: Annotated[float, typer.Option("--duration", help="Record length [s].")] = 2000.0,
+) -> None:
+    """Train candidate structures of NNFM(0) and print our Table 3."""
+    from nnfdi._io import write_table
+    from nnfdi.damadics.records import RecordSettings
+    from nnfdi.workflows import structure_selection_table
+
+    texts = [*(structures or []), *(extra or [])] or ["6,3", "10,8", "21,12", "26,26"]
+    cands = [_structure(t) for t in texts]
+    records = RecordSettings(duration_s=duration, noise=noise, random_state=seed)
+    with progress_bar("training structures", enabled=False):
+        result = structure_selection_table(cands, records=records, random_state=seed)
+    table = result.table.drop(columns=["hidden_layer_sizes"], errors="ignore")
+    if out_path is not None:
+        write_table(table, out_path)
+    _print_frame(table, f"structure selection (selected: {(*result.selected, 2)})")
+
+
+@app.command()
+@handle_errors
+def residuals(
+    bank: Annotated[Path, typer.Option("--bank", help="Bank directory.")],
+    data: Annotated[Path, typer.Option("--data", help="Record (.csv or .parquet).")],
+    out_path: Annotated[Path, typer.Option("--out", help="Output table (.csv or .parquet).")],
+    mode: Annotated[
+        str | None, typer.Option("--mode", help="series-parallel or parallel (default: bank's).")
+    ] = None,
+) -> None:
+    """Estimates X_hat_i, F_hat_i and residuals rX_i, rF_i of every model over a record."""
+    from nnfdi._io import write_table
+    from nnfdi.damadics.inputs import read_table
+    from nnfdi.workflows import residual_table
+
+    if mode is not None and mode not in ("series-parallel", "parallel"):
+        raise ValueError(f"--mode must be series-parallel or parallel, got {mode!r}")
+    b = _load_bank(bank)
+    record = read_table(data)
+    missing = [c for c in ("t", "CV", "P1", "P2", "T1", "X", "F") if c not in record.columns]
+    if missing:
+        raise ValueError(f"{data}: missing column(s) {', '.join(missing)}")
+    table = residual_table(b, record, mode)
+    write_table(table, out_path)
+    err.print(f"wrote residuals of {len(b)} models over {len(table)} samples to {out_path}")
+
+
+# --------------------------------------------------------------------------- decision
+@app.command()
+@handle_errors
+def calibrate(
+    bank: Annotated[Path, typer.Option("--bank", help="Bank directory (updated in place).")],
+    kappa: Annotated[float, typer.Option("--kappa", help="Thresholds S = kappa * sigma.")] = 10.0,
+    data: Annotated[
+        Path | None,
+        typer.Option("--data", help="Folder of records instead of simulating (fN columns)."),
+    ] = None,
+    seed: SeedOpt = 0,
+    jobs: Annotated[int | None, typer.Option("--jobs", help="Simulation threads.", min=1)] = None,
+) -> None:
+    """Learn thresholds and the signature table (Table 4) and store them in the bank."""
+    from nnfdi.workflows import CalibrationSettings, calibrate_damadics_bank
+
+    if not kappa > 0:
+        raise ValueError(f"--kappa must be positive, got {kappa}")
+    b = _load_bank(bank)
+    settings = CalibrationSettings(kappa=kappa, random_state=seed)
+    with progress_bar("simulating calibration runs") as update:
+        summary = calibrate_damadics_bank(b, settings, data=data, jobs=jobs, progress=update)
+    b.save(bank)
+    out.print(str(summary), highlight=False)
+
+
+@app.command()
+@handle_errors
+def signatures(
+    bank: Annotated[Path, typer.Argument(help="Calibrated bank directory.")],
+    csv: Annotated[Path | None, typer.Option("--csv", help="Also write Table 4 as CSV.")] = None,
+) -> None:
+    """Print the signature table (Table 4) and the groups of faults."""
+    from nnfdi._io import write_table
+    from nnfdi.fdi import read_calibration
+
+    detector, table, _ = read_calibration(_load_bank(bank))
+    if table is None:
+        raise ValueError(f"{bank} has no signature table: run `nnfdi calibrate --bank {bank}`")
+    out.print(
+        f"thresholds (kappa {detector.kappa:g}): "
+        + ", ".join(f"S_{k}0 = {s:.4g}" for k, s in zip(detector.outputs, detector.thresholds_,
+                                                         strict=True)),
+        highlight=False,
+    )  # fmt: skip
+    out.print(table.to_text(), highlight=False)
+    if csv is not None:
+        write_table(table.to_frame().reset_index(), csv)
+
+
+@app.command()
+@handle_errors
+def diagnose(
+    bank: Annotated[Path, typer.Option("--bank", help="Calibrated bank directory.")],
+    data: Annotated[Path, typer.Option("--data", help="Record (.csv or .parquet), 1 s samples.")],
+    window: Annotated[
+        float, typer.Option("--window", help="Window T [s] of the cumulative residuals (inf ok).")
+    ] = 50.0,
+    scheme: Annotated[
+        str, typer.Option("--scheme", help="hierarchical, single-stage or combined.")
+    ] = "combined",
+    out_path: Annotated[
+        Path | None, typer.Option("--out", help="Write the per-sample table (.csv/.parquet).")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """Detect and isolate faults in a record; print the diagnosis."""
+    import json
+    import warnings
+
+    from nnfdi._io import write_table
+    from nnfdi.damadics.inputs import read_table
+    from nnfdi.workflows import diagnose_record
+
+    if scheme not in ("hierarchical", "single-stage", "combined"):
+        raise ValueError(f"--scheme must be hierarchical, single-stage or combined, not {scheme!r}")
+    if not window >= 0:
+        raise ValueError(f"--window must be >= 0, got {window}")
+    b = _load_bank(bank)
+    record = read_table(data)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = diagnose_record(b, record, window=window, scheme=scheme)
+    for w in caught:
+        err.print(f"warning: {w.message}", highlight=False)
+    if out_path is not None:
+        write_table(result.table, out_path)
+    d = result.diagnosis.to_dict()
+    if as_json:
+        print(json.dumps(d, default=_json_default))
+        return
+    if d["detected"]:
+        out.print(
+            f"fault detected at t = {d['detection_time']:g} s ({d['detection_method']}); "
+            f"group {d.get('group_name') or ''} {{{', '.join(d['group'])}}}; "
+            f"candidates {{{', '.join(d['candidates'])}}}",
+            highlight=False,
+        )
+        iso = d["isolated_threshold"]
+        since = f" (since {d['isolation_time']:g} s)" if iso else ""
+        out.print(f"isolated by thresholds: {iso or 'no'}{since}", highlight=False)
+        prob = d["probability"]
+        conf = d["confidence"]
+        out.print(
+            f"most probable fault: {d['most_probable']}"
+            + (f", P = {prob:.3f}" if prob is not None else "")
+            + (f", CF = {conf:.3f}" if conf is not None else ""),
+            highlight=False,
+        )
+    else:
+        out.print("no fault detected (most probable: fault-free)")
+
+
+def _json_default(v):
+    import numpy as np
+
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, tuple | set):
+        return list(v)
+    raise TypeError(f"not JSON serialisable: {type(v).__name__}")
+
+
+@app.command()
+@handle_errors
+def monitor(
+    bank: Annotated[Path, typer.Option("--bank", help="Calibrated bank directory.")],
+    input_path: Annotated[
+        str, typer.Option("--input", help="CSV with a header (t,CV,P1,P2,T1,X,F); - for stdin.")
+    ] = "-",
+    window: Annotated[float, typer.Option("--window", help="Window T [s].")] = 50.0,
+    scheme: Annotated[str, typer.Option("--scheme", help="Decision scheme.")] = "combined",
+) -> None:
+    """Diagnose CSV rows as they arrive; print a line whenever the decision changes."""
+    from nnfdi.workflows import monitor_stream
+
+    stream = sys.stdin if input_path == "-" else open(input_path, encoding="utf-8")  # noqa: SIM115
+    try:
+        for line in monitor_stream(_load_bank(bank), stream, window=window, scheme=scheme):
+            print(line, flush=True)
+    finally:
+        if stream is not sys.stdin:
+            stream.close()
 
 
 def main() -> None:

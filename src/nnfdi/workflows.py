@@ -1,0 +1,555 @@
+"""End-to-end tasks on the DAMADICS benchmark: the library twins of the CLI commands.
+
+Each function here joins the plant (:mod:`nnfdi.damadics`), the models
+(:mod:`nnfdi.nn`) and the decision engine (:mod:`nnfdi.fdi`):
+
+train_damadics_bank
+    Generate records with the simulator (or read them) and train NNFM(0..p).
+structure_selection_table
+    Train the candidate structures of NNFM(0): the paper's Table 3.
+bank_summary
+    Per model: fault, strength, structure, epochs, stop reason, MSEs.
+residual_table
+    Estimates and residuals of every model over a record.
+calibrate_damadics_bank
+    Thresholds and the signature table from simulated (or given) records.
+diagnose_record
+    Run the decision block over a record.
+monitor_stream
+    Diagnose CSV lines as they arrive (``nnfdi monitor``).
+read_records
+    Read a folder of records, the fault of each taken from its ``fN`` column.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from nnfdi.damadics.faults import FAULTS, FaultProfile, fault_info, fault_number, profile_for_mode
+from nnfdi.damadics.inputs import read_table
+from nnfdi.damadics.records import RECORD_COLUMNS, RecordSettings, fault_records, record_seed
+from nnfdi.damadics.simulator import SimulationConfig, simulate_many
+
+__all__ = [
+    "CalibrationSettings",
+    "ModelSettings",
+    "bank_summary",
+    "calibrate_damadics_bank",
+    "calibration_runs",
+    "describe_decision",
+    "diagnose_record",
+    "monitor_stream",
+    "parse_faults",
+    "read_records",
+    "residual_table",
+    "structure_selection_table",
+    "train_damadics_bank",
+]
+
+ALL_FAULT_NUMBERS = tuple(range(1, 20))
+
+
+@dataclass(frozen=True)
+class ModelSettings:
+    """Structure and training of every model of the bank.
+
+    Parameters
+    ----------
+    hidden_layer_sizes : tuple of int
+        Hidden units per tanh layer (the paper's (6, 3, 2) is ``(6, 3)``).
+    input_lags : tuple of int
+        Lags of CV, P1, P2, T1 in the regressor (0 = the current sample).
+    output_lags : tuple of int
+        Lags of X, F in the regressor (empty: no output feedback).
+    separate_outputs : bool
+        One network per output instead of one with two outputs.
+    residual_mode : {"series-parallel", "parallel"}
+        How the bank computes residuals.
+    epochs, max_fail : int
+        trainlm's epoch limit and early-stopping patience.
+    fractions : tuple of float
+        Contiguous train / validation / test blocks of each record.
+    """
+
+    hidden_layer_sizes: tuple[int, ...] = (6, 3)
+    input_lags: tuple[int, ...] = (0, 1)
+    output_lags: tuple[int, ...] = (1,)
+    separate_outputs: bool = False
+    residual_mode: str = "series-parallel"
+    epochs: int = 1000
+    max_fail: int = 6
+    fractions: tuple[float, float, float] = (0.7, 0.15, 0.15)
+
+    def to_dict(self) -> dict:
+        """Plain-data form."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+
+def parse_faults(faults: str | Iterable[str | int] | None) -> list[int]:
+    """Fault numbers from ``"all"``, ``"f1,f3"``, ``["f1", 3]`` or None (all)."""
+    if faults is None or (isinstance(faults, str) and faults.strip().lower() == "all"):
+        return list(ALL_FAULT_NUMBERS)
+    if isinstance(faults, str):
+        items = [x for x in faults.replace(" ", "").split(",") if x]
+        if not items:
+            return []
+        if items == ["none"]:
+            return []
+    else:
+        items = list(faults)
+    numbers = [fault_number(x) for x in items]
+    if len(set(numbers)) != len(numbers):
+        raise ValueError(f"a fault is listed twice in {faults!r}")
+    return sorted(numbers)
+
+
+# --------------------------------------------------------------------------- records on disk
+def read_records(path: str | Path) -> dict[int, list[tuple[pd.DataFrame, float | None]]]:
+    """Read a folder (or one file) of records and sort them by fault.
+
+    Every ``.csv`` / ``.parquet`` file holds one record with the columns
+    ``t, CV, P1, P2, T1, X, F`` (normalised, 1 s) and at most one fault column
+    ``f1`` .. ``f19`` (as written by ``nnfdi simulate``); a record without a
+    fault column, or whose fault column is zero throughout, is fault-free.
+
+    Returns
+    -------
+    dict
+        Fault number (0 = fault-free) -> list of ``(record, onset_s)``, the
+        onset being the first time the fault column is non-zero (None for
+        fault-free records).
+    """
+    path = Path(path)
+    if path.is_dir():
+        files = sorted(p for p in path.iterdir() if p.suffix.lower() in (".csv", ".parquet"))
+    elif path.is_file():
+        files = [path]
+    else:
+        raise FileNotFoundError(f"records not found: {path}")
+    if not files:
+        raise FileNotFoundError(f"no .csv or .parquet records in {path}")
+    out: dict[int, list[tuple[pd.DataFrame, float | None]]] = {}
+    for file in files:
+        df = read_table(file)
+        missing = [c for c in RECORD_COLUMNS if c not in df.columns]
+        if missing:
+            raise ValueError(f"{file.name}: missing column(s) {', '.join(missing)}")
+        fault_cols = [c for c in df.columns if c in FAULTS]
+        if len(fault_cols) > 1:
+            raise ValueError(f"{file.name}: more than one fault column ({', '.join(fault_cols)})")
+        number, onset = 0, None
+        if fault_cols:
+            active = df[fault_cols[0]].to_numpy() != 0
+            if active.any():
+                number = fault_number(fault_cols[0])
+                onset = float(df["t"].to_numpy()[np.argmax(active)])
+        record = df[RECORD_COLUMNS + fault_cols].reset_index(drop=True)
+        record.attrs["source"] = file.name
+        out.setdefault(number, []).append((record, onset))
+    return out
+
+
+def _records_from_table(fault_number: int, table: dict) -> list[pd.DataFrame]:
+    """``records_for`` over records read from disk: the faulty part of each record."""
+    runs = table.get(fault_number, [])
+    out = []
+    for record, onset in runs:
+        part = record if onset is None else record[record["t"] >= onset]
+        out.append(part[RECORD_COLUMNS].reset_index(drop=True))
+    return out
+
+
+def _simulated_records(fault_number: int, settings: RecordSettings, strengths: dict) -> list:
+    """``records_for`` that simulates (a top-level function, so it pickles)."""
+    return fault_records(fault_number, settings, strength=strengths.get(fault_number))
+
+
+# --------------------------------------------------------------------------- training
+def train_damadics_bank(
+    faults: str | Iterable[str | int] | None = "all",
+    model: ModelSettings | None = None,
+    records: RecordSettings | None = None,
+    strengths: dict[int, float] | None = None,
+    data: str | Path | None = None,
+    jobs: int = 1,
+    random_state: int = 0,
+    progress: Callable[[int, int, str], None] | None = None,
+):
+    """Train the bank NNFM(0), NNFM(i) for the chosen faults.
+
+    Parameters
+    ----------
+    faults : "all", "f1,f3,...", list or None
+        Faulty models to train; NNFM(0) is always trained.
+    model : ModelSettings, optional
+        Structure and training settings.
+    records : RecordSettings, optional
+        How the simulator generates each model's records (ignored with ``data``).
+    strengths : dict, optional
+        Fault number -> training strength (default each fault's 0.75 or 1.0).
+    data : path, optional
+        A folder of records (see :func:`read_records`) instead of simulating.
+    jobs : int
+        Worker processes.
+    random_state : int
+        Seed of the records and of every model.
+    progress : callable, optional
+        ``progress(done, total, label)`` after each model.
+
+    Returns
+    -------
+    ModelBank
+    """
+    from nnfdi.nn.bank import train_bank
+
+    model = model or ModelSettings()
+    numbers = [0, *parse_faults(faults)]
+    strengths = dict(strengths or {})
+    for f, s in strengths.items():
+        FaultProfile(fault_info(f).label, s)  # validates the range
+    if data is not None:
+        table = read_records(data)
+        absent = [f for f in numbers if f not in table]
+        if absent:
+            labels = ", ".join("fault-free" if f == 0 else f"f{f}" for f in absent)
+            raise ValueError(f"{data}: no records for {labels}")
+        records_for = functools.partial(_records_from_table, table=table)
+        data_settings = {"source": str(data)}
+    else:
+        records = records or RecordSettings(random_state=random_state)
+        records_for = functools.partial(_simulated_records, settings=records, strengths=strengths)
+        data_settings = {"source": "simulator", **records.to_dict()}
+    used = {f: strengths.get(f, FAULTS[f"f{f}"].training_strength) for f in numbers if f}
+    bank = train_bank(
+        records_for,
+        numbers,
+        strengths=[used.get(f) for f in numbers],
+        hidden_layer_sizes=model.hidden_layer_sizes,
+        input_lags=model.input_lags,
+        output_lags=model.output_lags,
+        separate_outputs=model.separate_outputs,
+        fractions=model.fractions,
+        lm_params={"epochs": model.epochs, "max_fail": model.max_fail},
+        residual_mode=model.residual_mode,
+        settings={"model": model.to_dict(), "data": data_settings},
+        jobs=jobs,
+        random_state=random_state,
+        progress=progress,
+    )
+    return bank
+
+
+def structure_selection_table(
+    structures: Iterable[tuple[int, ...]] = ((6, 3), (10, 8), (21, 12), (26, 26)),
+    model: ModelSettings | None = None,
+    records: RecordSettings | None = None,
+    tol: float = 0.05,
+    random_state: int = 0,
+):
+    """Train the candidate structures of NNFM(0) on simulated records: Table 3.
+
+    Returns
+    -------
+    StructureSelection
+        ``.table`` has train / validation / test MSE (scaled targets) per
+        structure; ``.selected`` the smallest structure within ``tol`` of the
+        best validation MSE.
+    """
+    from nnfdi.nn import select_structure, split_records
+
+    model = model or ModelSettings()
+    records = records or RecordSettings(random_state=random_state)
+    train, val, test = split_records(fault_records(0, records), model.fractions)
+    return select_structure(
+        train,
+        val,
+        test,
+        candidates=[tuple(s) for s in structures],
+        tol=tol,
+        input_lags=model.input_lags,
+        output_lags=model.output_lags,
+        separate_outputs=model.separate_outputs,
+        epochs=model.epochs,
+        max_fail=model.max_fail,
+        random_state=random_state,
+    )
+
+
+def bank_summary(bank) -> pd.DataFrame:
+    """One row per model: fault, strength, structure, epochs, stop reason, MSEs."""
+    rows = []
+    for m in bank.models:
+        narx = m.model
+        rows.append(
+            {
+                "model": f"NNFM({m.fault_number})",
+                "fault": m.fault_label,
+                "strength": m.strength,
+                "structure": str((*narx.hidden_layer_sizes, 2)),
+                "epochs": max(narx.n_epochs_),
+                "stop_reason": ",".join(narx.stop_reasons_),
+                "train_mse": m.data_settings.get("train_mse"),
+                "val_mse": m.data_settings.get("val_mse"),
+                "test_mse": m.data_settings.get("test_mse"),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def residual_table(bank, record: pd.DataFrame, mode: str | None = None) -> pd.DataFrame:
+    """Estimates and residuals of every model of the bank over a record.
+
+    Returns
+    -------
+    DataFrame
+        ``t``, then for each model i (its fault number): ``X_hat_i``,
+        ``F_hat_i``, ``rX_i``, ``rF_i`` (residual = measured - estimate).
+    """
+    est = bank.estimates(record, mode=mode)
+    y = record[["X", "F"]].to_numpy(dtype=float)
+    cols: dict[str, np.ndarray] = {"t": record["t"].to_numpy(dtype=float)}
+    for j, number in enumerate(bank.fault_numbers):
+        cols[f"X_hat_{number}"] = est[:, j, 0]
+        cols[f"F_hat_{number}"] = est[:, j, 1]
+    for j, number in enumerate(bank.fault_numbers):
+        cols[f"rX_{number}"] = y[:, 0] - est[:, j, 0]
+        cols[f"rF_{number}"] = y[:, 1] - est[:, j, 1]
+    return pd.DataFrame(cols)
+
+
+# --------------------------------------------------------------------------- calibration
+@dataclass(frozen=True)
+class CalibrationSettings:
+    """Records simulated for thresholds and signatures (never the training seeds).
+
+    Parameters
+    ----------
+    kappa : float
+        Thresholds S_k0 = kappa * sigma_k.
+    fault_free : RecordSettings
+        Fault-free records for sigma_k (purpose "calibrate").
+    run_duration_s, onset_s : float
+        Length of each faulty run and its fault onset [s], DGen inputs.
+    modes : bool
+        Besides the training strength, also run the fault's benchmark modes
+        (abrupt small/medium/big, incipient).
+    incipient_ramp_s : float
+        Development time used for incipient runs: DGen's 86400 s ramps are
+        compressed so that the run sees the fault grow to full strength.
+    noise : bool or None
+        Noise of the faulty runs; None takes the bank's training setting.
+    min_count : int
+        Exceeding samples needed for a signature entry.
+    random_state : int
+    """
+
+    kappa: float = 10.0
+    fault_free: RecordSettings = field(
+        default_factory=lambda: RecordSettings(duration_s=1500.0, excitations=("dgen", "dgen"))
+    )
+    run_duration_s: float = 900.0
+    onset_s: float = 300.0
+    modes: bool = True
+    incipient_ramp_s: float = 500.0
+    noise: bool | None = None
+    min_count: int = 1
+    random_state: int = 0
+
+
+def calibration_runs(
+    fault_numbers: Iterable[int], strengths: dict[int, float], settings: CalibrationSettings,
+    noise: bool,
+) -> list[tuple[str, SimulationConfig]]:  # fmt: skip
+    """The faulty runs of :func:`calibrate_damadics_bank`: (fault label, config) pairs."""
+    runs = []
+    for number in fault_numbers:
+        info = fault_info(number)
+        profiles = [FaultProfile(info.label, strengths.get(number, info.training_strength),
+                                 onset_s=settings.onset_s)]  # fmt: skip
+        if settings.modes:
+            for mode in info.modes:
+                ramp = settings.incipient_ramp_s if mode == "incipient" else None
+                profiles.append(profile_for_mode(info.label, mode, settings.onset_s, ramp))
+        for index, profile in enumerate(profiles):
+            seed = record_seed(settings.random_state, number, "calibrate", 10 + index)
+            runs.append(
+                (info.label, SimulationConfig(settings.run_duration_s, (profile,), None, noise,
+                                              seed, name=f"{info.label}-run{index}"))
+            )  # fmt: skip
+    return runs
+
+
+def calibrate_damadics_bank(
+    bank,
+    settings: CalibrationSettings | None = None,
+    data: str | Path | None = None,
+    jobs: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+):
+    """Learn thresholds and the signature table of a bank and store them in it.
+
+    Parameters
+    ----------
+    bank : ModelBank
+        Trained bank; ``bank.calibration`` is updated in place.
+    settings : CalibrationSettings, optional
+        kappa and the records to simulate.
+    data : path, optional
+        A folder of records (see :func:`read_records`) instead of simulating:
+        fault-free ones for the thresholds, faulty ones (with their ``fN``
+        column) for the signatures.
+    jobs : int, optional
+        Simulation threads (default all cores).
+    progress : callable, optional
+        ``progress(done, total)`` while simulating.
+
+    Returns
+    -------
+    CalibrationSummary
+    """
+    from nnfdi.fdi import calibrate
+
+    settings = settings or CalibrationSettings()
+    faulty_numbers = [f for f in bank.fault_numbers if f != 0]
+    if data is not None:
+        table = read_records(data)
+        free = [r[RECORD_COLUMNS] for r, _ in table.get(0, [])]
+        if not free:
+            raise ValueError(f"{data}: no fault-free record for the thresholds")
+        faulty = {
+            f"f{f}": [(r[RECORD_COLUMNS], onset) for r, onset in table[f]]
+            for f in faulty_numbers
+            if f in table
+        }
+    else:
+        trained_noise = bank.settings.get("data", {}).get("noise", True)
+        noise = trained_noise if settings.noise is None else settings.noise
+        free_settings = RecordSettings(**{**settings.fault_free.to_dict(), "noise": noise,
+                                          "excitations": tuple(settings.fault_free.excitations),
+                                          "random_state": settings.random_state})  # fmt: skip
+        free = fault_records(0, free_settings, purpose="calibrate")
+        strengths = {m.fault_number: m.strength for m in bank.models if m.fault_number}
+        runs = calibration_runs(faulty_numbers, strengths, settings, noise)
+        records = simulate_many([cfg for _, cfg in runs], n_jobs=jobs, progress=progress)
+        faulty: dict[str, list] = {}
+        for (label, cfg), rec in zip(runs, records, strict=True):
+            faulty.setdefault(label, []).append((rec[RECORD_COLUMNS], cfg.faults[0].onset_s))
+    summary = calibrate(
+        bank, free, faulty, kappa=settings.kappa, min_count=settings.min_count, write=True
+    )
+    bank.calibration.setdefault("settings", {})
+    bank.calibration["settings"] = {
+        "kappa": settings.kappa,
+        "source": str(data) if data is not None else "simulator",
+        "run_duration_s": settings.run_duration_s,
+        "onset_s": settings.onset_s,
+        "modes": settings.modes,
+        "incipient_ramp_s": settings.incipient_ramp_s,
+        "random_state": settings.random_state,
+    }
+    return summary
+
+
+def diagnose_record(bank, record: pd.DataFrame, window: float | None = 50.0,
+                    scheme: str = "combined", **options):  # fmt: skip
+    """Run the decision block over a record (see :class:`nnfdi.fdi.Diagnoser`).
+
+    ``window`` is T in s (None or inf: everything since tau). Returns the
+    :class:`nnfdi.fdi.DiagnosisResult`.
+    """
+    from nnfdi.fdi import Diagnoser
+
+    if window is not None and math.isinf(window):
+        window = None
+    return Diagnoser(bank, window=window, scheme=scheme, **options).run(record)
+
+
+def _decision_key(d) -> tuple:
+    return (d.detected, d.group, d.isolated, d.most_probable)
+
+
+def describe_decision(d) -> str:
+    """One line for a monitor decision (:class:`nnfdi.fdi.SampleDecision`)."""
+    if not d.detected:
+        text = f"t={d.t:g} s: no fault detected"
+        if d.most_probable != "fault-free":
+            text += f" (single stage leans to {d.most_probable})"
+        return text
+    parts = [f"t={d.t:g} s: fault detected at {d.detection_time:g} s"]
+    if d.group:
+        parts.append(f"group {d.group} {{{', '.join(d.candidates)}}}")
+    if d.isolated:
+        parts.append(f"isolated by thresholds: {d.isolated}")
+    probs = dict(zip(d.candidates, d.candidate_probabilities, strict=False))
+    p = probs.get(d.most_probable)
+    text = f"most probable {d.most_probable}"
+    if p is not None and p == p:
+        text += f" (P={p:.3f}, CF={d.confidence:.3f})"
+    parts.append(text)
+    return "; ".join(parts)
+
+
+def monitor_stream(bank, lines: Iterable[str], window: float | None = 50.0,
+                   scheme: str = "combined", **options):  # fmt: skip
+    """Diagnose CSV lines as they arrive; yield a line whenever the decision changes.
+
+    Parameters
+    ----------
+    bank : ModelBank
+        Calibrated bank.
+    lines : iterable of str
+        CSV text: a header naming at least ``t, CV, P1, P2, T1, X, F``, then one
+        sample per line (1 s sampling; empty fields are missing values).
+    window, scheme, **options
+        As in :class:`nnfdi.fdi.Diagnoser`.
+
+    Yields
+    ------
+    str
+        A description of the decision (see :func:`describe_decision`) at the
+        first sample and whenever detection, group, threshold isolation or the
+        most probable fault changes.
+    """
+    from nnfdi.fdi import Diagnoser
+
+    if window is not None and math.isinf(window):
+        window = None
+    monitor = Diagnoser(bank, window=window, scheme=scheme, **options).monitor()
+    iterator = iter(lines)
+    header = None
+    number = 0
+    for line in iterator:
+        number += 1
+        if line.strip():
+            header = [h.strip() for h in line.strip().split(",")]
+            break
+    if header is None:
+        raise ValueError("no CSV header on the input")
+    missing = [c for c in RECORD_COLUMNS if c not in header]
+    if missing:
+        raise ValueError(f"CSV header lacks column(s) {', '.join(missing)}: {','.join(header)}")
+    index = [header.index(c) for c in RECORD_COLUMNS]
+    last = None
+    for line in iterator:
+        number += 1
+        if not line.strip():
+            continue
+        fields = line.strip().split(",")
+        if len(fields) < len(header):
+            raise ValueError(f"line {number}: {len(fields)} fields, header has {len(header)}")
+        try:
+            values = [float(fields[i]) if fields[i].strip() else math.nan for i in index]
+        except ValueError:
+            raise ValueError(f"line {number}: not a number in {line.strip()!r}") from None
+        decision = monitor.update(dict(zip(RECORD_COLUMNS, values, strict=True)))
+        key = _decision_key(decision)
+        if key != last:
+            last = key
+            yield describe_decision(decision)

@@ -1,0 +1,135 @@
+"""train, bank-info, residuals, select-structure, calibrate, signatures, diagnose, monitor."""
+
+import json
+
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from nnfdi.cli import app
+from nnfdi.damadics import profile_for_mode, simulate
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def bank_dir(tmp_path_factory):
+    path = tmp_path_factory.mktemp("bank") / "bank"
+    args = ["train", "--out", str(path), "--faults", "f1,f18", "--duration", "400",
+            "--seed", "1", "--jobs", "1"]  # fmt: skip
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    return path
+
+
+@pytest.fixture(scope="module")
+def calibrated(bank_dir, tmp_path_factory):
+    result = runner.invoke(app, ["calibrate", "--bank", str(bank_dir), "--kappa", "10"])
+    assert result.exit_code == 0, result.output
+    assert "S_X0" in result.output
+    return bank_dir
+
+
+@pytest.fixture(scope="module")
+def faulty_record(tmp_path_factory):
+    df = simulate(700, profile_for_mode("f18", "abrupt-big", onset_s=400), seed=12)
+    path = tmp_path_factory.mktemp("rec") / "f18.csv"
+    df[df["t"] >= 20].to_csv(path, index=False)
+    return path
+
+
+def test_bank_info_json(bank_dir):
+    result = runner.invoke(app, ["bank-info", str(bank_dir), "--json"])
+    assert result.exit_code == 0, result.output
+    info = json.loads(result.output)
+    assert [m["fault"] for m in info["models"]] == ["fault-free", "f1", "f18"]
+    assert info["models"][1]["strength"] == 0.75
+    assert all(m["structure"] == "(6, 3, 2)" and m["epochs"] >= 1 for m in info["models"])
+    assert info["calibrated"] in (False, True)
+
+
+def test_residuals_table(bank_dir, faulty_record, tmp_path):
+    out = tmp_path / "res.parquet"
+    result = runner.invoke(app, ["residuals", "--bank", str(bank_dir), "--data",
+                                 str(faulty_record), "--out", str(out)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    table = pd.read_parquet(out)
+    for i in (0, 1, 18):
+        assert {f"X_hat_{i}", f"F_hat_{i}", f"rX_{i}", f"rF_{i}"} <= set(table.columns)
+    rec = pd.read_csv(faulty_record)
+    assert (table["rF_0"] + table["F_hat_0"] - rec["F"]).abs().max() < 1e-12
+
+
+def test_calibrate_signatures_and_diagnose(calibrated, faulty_record, tmp_path):
+    csv = tmp_path / "table4.csv"
+    result = runner.invoke(app, ["signatures", str(calibrated), "--csv", str(csv)])
+    assert result.exit_code == 0, result.output
+    assert "f18" in result.output and csv.exists()
+    result = runner.invoke(app, ["diagnose", "--bank", str(calibrated), "--data",
+                                 str(faulty_record), "--json"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    d = json.loads(result.output)
+    for key in ("detected", "detection_time", "group", "most_probable", "probability",
+                "confidence"):  # fmt: skip
+        assert key in d
+    assert d["detected"] and d["detection_time"] >= 400
+    assert d["most_probable"] == "f18"
+
+
+def test_monitor_reads_stdin(calibrated, faulty_record):
+    text = faulty_record.read_text()
+    result = runner.invoke(app, ["monitor", "--bank", str(calibrated)], input=text)
+    assert result.exit_code == 0, result.output
+    lines = result.output.strip().splitlines()
+    assert lines[0].startswith("t=20 s: no fault detected")
+    assert any("fault detected" in line for line in lines[1:])
+
+
+def test_diagnose_refuses_uncalibrated_bank_and_bad_records(bank_dir, tmp_path):
+    bad = tmp_path / "bad.csv"
+    pd.DataFrame({"t": [0, 1], "CV": [0.5, 0.5]}).to_csv(bad, index=False)
+    uncal = tmp_path / "uncal"
+    import shutil
+
+    shutil.copytree(bank_dir, uncal)
+    from nnfdi.nn import ModelBank
+
+    b = ModelBank.load(uncal)
+    b.calibration.clear()
+    b.save(uncal)
+    rec = simulate(60, seed=1)
+    good = tmp_path / "good.csv"
+    rec[rec["t"] >= 20].to_csv(good, index=False)
+    result = runner.invoke(app, ["diagnose", "--bank", str(uncal), "--data", str(good)])
+    assert result.exit_code != 0 and "calibrat" in result.output
+    result = runner.invoke(app, ["diagnose", "--bank", str(bank_dir), "--data", str(bad)])
+    assert result.exit_code != 0
+    result = runner.invoke(app, ["bank-info", str(tmp_path / "nowhere")])
+    assert result.exit_code != 0
+
+
+def test_train_from_a_folder_of_records(tmp_path):
+    folder = tmp_path / "records"
+    folder.mkdir()
+    simulate(300, None, seed=2).iloc[20:].to_csv(folder / "free.csv", index=False)
+    df = simulate(300, profile_for_mode("f1", "abrupt-big", onset_s=100), seed=3)
+    df.iloc[20:].to_parquet(folder / "f1.parquet")
+    out = tmp_path / "bank"
+    result = runner.invoke(app, ["train", "--out", str(out), "--faults", "f1", "--data",
+                                 str(folder)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    result = runner.invoke(app, ["train", "--out", str(tmp_path / "b2"), "--faults", "f2",
+                                 "--data", str(folder)])  # fmt: skip
+    assert result.exit_code != 0 and "no records for f2" in result.output
+    assert not (tmp_path / "b2").exists()
+
+
+def test_select_structure_table(tmp_path):
+    out = tmp_path / "table3.csv"
+    result = runner.invoke(app, ["select-structure", "--structures", "2,2", "4,2", "--out",
+                                 str(out), "--duration", "300"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    table = pd.read_csv(out)
+    assert list(table["structure"]) == ["(2, 2, 2)", "(4, 2, 2)"]
+    assert {"train_mse", "val_mse", "test_mse", "epochs", "stop_reason"} <= set(table.columns)
+    assert (table["val_mse"] > 0).all()

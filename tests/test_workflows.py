@@ -1,0 +1,50 @@
+"""Helpers of nnfdi.workflows: fault lists and folders of records."""
+
+import pandas as pd
+import pytest
+
+from nnfdi.damadics import FaultSpecError, profile_for_mode, simulate
+from nnfdi.workflows import CalibrationSettings, calibration_runs, parse_faults, read_records
+
+
+def test_parse_faults():
+    assert parse_faults("all") == list(range(1, 20))
+    assert parse_faults(None) == list(range(1, 20))
+    assert parse_faults("f3, f1") == [1, 3]
+    assert parse_faults(["f2", 5]) == [2, 5]
+    assert parse_faults("none") == []
+    with pytest.raises(FaultSpecError):
+        parse_faults("f1,f77")
+    with pytest.raises(ValueError, match="twice"):
+        parse_faults("f1,1")
+
+
+def test_read_records_sorts_by_fault_column(tmp_path):
+    simulate(30, seed=1).to_csv(tmp_path / "a.csv", index=False)
+    simulate(30, profile_for_mode("f7", "abrupt-small", onset_s=12), seed=1).to_parquet(
+        tmp_path / "b.parquet"
+    )
+    table = read_records(tmp_path)
+    assert sorted(table) == [0, 7]
+    record, onset = table[7][0]
+    assert onset == 13.0  # FGen: the element becomes non-zero one step after From
+    assert table[0][0][1] is None
+
+
+def test_read_records_errors(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        read_records(tmp_path / "missing")
+    with pytest.raises(FileNotFoundError, match="no .csv"):
+        read_records(tmp_path)
+    pd.DataFrame({"t": [0.0], "CV": [0.5]}).to_csv(tmp_path / "x.csv", index=False)
+    with pytest.raises(ValueError, match="missing column"):
+        read_records(tmp_path)
+
+
+def test_calibration_runs_cover_training_strength_and_modes():
+    runs = calibration_runs([1, 3], {1: 0.75, 3: 1.0}, CalibrationSettings(), noise=True)
+    labels = [label for label, _ in runs]
+    assert labels.count("f1") == 4  # training strength + small, medium, big
+    assert labels.count("f3") == 2  # training strength + incipient
+    seeds = [cfg.seed for _, cfg in runs]
+    assert len(set(seeds)) == len(seeds)
