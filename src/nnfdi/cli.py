@@ -254,7 +254,11 @@ def train(
     ] = None,
     duration: Annotated[
         float, typer.Option("--duration", help="Length of each simulated record [s].")
-    ] = 2000.0,
+    ] = 4000.0,
+    excitations: Annotated[
+        str,
+        typer.Option("--excitations", help="Records per model: dgen, multisine, steps (a list)."),
+    ] = "dgen",
     mode: Annotated[
         str, typer.Option("--mode", help="Residual mode: series-parallel or parallel.")
     ] = "series-parallel",
@@ -265,7 +269,12 @@ def train(
 
     n_models = 1 + len(parse_faults(faults))
     model = ModelSettings(hidden_layer_sizes=_structure(structure), residual_mode=mode)
-    records = RecordSettings(duration_s=duration, noise=noise, random_state=seed)
+    records = RecordSettings(
+        duration_s=duration,
+        excitations=tuple(e for e in excitations.replace(" ", "").split(",") if e),
+        noise=noise,
+        random_state=seed,
+    )
     with progress_bar(f"training {n_models} models") as update:
         bank = train_damadics_bank(
             faults, model, records, data=data, jobs=jobs, random_state=seed,

@@ -63,7 +63,10 @@ class ModelSettings:
     Parameters
     ----------
     hidden_layer_sizes : tuple of int
-        Hidden units per tanh layer (the paper's (6, 3, 2) is ``(6, 3)``).
+        Hidden units per tanh layer (the paper's (6, 3, 2) is ``(6, 3)``). The
+        default (10, 8) with one network per output is what our structure
+        selection found adequate (see the README's Table 3); (6, 3) misses the
+        1e-3 accuracy of NNFM(0) on noise-free data by a factor of 2-4.
     input_lags : tuple of int
         Lags of CV, P1, P2, T1 in the regressor (0 = the current sample).
     output_lags : tuple of int
@@ -78,10 +81,10 @@ class ModelSettings:
         Contiguous train / validation / test blocks of each record.
     """
 
-    hidden_layer_sizes: tuple[int, ...] = (6, 3)
-    input_lags: tuple[int, ...] = (0, 1)
+    hidden_layer_sizes: tuple[int, ...] = (10, 8)
+    input_lags: tuple[int, ...] = (0, 1, 2)
     output_lags: tuple[int, ...] = (1,)
-    separate_outputs: bool = False
+    separate_outputs: bool = True
     residual_mode: str = "series-parallel"
     epochs: int = 1000
     max_fail: int = 6

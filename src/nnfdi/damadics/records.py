@@ -37,6 +37,10 @@ class RecordSettings:
         Length of each record [s] before the start-up is discarded.
     excitations : tuple of str
         One record per entry, from ``"dgen"``, ``"multisine"``, ``"steps"``.
+        The default trains on the DGen sinusoids only, the conditions the
+        benchmark's FDI runs in: adding multisines makes the models general
+        over the operating range (tested to 7e-4 RMS on X on multisine inputs)
+        at 2-3 times the training time and a little accuracy on DGen.
     noise : bool
         Transducer noise on or off.
     discard_s : float
@@ -46,8 +50,8 @@ class RecordSettings:
         Base seed.
     """
 
-    duration_s: float = 2000.0
-    excitations: tuple[str, ...] = ("dgen", "multisine", "steps")
+    duration_s: float = 4000.0
+    excitations: tuple[str, ...] = ("dgen",)
     noise: bool = True
     discard_s: float = 20.0
     random_state: int = 0
