@@ -1,0 +1,57 @@
+"""The whole chain on short simulated records: simulate, train, calibrate, diagnose."""
+
+import warnings
+
+import pytest
+
+from nnfdi.damadics import profile_for_mode, simulate
+from nnfdi.damadics.records import RecordSettings
+from nnfdi.fdi import read_calibration
+from nnfdi.workflows import CalibrationSettings, calibrate_damadics_bank, train_damadics_bank
+
+FAULTS = ("f1", "f7", "f15", "f18")
+
+
+@pytest.fixture(scope="module")
+def bank():
+    bank = train_damadics_bank(
+        ",".join(FAULTS), records=RecordSettings(duration_s=1000.0), random_state=3
+    )
+    calibrate_damadics_bank(
+        bank, CalibrationSettings(run_duration_s=500.0, onset_s=200.0,
+                                  fault_free=RecordSettings(duration_s=1200.0)),
+    )  # fmt: skip
+    return bank
+
+
+@pytest.mark.parametrize("fault", FAULTS)
+def test_big_abrupt_faults_are_found(bank, fault):
+    _, table, _ = read_calibration(bank)
+    assert table.group_of(fault) is not None
+    record = simulate(900, profile_for_mode(fault, "abrupt-big", onset_s=500), seed=77)
+    record = record[record["t"] >= 20]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        from nnfdi.fdi import Diagnoser
+
+        d = Diagnoser(bank, window=50.0).run(record).diagnosis
+    assert d.detected and 500 <= d.detection_time <= 520
+    # Candidates are the faults whose signature contains every entry seen since
+    # tau: the fault itself and those whose signature is a superset of its own.
+    own = set(table.signatures_[table.faults_.index(fault)].nonzero()[0])
+    expected = {
+        f for f, sig in zip(table.faults_, table.signatures_, strict=True)
+        if f != "fault-free" and own <= set(sig.nonzero()[0])
+    }  # fmt: skip
+    assert set(d.candidates) == expected
+    assert d.most_probable == fault
+    assert d.probability > 0.5
+
+
+def test_fault_free_record_is_not_flagged(bank):
+    record = simulate(900, None, seed=78)
+    record = record[record["t"] >= 20]
+    from nnfdi.fdi import Diagnoser
+
+    d = Diagnoser(bank, window=50.0).run(record).diagnosis
+    assert not d.detected and d.most_probable == "fault-free"
