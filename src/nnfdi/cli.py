@@ -524,6 +524,76 @@ def monitor(
             stream.close()
 
 
+# --------------------------------------------------------------------------- reproduction
+@contextmanager
+def stage_progress(enabled: bool = True):
+    """Rich progress with one bar per stage; yields ``progress(stage, done, total)``."""
+    if not enabled or not err.is_terminal and not _force_progress():
+
+        def log(stage: str, done: int, total: int) -> None:
+            if done == 0:
+                err.print(f"- {stage}", highlight=False)
+
+        yield log
+        return
+    with Progress(
+        TextColumn("{task.description:<28}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total}"),
+        TimeElapsedColumn(),
+        console=err,
+    ) as bar:
+        tasks: dict[str, int] = {}
+
+        def update(stage: str, done: int, total: int) -> None:
+            if stage not in tasks:
+                tasks[stage] = bar.add_task(stage, total=max(total, 1))
+            bar.update(tasks[stage], completed=done, total=max(total, 1))
+
+        yield update
+
+
+@app.command()
+@handle_errors
+def reproduce(
+    out_dir: Annotated[Path, typer.Option("--out", help="Output folder (cache and report).")],
+    quick: Annotated[
+        bool, typer.Option("--quick", help="Smaller records, fewer epochs, same code path.")
+    ] = False,
+    jobs: Annotated[int | None, typer.Option("--jobs", help="Worker processes.", min=1)] = None,
+    bank: Annotated[
+        Path | None, typer.Option("--bank", help="Use this trained bank instead of training.")
+    ] = None,
+    force: Annotated[bool, typer.Option("--force", help="Recompute every cached stage.")] = False,
+) -> None:
+    """Reproduce the seed paper on our simulator and models; score the 44 scenarios."""
+    from nnfdi.evaluation import reproduce as run_reproduction
+
+    with stage_progress() as update:
+        result = run_reproduction(
+            out_dir, quick=quick, jobs=jobs, bank=bank, force=force, progress=update
+        )
+    out.print(f"report: {result.report_html} (and {result.report_md.name}, "
+              f"{result.summary_json.name})", highlight=False)  # fmt: skip
+    table = Table("noise", "detected (thresholds)", "isolated (thresholds)",
+                  "found (probabilities)", title="Table 7 counts: ours (paper)")  # fmt: skip
+
+    def cell(c: dict) -> str:
+        return f"{c['count']}/{n} ({c['percent']:.0f} %) ({c['paper_percent']:.0f} %)"
+
+    for noise, counts in result.counts.items():
+        n = counts["n_faults"]
+        table.add_row(
+            noise,
+            cell(counts["detection_threshold"]),
+            cell(counts["isolation_threshold"]),
+            cell(counts["fdi_probability"]),
+        )
+    out.print(table)
+    stages = ", ".join(f"{k} {v:.0f} s" for k, v in result.timings.items())
+    err.print(f"stages: {stages}", highlight=False)
+
+
 def main() -> None:
     """Entry point of the ``nnfdi`` console script."""
     app(prog_name="nnfdi")

@@ -1,0 +1,176 @@
+"""Figures of the reproduction (PNG, matplotlib Agg backend)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+__all__ = [
+    "heatmap_figure",
+    "probability_figure",
+    "residual_figure",
+    "trajectory_figure",
+    "validation_figure",
+]
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    _plt().close(fig)
+    return path
+
+
+def validation_figure(table: pd.DataFrame, record: pd.DataFrame, path: Path) -> Path:
+    """Figure 2: X, F and the NNFM(0) estimates, and the modelling errors.
+
+    Parameters
+    ----------
+    table : DataFrame
+        :func:`nnfdi.workflows.residual_table` of the record (``X_hat_0`` ...).
+    record : DataFrame
+        The fault-free record (``t, X, F``).
+    path : Path
+        PNG file.
+    """
+    plt = _plt()
+    fig, ax = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
+    t = table["t"].to_numpy()
+    for k, col in enumerate(("X", "F")):
+        ax[0, k].plot(t, record[col].to_numpy(), label=col, lw=1.2)
+        ax[0, k].plot(t, table[f"{col}_hat_0"].to_numpy(), "--", label=f"{col}' (NNFM(0))", lw=1)
+        ax[0, k].legend(loc="upper right")
+        ax[0, k].set_title(f"({'ac'[k]}) {col} and estimate")
+        ax[1, k].plot(t, table[f"r{col}_0"].to_numpy(), lw=0.8)
+        ax[1, k].set_title(f"({'bd'[k]}) error {col} - {col}'")
+        ax[1, k].set_xlabel("time (s)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def residual_figure(
+    samples: pd.DataFrame, labels: list[str], thresholds, title: str, path: Path
+) -> Path:
+    """Figures 8, 10, 13: residuals r_1i, r_2i of a group with the thresholds.
+
+    Parameters
+    ----------
+    samples : DataFrame
+        Per-sample frame of a showcase run (columns ``rX_<label>``, ``rF_<label>``).
+    labels : list of str
+        Models to show.
+    thresholds : sequence of float
+        S_X0, S_F0.
+    title : str
+    path : Path
+    """
+    plt = _plt()
+    fig, ax = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    t = samples["t"].to_numpy()
+    for k, (col, s) in enumerate(zip(("X", "F"), thresholds, strict=True)):
+        for lab in labels:
+            key = f"r{col}_{lab}"
+            if key in samples:
+                style = "k-" if lab == "fault-free" else "-"
+                ax[k].plot(t, samples[key].to_numpy(), style, lw=0.8, label=lab)
+        ax[k].axhline(s, color="r", ls="--", lw=1)
+        ax[k].axhline(-s, color="r", ls="--", lw=1)
+        ax[k].set_ylabel(f"r_{k + 1}i ({col})")
+        lim = 8 * s
+        ax[k].set_ylim(-lim, lim)
+    ax[0].legend(ncol=4, fontsize=8, loc="upper left")
+    ax[0].set_title(title)
+    ax[1].set_xlabel("time (s)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def probability_figure(
+    samples: pd.DataFrame, labels: list[str], fault: str, title: str, path: Path
+) -> Path:
+    """Figures 9, 12, 14: P_i(t, 50, tau) of the candidates and CF(t, 50, tau)."""
+    plt = _plt()
+    fig, ax = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    t = samples["t"].to_numpy()
+    for lab in labels:
+        key = f"P_{lab}"
+        if key in samples and np.isfinite(samples[key].to_numpy(dtype=float)).any():
+            ax[0].plot(
+                t, samples[key].to_numpy(dtype=float), lw=2 if lab == fault else 0.8, label=lab
+            )
+    ax[0].set_ylabel("probability")
+    ax[0].set_ylim(-0.02, 1.02)
+    if ax[0].get_legend_handles_labels()[0]:
+        ax[0].legend(ncol=4, fontsize=8, loc="upper left")
+    else:
+        ax[0].text(
+            0.5, 0.5, "no probabilities (not detected)", ha="center", transform=ax[0].transAxes
+        )
+    ax[0].set_title(title)
+    ax[1].plot(t, samples["CF"].to_numpy(dtype=float), "k", lw=0.8)
+    ax[1].set_ylabel("confidence factor")
+    ax[1].set_ylim(-0.02, 1.02)
+    ax[1].set_xlabel("time (s)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def trajectory_figure(
+    samples: pd.DataFrame, labels: list[str], fault: str, title: str, path: Path
+) -> Path:
+    """Figure 11: trajectories of the models in the (rho_1, rho_2) plane (T = 50 s)."""
+    plt = _plt()
+    fig, ax = plt.subplots(1, 2, figsize=(11, 5))
+    for lab in labels:
+        k1, k2 = f"rho1_{lab}", f"rho2_{lab}"
+        if k1 not in samples:
+            continue
+        x, y = samples[k1].to_numpy(dtype=float), samples[k2].to_numpy(dtype=float)
+        ax[0].plot(x, y, lw=2 if lab == fault else 0.7, label=lab)
+        if lab == fault:
+            ax[1].plot(x, y, lw=1)
+    ax[0].set_xlabel("rho_1 (X)")
+    ax[0].set_ylabel("rho_2 (F)")
+    ax[0].legend(fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    ax[1].set_xlabel("rho_1 (X)")
+    ax[1].set_ylabel("rho_2 (F)")
+    ax[1].set_title(f"detail: NNFM({fault[1:]})")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def heatmap_figure(indices: pd.DataFrame, path: Path) -> Path:
+    """Heat map of the scenarios: true detection and isolation rates per method and noise."""
+    plt = _plt()
+    cols = []
+    data = {}
+    for (noise, method), g in indices.groupby(["noise", "method"], sort=False):
+        g = g.set_index("scenario")
+        for idx in ("r_td", "r_ti"):
+            name = f"{idx} {method[:5]} {noise}"
+            cols.append(name)
+            data[name] = g[idx].astype(float)
+    frame = pd.DataFrame(data)[cols] if cols else pd.DataFrame()
+    fig, ax = plt.subplots(figsize=(8, max(3, 0.22 * len(frame) + 1.5)))
+    if len(frame):
+        values = np.ma.masked_invalid(frame.to_numpy(dtype=float))
+        cmap = plt.get_cmap("viridis").with_extremes(bad="lightgrey")
+        im = ax.imshow(values, aspect="auto", cmap=cmap, vmin=0, vmax=1)
+        ax.set_yticks(range(len(frame)), frame.index, fontsize=7)
+        ax.set_xticks(range(len(cols)), cols, rotation=45, ha="right", fontsize=8)
+        fig.colorbar(im, ax=ax, label="rate (grey: undefined)")
+    ax.set_title("Step-I scenarios: true detection / isolation rates")
+    fig.tight_layout()
+    return _save(fig, path)

@@ -1,0 +1,255 @@
+"""Global settings of a reproduction run, with quick and full presets."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field, replace
+
+from nnfdi.damadics.records import RecordSettings
+from nnfdi.workflows import CalibrationSettings, ModelSettings
+
+__all__ = [
+    "NOISE_SETTINGS",
+    "ReproductionSettings",
+    "ShowcaseScenario",
+    "fingerprint",
+    "full_settings",
+    "quick_settings",
+    "smoke_settings",
+]
+
+#: The two noise settings of every run: (name, transducer noise on).
+NOISE_SETTINGS = (("noise-off", False), ("noise-on", True))
+
+
+@dataclass(frozen=True)
+class ShowcaseScenario:
+    """One of the paper's three showcase runs (paper §5).
+
+    Parameters
+    ----------
+    name : str
+        Short name used in file names (``"f3-incipient"``).
+    fault : str
+        ``"f1"`` .. ``"f19"``.
+    onset_s : float
+        Fault onset [s].
+    strength : float
+        Maximal fault strength (the paper does not give it).
+    ramp_s : float
+        Development time [s]; 0 for an abrupt fault (the paper does not give it).
+    duration_s : float
+        Record length [s] (the paper's runs last 1000 s).
+    """
+
+    name: str
+    fault: str
+    onset_s: float
+    strength: float
+    ramp_s: float
+    duration_s: float = 1000.0
+
+    @property
+    def mode(self) -> str:
+        """``"incipient"`` when the fault ramps, else ``"abrupt"``."""
+        return "incipient" if self.ramp_s > 0 else "abrupt"
+
+
+def _model(**changes) -> ModelSettings:
+    """The project's model defaults (README study), spelt out so that the
+    fingerprint and the report do not depend on library defaults."""
+    base = {
+        "hidden_layer_sizes": (10, 8),
+        "input_lags": (0, 1, 2),
+        "output_lags": (1,),
+        "separate_outputs": True,
+        "residual_mode": "series-parallel",
+        "epochs": 1000,
+        "max_fail": 6,
+        "fractions": (0.7, 0.15, 0.15),
+    }
+    return ModelSettings(**{**base, **changes})
+
+
+def _default_showcase() -> tuple[ShowcaseScenario, ...]:
+    return (
+        ShowcaseScenario("f3-incipient", "f3", 487.0, 1.0, 500.0),
+        ShowcaseScenario("f15-abrupt", "f15", 451.0, 0.75, 0.0),
+        ShowcaseScenario("f5-incipient", "f5", 302.0, 1.0, 500.0),
+    )
+
+
+@dataclass(frozen=True)
+class ReproductionSettings:
+    """Every global setting of :func:`nnfdi.evaluation.reproduce`.
+
+    Parameters
+    ----------
+    preset : str
+        Name of the preset the settings came from (``"quick"``, ``"full"``, ...).
+    model : ModelSettings
+        Structure, regressors, residual mode and training of every model.
+    records : RecordSettings
+        Training records of each model (simulated).
+    strengths : dict
+        Fault number -> training strength; empty for the defaults (0.75 where
+        the fault has abrupt modes, 1.0 otherwise).
+    structures : tuple of tuple of int
+        Candidate hidden-layer sizes of NNFM(0) for Table 3.
+    structure_records : RecordSettings
+        Records of the structure-selection runs.
+    structure_epochs : int
+        Epoch limit of the structure-selection runs.
+    structure_tol : float
+        Relative tolerance on the validation MSE for choosing the structure.
+    calibration : CalibrationSettings
+        Thresholds (kappa) and the signature runs; its ``noise`` is replaced
+        by the noise setting of each calibration.
+    window_s : float
+        Window T of the cumulative residuals for the per-sample decisions and
+        the 44 scenarios (paper: T = 50 s).
+    scheme : str
+        Decision scheme of :class:`nnfdi.fdi.Diagnoser` for the main results
+        (``"hierarchical"``: probabilities within the group found by the
+        thresholds).
+    compare_scheme : str or None
+        Second scheme run on every record (``"combined"``: adds the
+        single-stage test for the undetectable group, the paper's way to
+        find f5); reported beside the first.
+    confirmation, outlier_tolerance : int
+        Diagnoser options.
+    single_stage_ratio : float
+        Single-stage detection when max_j P_j > ratio * P_0 (the undetectable
+        group holds f14, whose model equals NNFM(0) on X and F, so a ratio of
+        1 fires on fault-free data).
+    discard_s : float
+        Start-up transient dropped from every record before diagnosis [s].
+    showcase : tuple of ShowcaseScenario
+        The paper's three showcase runs.
+    max_horizon_s : float or None
+        Cap on the record length of the 44 scenarios (None: the benchmark's
+        horizons 1500 / 2400 / 5100 / 85500 s).
+    scenarios : tuple of str or None
+        Scenario ids to run (None: all 44).
+    validation_duration_s : float
+        Length of the fault-free DGen record of Figure 2 [s].
+    jobs : int
+        Default worker count when ``reproduce`` gets ``jobs=None``.
+    random_state : int
+        Base seed of every record and model.
+    """
+
+    preset: str = "full"
+    model: ModelSettings = field(default_factory=lambda: _model(epochs=200))
+    records: RecordSettings = field(
+        default_factory=lambda: RecordSettings(
+            duration_s=4000.0, excitations=("dgen",), noise=False, discard_s=20.0
+        )
+    )
+    strengths: dict = field(default_factory=dict)
+    structures: tuple = ((6, 3), (10, 8), (21, 12), (26, 26))
+    structure_records: RecordSettings = field(
+        default_factory=lambda: RecordSettings(
+            duration_s=2000.0, excitations=("dgen", "multisine"), noise=False
+        )
+    )
+    structure_epochs: int = 100
+    structure_tol: float = 0.05
+    calibration: CalibrationSettings = field(
+        default_factory=lambda: CalibrationSettings(
+            kappa=10.0,
+            fault_free=RecordSettings(duration_s=1500.0, excitations=("dgen", "dgen")),
+            run_duration_s=900.0,
+            onset_s=300.0,
+            modes=True,
+            incipient_ramp_s=500.0,
+            min_count=1,
+            random_state=0,
+        )
+    )
+    window_s: float = 50.0
+    scheme: str = "hierarchical"
+    compare_scheme: str | None = "combined"
+    confirmation: int = 1
+    outlier_tolerance: int = 0
+    single_stage_ratio: float = 2.0
+    discard_s: float = 20.0
+    showcase: tuple = field(default_factory=_default_showcase)
+    max_horizon_s: float | None = None
+    scenarios: tuple | None = None
+    validation_duration_s: float = 1000.0
+    jobs: int = 2
+    random_state: int = 0
+
+    def to_dict(self) -> dict:
+        """Plain JSON-able form (tuples as lists)."""
+        return json.loads(json.dumps(asdict(self), default=list))
+
+    def replace(self, **changes) -> ReproductionSettings:
+        """Copy with some fields changed."""
+        return replace(self, **changes)
+
+
+def fingerprint(*parts) -> str:
+    """Short SHA-256 fingerprint of JSON-able parts (settings, upstream fingerprints)."""
+    text = json.dumps(parts, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def full_settings(random_state: int = 0) -> ReproductionSettings:
+    """The full reproduction (under 20 min on 2 cores).
+
+    The project's model defaults ((10, 8) network per output, input lags
+    0-2, X and F at t - 1, series-parallel residuals) trained for up to 200
+    LM epochs on one 4000 s DGen record per model; the signature runs with
+    every benchmark mode; the 44 scenarios over their whole horizons.
+    """
+    return ReproductionSettings(preset="full", random_state=random_state)
+
+
+def quick_settings(random_state: int = 0) -> ReproductionSettings:
+    """Fewer, shorter records and fewer epochs; same code path (under 3 min).
+
+    The 44 scenarios are cut at 2400 s (the 5100 s and 85500 s incipient
+    scenarios are truncated, so their faults barely develop).
+    """
+    return ReproductionSettings(
+        preset="quick",
+        model=_model(epochs=40),
+        records=RecordSettings(duration_s=1200.0, excitations=("dgen",), noise=False),
+        structure_records=RecordSettings(duration_s=600.0, excitations=("dgen",), noise=False),
+        structure_epochs=15,
+        calibration=CalibrationSettings(
+            fault_free=RecordSettings(duration_s=1000.0, excitations=("dgen",)),
+            run_duration_s=800.0,
+            modes=False,
+        ),
+        max_horizon_s=2400.0,
+        random_state=random_state,
+    )
+
+
+def smoke_settings(random_state: int = 0) -> ReproductionSettings:
+    """An even smaller preset for the test suite (same code path as quick).
+
+    Short records, a handful of epochs, two structures and a subset of the
+    scenarios cut at 1500 s: it checks the plumbing, not the numbers.
+    """
+    return ReproductionSettings(
+        preset="smoke",
+        model=_model(hidden_layer_sizes=(6, 3), separate_outputs=False, epochs=8),
+        records=RecordSettings(duration_s=400.0, excitations=("dgen",), noise=False),
+        structures=((6, 3), (10, 8)),
+        structure_records=RecordSettings(duration_s=300.0, excitations=("dgen",), noise=False),
+        structure_epochs=4,
+        calibration=CalibrationSettings(
+            fault_free=RecordSettings(duration_s=600.0, excitations=("dgen",)),
+            run_duration_s=500.0,
+            modes=False,
+        ),
+        max_horizon_s=1500.0,
+        scenarios=("f1-abrupt-big", "f5-incipient", "f14-abrupt-big", "f15-abrupt-big"),
+        validation_duration_s=300.0,
+        random_state=random_state,
+    )

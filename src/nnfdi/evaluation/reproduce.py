@@ -1,0 +1,726 @@
+"""The reproduction of the paper's evaluation: ``reproduce(out_dir, ...)``."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+from nnfdi.fdi import read_calibration
+
+from . import _figures as F
+from . import _tables as T
+from ._decisions import INDEX_COLUMNS
+from ._observability import ps_residual_analysis
+from ._report import write_report
+from ._runs import (
+    StageCache,
+    bank_stage,
+    calibration_stage,
+    effects_of,
+    read_record,
+    records_stage,
+    results_stage,
+    run_specs,
+    structure_stage,
+    write_json,
+)
+from ._settings import (
+    NOISE_SETTINGS,
+    ReproductionSettings,
+    fingerprint,
+    full_settings,
+    quick_settings,
+)
+
+__all__ = ["ReproductionResult", "reproduce"]
+
+#: Part of the figures' fingerprint; bumped when the figures change.
+_FIGURES_VERSION = 2
+
+_COUNT_KEYS = (
+    "detection_threshold",
+    "isolation_threshold",
+    "fdi_probability",
+    "fdi_probability_combined",
+)
+
+DEFINITIONS = [
+    "DD_thr(t): thresholds on the residuals of NNFM(0) have detected (|r_k0| > S_k0 at or "
+    "before t; latched).",
+    "PID_thr(t): DD_thr and the true fault is among the candidates not eliminated by threshold "
+    "isolation; CID_thr(t): the number of other faults among them (dacc = 1/#remaining).",
+    "DD_p(t): the decision block has detected, by thresholds or by the single-stage probability "
+    "test (latched).",
+    "PID_p(t): DD_p and the most probable fault (smallest D_i(t, T, tau), T = window) is the "
+    "true fault; CID_p(t): DD_p and the most probable fault is another fault (0 or 1).",
+    "Indices as in DABLib PICalc (nnfdi.damadics.benchmark_indices) with t_on = 300 s, "
+    "t_from = 900 s and the scenario's t_hor; r_fd measured on [t_on, t_from).",
+    "Table 7: a fault counts as detected when detection happens at or after the onset, as "
+    "isolated by thresholds when the single candidate left is the true fault, and as found by "
+    "probabilities when the most probable fault at the end of the run is the true fault. Each "
+    "fault uses its big abrupt scenario, or its incipient one when it has no abrupt mode.",
+]
+
+
+NOTES = [
+    "Every setting is global (the same for every fault and scenario); nothing is tuned per "
+    "scenario.",
+    "The faulty models learn each fault at one strength (0.75, or 1.0 for the incipient-only "
+    "faults) with the fault present from t = 0; runs at other strengths (small / medium modes, "
+    "incipient ramps) are where threshold isolation most often eliminates the true fault, the "
+    "weakness the paper itself names.",
+    "The benchmark incipient faults ramp over 900 s, 3600 s or 86400 s, so at the end of a "
+    "truncated record they have barely developed.",
+    "One bank is trained per noise setting (noise-free records for noise-off, noisy ones for "
+    "noise-on), each calibrated on records of its own noise setting.",
+    "The paper's numbers come from its own simulator and models (Matlab DABLib); ours from this "
+    "project's port, so signatures and groups differ.",
+]
+
+
+@dataclass
+class ReproductionResult:
+    """What :func:`reproduce` produced.
+
+    Attributes
+    ----------
+    out_dir : Path
+        Output folder.
+    settings : ReproductionSettings
+        The settings used.
+    fingerprint : str
+        Fingerprint of the settings.
+    tables : dict of str to DataFrame
+        Every table written as CSV (key = file stem).
+    summary : list of dict
+        The objects of ``summary.json``.
+    counts : dict
+        Noise setting -> Table 7 counts (ours and the paper's).
+    timings : dict of str to float
+        Seconds spent in each stage by this call.
+    computed, reused : list of str
+        Cached stages recomputed / reused by this call.
+    figures : list of Path
+        PNG files.
+    report_md, report_html, summary_json : Path
+    """
+
+    out_dir: Path
+    settings: ReproductionSettings
+    fingerprint: str
+    tables: dict = field(default_factory=dict)
+    summary: list = field(default_factory=list)
+    counts: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
+    computed: list = field(default_factory=list)
+    reused: list = field(default_factory=list)
+    figures: list = field(default_factory=list)
+    report_md: Path | None = None
+    report_html: Path | None = None
+    summary_json: Path | None = None
+
+
+def _noop(stage: str, done: int, total: int) -> None:
+    return None
+
+
+def reproduce(
+    out_dir: str | Path,
+    quick: bool = False,
+    jobs: int | None = None,
+    bank=None,
+    force: bool = False,
+    progress: Callable[[str, int, int], None] | None = None,
+    settings: ReproductionSettings | None = None,
+) -> ReproductionResult:
+    """Reproduce the paper's evaluation on the simulator: tables, figures, report.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Output folder (created); holds the cache, CSV tables, figures,
+        ``report.md``, ``report.html`` and ``summary.json``.
+    quick : bool
+        Use :func:`quick_settings` instead of :func:`full_settings`.
+    jobs : int, optional
+        Worker processes / threads (default ``settings.jobs``).
+    bank : ModelBank or path, optional
+        A trained bank to use instead of training one (it is recalibrated).
+    force : bool
+        Recompute every stage even when the cache is valid.
+    progress : callable, optional
+        ``progress(stage, done, total)``, called when a stage starts
+        (``done = 0``) and as it advances; stage names are ``"structure"``,
+        ``"train"``, ``"calibrate (noise-off)"``, ``"simulate (noise-on)"``,
+        ``"diagnose (noise-off)"``, ``"observability"``, ``"tables"``,
+        ``"figures"``, ``"report"``.
+    settings : ReproductionSettings, optional
+        Overrides the preset chosen by ``quick``.
+
+    Returns
+    -------
+    ReproductionResult
+
+    Notes
+    -----
+    Stages are cached in ``out_dir`` (``bank-<noise>/`` trained on records
+    of that noise setting, ``bank-<noise>-calibrated/``, ``records/<noise>/*.parquet``,
+    ``results/<noise>/*.json``) with fingerprint markers in ``cache/``; a
+    stage is recomputed when a setting it depends on changes.
+    """
+    s = settings or (quick_settings() if quick else full_settings())
+    jobs = int(jobs or s.jobs)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    progress = progress or _noop
+    cache = StageCache(out, force)
+    fp = fingerprint(s.to_dict())
+    write_json({"fingerprint": fp, "settings": s.to_dict()}, out / "settings.json")
+    timings: dict[str, float] = {}
+
+    @contextmanager
+    def stage(name: str):
+        t0 = time.perf_counter()
+        yield
+        timings[name] = timings.get(name, 0.0) + time.perf_counter() - t0
+
+    with stage("structure selection (Table 3)"):
+        progress("structure", 0, 1)
+        structure = structure_stage(out, s, cache)
+        progress("structure", 1, 1)
+    specs = run_specs(s)
+    banks, trained, cal_fps, cal_summaries, paths = {}, {}, {}, {}, {}
+    for noise_name, noise in NOISE_SETTINGS:
+        with stage(f"training the bank ({noise_name})"):
+            trained[noise_name], bank_fp = bank_stage(
+                out, s, bank, noise_name, noise, jobs, cache, progress
+            )
+        with stage(f"calibration ({noise_name})"):
+            banks[noise_name], cal_fps[noise_name], cal_summaries[noise_name] = calibration_stage(
+                out, s, trained[noise_name], bank_fp, noise_name, noise, jobs, cache, progress
+            )
+        with stage(f"simulation ({noise_name})"):
+            use = [sp for sp in specs if noise_name == "noise-off" or sp.kind != "reference"]
+            paths[noise_name] = records_stage(out, use, noise_name, noise, jobs, cache, progress)
+    effects = effects_of(specs, paths["noise-off"])
+    rows: list[dict] = []
+    for noise_name, _ in NOISE_SETTINGS:
+        with stage(f"diagnosis ({noise_name})"):
+            rows += results_stage(
+                out,
+                s,
+                banks[noise_name],
+                cal_fps[noise_name],
+                specs,
+                paths[noise_name],
+                effects,
+                noise_name,
+                cache,
+                progress,
+            )
+    with stage("observability of f14 (Ps')"):
+        progress("observability", 0, 2)
+        ps = {}
+        for k, (noise_name, noise) in enumerate(NOISE_SETTINGS):
+            name = f"observability-{noise_name}"
+            ofp = fingerprint(name, s.calibration.kappa, s.discard_s, s.random_state)
+            target = out / "cache" / f"{name}-result.json"
+            if not cache.valid(name, ofp, target):
+                write_json(
+                    ps_residual_analysis(
+                        noise,
+                        s.calibration.kappa,
+                        discard_s=s.discard_s,
+                        random_state=s.random_state,
+                        jobs=jobs,
+                    ),
+                    target,
+                )
+                cache.mark(name, ofp)
+            ps[noise_name] = json.loads(target.read_text())
+            progress("observability", k + 1, 2)
+
+    with stage("tables"):
+        progress("tables", 0, 1)
+        tables, counts, extra = _build_tables(out, s, structure, banks, cal_summaries, rows, ps)
+        progress("tables", 1, 1)
+    with stage("figures"):
+        fig_fp = fingerprint(
+            "figures",
+            _FIGURES_VERSION,
+            sorted(cal_fps.items()),
+            [cache.info(f"diagnose-{n}").get("runs") for n, _ in NOISE_SETTINGS],
+            s.window_s,
+            s.compare_scheme,
+            s.validation_duration_s,
+            s.discard_s,
+        )
+        files = [out / f for f in cache.info("figures").get("files", [])]
+        if files and cache.valid("figures", fig_fp, *files):
+            figures = files
+        else:
+            figures = _build_figures(
+                out, s, trained["noise-off"], banks, rows, paths, tables, progress
+            )
+            cache.mark("figures", fig_fp, files=[_rel(f, out) for f in figures])
+    summary = T.summary_records(rows)
+    summary_json = out / "summary.json"
+    write_json(summary, summary_json)
+    result = ReproductionResult(
+        out_dir=out,
+        settings=s,
+        fingerprint=fp,
+        tables=tables,
+        summary=summary,
+        counts=counts,
+        timings=timings,
+        computed=list(cache.computed),
+        reused=list(cache.reused),
+        figures=figures,
+        summary_json=summary_json,
+    )
+    with stage("report"):
+        progress("report", 0, 1)
+        blocks = _report_blocks(result, cache, rows, extra, ps)
+        result.report_md, result.report_html = write_report(out, blocks, "nnfdi reproduction")
+        progress("report", 1, 1)
+    write_json(
+        {"timings": timings, "computed": cache.computed, "reused": cache.reused}, out / "run.json"
+    )
+    return result
+
+
+# --------------------------------------------------------------------------- tables
+def _write(tables: dict, out: Path, name: str, df: pd.DataFrame) -> None:
+    tables[name] = df
+    df.to_csv(out / f"{name}.csv", index=False)
+
+
+def _build_tables(out, s, structure, banks, cal_summaries, rows, ps):
+    tables: dict[str, pd.DataFrame] = {}
+    extra: dict = {"signature_tables": {}, "delayed": {}}
+    _write(tables, out, "table3_structure_selection", T.structure_comparison(structure))
+    counts = {}
+    undetectable = {}
+    for noise_name, _ in NOISE_SETTINGS:
+        table = read_calibration(banks[noise_name])[1]
+        extra["signature_tables"][noise_name] = table
+        undetectable[noise_name] = list(table.undetectable_faults)
+        _write(
+            tables, out, f"table4_signatures_{noise_name}", T.signature_comparison(table.to_frame())
+        )
+        nrows = [r for r in rows if r["noise_setting"] == noise_name]
+        for number, (fault, paper) in zip(
+            (5, 6), (("f3", T.PAPER_TABLE5), ("f15", T.PAPER_TABLE6)), strict=True
+        ):
+            show = [r for r in nrows if r["kind"] == "showcase" and r["fault"] == fault]
+            if not show:
+                continue
+            group = list(table.group_of(fault).faults)
+            df = T.delayed_table(show[0], group, paper)
+            extra["delayed"][(number, noise_name)] = df
+            _write(tables, out, f"table{number}_delayed_{fault}_{noise_name}", df)
+        t7 = T.table7(rows, noise_name)
+        _write(tables, out, f"table7_{noise_name}", t7)
+        counts[noise_name] = T.counts(t7)
+    indices = T.indices_table(rows)
+    _write(tables, out, "indices_scenarios", indices)
+    _write(tables, out, "false_detection", T.false_detection_table(indices))
+    misses = T.miss_reasons(rows, undetectable)
+    _write(tables, out, "misses", misses)
+    for noise_name, _ in NOISE_SETTINGS:
+        picked = set(tables[f"table7_{noise_name}"]["scenario"])
+        sel = misses[(misses["noise"] == noise_name) & misses["scenario"].isin(picked)]
+        _write(tables, out, f"table7_misses_{noise_name}", sel.reset_index(drop=True))
+    showcase = pd.DataFrame(
+        [
+            {
+                k: r[k]
+                for k in (
+                    "id",
+                    "noise_setting",
+                    "fault",
+                    "t_from",
+                    "detection_time",
+                    "detection_method",
+                    "detection_delay",
+                    "group",
+                    "group_members",
+                    "isolated_threshold",
+                    "isolation_time",
+                    "most_probable",
+                    "probability",
+                    "confidence",
+                    "p_one_time",
+                )
+            }
+            for r in rows
+            if r["kind"] == "showcase"
+        ]
+    )
+    _write(tables, out, "showcase", showcase)
+    big = pd.DataFrame(
+        [
+            {
+                "fault": r["fault"],
+                "noise": r["noise_setting"],
+                "most_probable": r["most_probable"],
+                "P": r["probability"],
+                "CF": r["confidence"],
+                "detection_delay": r["detection_delay"],
+            }
+            for r in rows
+            if r["kind"] == "scenario" and r["mode"] == "abrupt-big"
+        ]
+    )
+    _write(tables, out, "cf_big_abrupt", big)
+    ps_rows = []
+    for noise_name, res in ps.items():
+        for mode, m in res["modes"].items():
+            ps_rows.append(
+                {
+                    "noise": noise_name,
+                    "mode": f"f14 {mode}",
+                    "effect_X": m["effect_X"],
+                    "effect_F": m["effect_F"],
+                    "effect_Ps": m["effect_Ps_norm"],
+                    "Ps_noise_std": res["noise_std_Ps"],
+                    "S_Ps": res["threshold"],
+                    "detected_with_Ps": m["detected"],
+                    "delay_with_Ps": m["detection_delay"],
+                    "alarms_before_onset": m["alarms_before_onset"],
+                }
+            )
+    _write(tables, out, "f14_ps_observability", pd.DataFrame(ps_rows))
+    cal = []
+    for noise_name, summ in cal_summaries.items():
+        th = summ["thresholds"]
+        cal.append(
+            {
+                "noise": noise_name,
+                "kappa": th.get("kappa"),
+                "sigma_X": th["sigma"][0],
+                "sigma_F": th["sigma"][1],
+                "S_X0": th["thresholds"][0],
+                "S_F0": th["thresholds"][1],
+                "fault_free_alarms": summ["fault_free_alarms"],
+                "fault_free_samples": summ["fault_free_samples"],
+            }
+        )
+    _write(tables, out, "thresholds", pd.DataFrame(cal))
+    return tables, counts, extra
+
+
+# --------------------------------------------------------------------------- figures
+def _build_figures(out, s, bank0, banks, rows, paths, tables, progress):
+    from nnfdi.workflows import residual_table
+
+    figs = []
+    fdir = out / "figures"
+    show = [r for r in rows if r["kind"] == "showcase"]
+    total = 2 + 3 * len(show)
+    progress("figures", 0, total)
+    record = read_record(paths["noise-off"]["validation"], s.discard_s)
+    figs.append(
+        F.validation_figure(residual_table(bank0, record), record, fdir / "fig02_validation.png")
+    )
+    done = 1
+    for r in show:
+        noise_name = r["noise_setting"]
+        table = read_calibration(banks[noise_name])[1]
+        group = list(table.group_of(r["fault"]).faults)
+        paper = next((m for m in T.PAPER_GROUPS.values() if r["fault"] in m), ())
+        labels = list(dict.fromkeys([*group, *[m for m in paper if m != "fault-free"]]))
+        samples = pd.read_parquet(out / "results" / noise_name / f"{r['id']}-samples.parquet")
+        stem = f"{r['id']}_{noise_name}"
+        title = f"{r['id']} ({noise_name}); our group {', '.join(group)}"
+        figs.append(
+            F.residual_figure(
+                samples,
+                ["fault-free", *labels],
+                r["thresholds"],
+                "Residuals: " + title,
+                fdir / f"residuals_{stem}.png",
+            )
+        )
+        if r["fault"] in table.undetectable_faults:
+            cmp = out / "results" / noise_name / f"{r['id']}-samples-compare.parquet"
+            if cmp.exists():
+                figs.append(
+                    F.probability_figure(
+                        pd.read_parquet(cmp),
+                        ["fault-free", *labels],
+                        r["fault"],
+                        f"P and CF, {s.compare_scheme} scheme, T = {s.window_s:g} s: " + title,
+                        fdir / f"probabilities-single-stage_{stem}.png",
+                    )
+                )
+        figs.append(
+            F.probability_figure(
+                samples,
+                ["fault-free", *labels],
+                r["fault"],
+                f"P and CF, T = {s.window_s:g} s: " + title,
+                fdir / f"probabilities_{stem}.png",
+            )
+        )
+        figs.append(
+            F.trajectory_figure(
+                samples,
+                labels,
+                r["fault"],
+                f"(rho_1, rho_2), T = {s.window_s:g} s: " + title,
+                fdir / f"trajectories_{stem}.png",
+            )
+        )
+        done += 3
+        progress("figures", done, total)
+    figs.append(F.heatmap_figure(tables["indices_scenarios"], fdir / "scenarios_heatmap.png"))
+    progress("figures", total, total)
+    return figs
+
+
+# --------------------------------------------------------------------------- report
+def _flatten(d: dict, prefix: str = "") -> list[str]:
+    out = []
+    for k, v in d.items():
+        if isinstance(v, dict) and v:
+            out += _flatten(v, f"{prefix}{k}.")
+        else:
+            out.append(f"{prefix}{k} = {v}")
+    return out
+
+
+def _rel(path: Path, out: Path) -> str:
+    return Path(path).relative_to(out).as_posix()
+
+
+def _report_blocks(result: ReproductionResult, cache: StageCache, rows, extra, ps) -> list:
+    s, out, tables = result.settings, result.out_dir, result.tables
+    b: list = [("h1", "nnfdi: reproduction of Kourd, Lefebvre, Guersi (2014) on DAMADICS")]
+    b.append(
+        (
+            "p",
+            f"Preset '{s.preset}', settings fingerprint {result.fingerprint}. Our numbers "
+            "come from this project's DABLib port and models; the paper's numbers (from its "
+            "own simulator and models) are shown beside them where the paper gives them, as "
+            "anchors, not targets.",
+        )
+    )
+    # headline
+    b.append(("h2", "Headline"))
+    head = []
+    for noise_name, c in result.counts.items():
+        n = c["n_faults"]
+        head.append(
+            {
+                "noise": noise_name,
+                **{
+                    f"{k} (ours)": f"{c[k]['count']}/{n} ({c[k]['percent']:.0f} %)"
+                    for k in _COUNT_KEYS
+                    if k in c
+                },
+                **{
+                    f"{k} (paper)": f"{c[k]['paper_count']}/{n} ({c[k]['paper_percent']:.0f} %)"
+                    for k in ("detection_threshold", "isolation_threshold", "fdi_probability")
+                },
+            }
+        )
+    b.append(
+        (
+            "table",
+            pd.DataFrame(head),
+            "Table 7 counts: faults detected / isolated by thresholds and found by probabilities "
+            "within the threshold group (hierarchical) and with the combined scheme (adds the "
+            "single-stage test); paper: 84 % / 63 % / 100 %",
+        )
+    )
+    b.append(("table", tables["cf_big_abrupt"], "P and CF at the end of the big abrupt scenarios"))
+    b.append(
+        (
+            "table",
+            tables["false_detection"],
+            "False detection rate r_fd on the fault-free zones [t_on, t_from) of the scenarios",
+        )
+    )
+    # settings and run times
+    b.append(("h2", "Settings (global, the same for every scenario)"))
+    b.append(("list", _flatten(s.to_dict())))
+    b.append(
+        (
+            "p",
+            "Showcase strengths and ramp times are our choice (the paper gives none). "
+            + (
+                "Scenario records are cut at "
+                f"{s.max_horizon_s:g} s in this preset: longer incipient scenarios are truncated "
+                "(their faults barely develop)."
+                if s.max_horizon_s
+                else "Scenario records cover the whole benchmark horizons."
+            ),
+        )
+    )
+    times = pd.DataFrame(
+        [{"stage": k, "seconds (this call)": v} for k, v in result.timings.items()]
+    )
+    b.append(("table", times, "Run time per stage"))
+    b.append(
+        (
+            "p",
+            f"Recomputed: {', '.join(cache.computed) or 'nothing'}; reused from the "
+            f"cache: {', '.join(cache.reused) or 'nothing'}.",
+        )
+    )
+    # models
+    b.append(("h2", "Models (paper §3): Table 3 and Figure 2"))
+    b.append(
+        (
+            "table",
+            tables["table3_structure_selection"],
+            "Table 3: structure selection for NNFM(0) (MSE of scaled targets; paper MSE beside)",
+        )
+    )
+    figs = {Path(p).name: p for p in result.figures}
+    b.append(
+        (
+            "img",
+            _rel(figs["fig02_validation.png"], out),
+            "Figure 2: X, F and NNFM(0) estimates on a fault-free DGen record, and errors",
+        )
+    )
+    b.append(
+        (
+            "table",
+            tables["thresholds"],
+            "Thresholds S_k0 = kappa sigma_k per noise setting "
+            "(paper, noise-free: sigma_X = 7.047e-6, sigma_F = 1.065e-5)",
+        )
+    )
+    # signatures
+    b.append(("h2", "Signatures and groups (paper §5.1): Table 4"))
+    for noise_name, _ in NOISE_SETTINGS:
+        table = extra["signature_tables"][noise_name]
+        b.append(
+            (
+                "table",
+                tables[f"table4_signatures_{noise_name}"],
+                f"Table 4 ({noise_name}): our signatures and groups beside the paper's",
+            )
+        )
+        b.append(("list", [f"{g.name} ({g.kind}): {', '.join(g.members)}" for g in table.groups_]))
+    # showcase
+    b.append(("h2", "Showcase runs (paper §5): Tables 5, 6 and Figures 8-14"))
+    b.append(
+        (
+            "table",
+            tables["showcase"],
+            "Showcase runs: detection, group, isolation, final P "
+            "and CF (T = window), p_one_time = first time P of the true fault >= 0.99. "
+            "Paper: f3 detected at 501 s, P(f3) = 1 at 791 s; f15 detected at 458 s, "
+            "P(f15) = 1 at 558 s; f5 not detected by thresholds.",
+        )
+    )
+    for (number, noise_name), df in sorted(extra["delayed"].items()):
+        cf, cfp = df.attrs.get("CF"), df.attrs.get("CF_paper_group")
+        tau = df.attrs.get("tau")
+        b.append(
+            (
+                "table",
+                df,
+                f"Table {number} ({noise_name}): rho_1, rho_2, D and P at "
+                f"t = {df.attrs.get('t_end'):g} s with T = t, sums from {tau} s; CF over our "
+                f"group = {cf if cf is None else round(cf, 3)}, over the paper's group = "
+                f"{cfp if cfp is None else round(cfp, 3)} (paper: CF 0.51 for f3, 0.96 for "
+                "f15)",
+            )
+        )
+    for p in result.figures:
+        name = Path(p).name
+        if name.startswith(("residuals_", "probabilities", "trajectories_")):
+            b.append(("img", _rel(p, out), name.removesuffix(".png").replace("_", " ")))
+    # table 7
+    b.append(("h2", "Comparison of the techniques (paper §5.3): Table 7"))
+    for noise_name, _ in NOISE_SETTINGS:
+        b.append(
+            (
+                "table",
+                tables[f"table7_{noise_name}"],
+                f"Table 7 ({noise_name}); delays in s after the onset; paper columns beside",
+            )
+        )
+    # indices
+    b.append(("h2", "DAMADICS indices over the Step-I scenarios"))
+    b.append(("list", DEFINITIONS))
+    ind = tables["indices_scenarios"]
+    if len(ind):
+        wide = ind.pivot_table(
+            index=["scenario", "noise"],
+            columns="method",
+            values=list(INDEX_COLUMNS),
+            aggfunc="first",
+            dropna=False,
+        )
+        wide.columns = [f"{v} {m[:3]}" for v, m in wide.columns]
+        wide = wide.reset_index()
+        b.append(
+            (
+                "table",
+                wide,
+                "Indices per scenario (thr = threshold method, pro = "
+                "probability method); '-' = undefined",
+            )
+        )
+    hm = next((p for p in result.figures if Path(p).name == "scenarios_heatmap.png"), None)
+    if hm is not None:
+        b.append(("img", _rel(hm, out), "Heat map of the scenario results"))
+    # misses
+    b.append(("h2", "Misses and confusions, with the reason found"))
+    for noise_name, _ in NOISE_SETTINGS:
+        b.append(
+            (
+                "table",
+                tables[f"table7_misses_{noise_name}"],
+                f"Faults of Table 7 ({noise_name}) that a technique misses or confuses, "
+                "with the reason found",
+            )
+        )
+    b.append(("p", "Notes: " + " ".join(NOTES)))
+    b.append(
+        (
+            "table",
+            tables["misses"],
+            "Every scenario where a technique misses or confuses "
+            "the fault (dX, dF: largest change of X, F caused by the fault in the noise-free "
+            "twin run)",
+        )
+    )
+    # observability
+    b.append(("h2", "f14 and the chamber-pressure measurement Ps'"))
+    b.append(
+        (
+            "p",
+            "f14 (pressure sensor fault) changes only the measurement Ps', which is not "
+            "among the outputs X and F: with X and F it is unobservable, whatever the method "
+            "(effect_X = effect_F = 0 below). Adding Ps' as an output with the simplest "
+            "fault-free model (linear in CV, X, F, P1, P2 at t and t - 1, least squares on a "
+            "fault-free record, threshold kappa sigma on another) gives the detection shown. "
+            "A claim to isolate f14 needs such an extra output.",
+        )
+    )
+    b.append(
+        (
+            "table",
+            tables["f14_ps_observability"],
+            "f14: effect on X, F, Ps' and detection with a residual on Ps'",
+        )
+    )
+    b.append(("h2", "Files"))
+    b.append(
+        ("list", sorted(f"{k}.csv" for k in tables) + ["summary.json", "settings.json", "run.json"])
+    )
+    return b
