@@ -10,17 +10,22 @@ from nnfdi.fdi import read_calibration
 from nnfdi.workflows import CalibrationSettings, calibrate_damadics_bank, train_damadics_bank
 
 FAULTS = ("f1", "f7", "f15", "f18")
+# f14 changes nothing in X and F: its model is a second fault-free model, the
+# case that makes a naive single-stage test fire on fault-free data.
+TRAINED = (*FAULTS, "f14")
 
 
 @pytest.fixture(scope="module")
 def bank():
     bank = train_damadics_bank(
-        ",".join(FAULTS), records=RecordSettings(duration_s=1000.0), random_state=3
+        ",".join(TRAINED), records=RecordSettings(duration_s=1000.0), random_state=3
     )
     calibrate_damadics_bank(
         bank, CalibrationSettings(run_duration_s=500.0, onset_s=200.0,
                                   fault_free=RecordSettings(duration_s=1200.0)),
     )  # fmt: skip
+    # The single-stage ratio is learnt like a threshold, from fault-free records.
+    assert bank.calibration["fdi"]["single_stage_ratio"] >= 1.0
     return bank
 
 
@@ -48,10 +53,11 @@ def test_big_abrupt_faults_are_found(bank, fault):
     assert d.probability > 0.5
 
 
-def test_fault_free_record_is_not_flagged(bank):
-    record = simulate(900, None, seed=78)
+@pytest.mark.parametrize("seed", [78, 79])
+def test_fault_free_record_is_not_flagged(bank, seed):
+    record = simulate(900, None, seed=seed)
     record = record[record["t"] >= 20]
     from nnfdi.fdi import Diagnoser
 
-    d = Diagnoser(bank, window=50.0).run(record).diagnosis
+    d = Diagnoser(bank, window=50.0).run(record).diagnosis  # combined scheme
     assert not d.detected and d.most_probable == "fault-free"

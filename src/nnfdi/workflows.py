@@ -45,6 +45,7 @@ __all__ = [
     "calibration_runs",
     "describe_decision",
     "diagnose_record",
+    "learn_single_stage_ratio",
     "monitor_stream",
     "parse_faults",
     "read_records",
@@ -350,6 +351,8 @@ class CalibrationSettings:
         Noise of the faulty runs; None takes the bank's training setting.
     min_count : int
         Exceeding samples needed for a signature entry.
+    single_stage_window_s, single_stage_margin : float
+        Window and margin of :func:`learn_single_stage_ratio`.
     random_state : int
     """
 
@@ -363,7 +366,49 @@ class CalibrationSettings:
     incipient_ramp_s: float = 500.0
     noise: bool | None = None
     min_count: int = 1
+    single_stage_window_s: float = 50.0
+    single_stage_margin: float = 1.5
     random_state: int = 0
+
+
+def learn_single_stage_ratio(bank, fault_free_records, window: float = 50.0,
+                             margin: float = 1.5) -> float | None:  # fmt: skip
+    """Detection ratio of the single-stage test, learnt on fault-free records.
+
+    The single-stage test detects when some P_j of the undetectable group
+    exceeds ``ratio * P_0``. Its models can be as good as NNFM(0) on
+    fault-free data (a fault with no effect on X and F gives a second
+    fault-free model), so the ratio is set like a threshold: ``margin`` times
+    the largest P_j / P_0 seen over the fault-free records once the window is
+    full (and at least 1, the paper's rule).
+
+    Returns
+    -------
+    float or None
+        None when the bank has no single-stage faults.
+    """
+    import warnings
+
+    from nnfdi.fdi import Diagnoser
+
+    diagnoser = Diagnoser(bank, window=window, scheme="single-stage", single_stage_ratio=1e300)
+    worst = 0.0
+    for record in fault_free_records:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            result = diagnoser.run(record)
+        table = result.table
+        cols = [c for c in table.columns if c.startswith("P_") and c != "P_fault-free"]
+        p = table[cols].to_numpy(dtype=float)
+        p0 = table["P_fault-free"].to_numpy(dtype=float)
+        usable = np.isfinite(p0) & (p0 > 0)
+        usable[: int(round(window)) + 1] = False  # the window is not yet full
+        if not usable.any() or not np.isfinite(p[usable]).any():
+            continue
+        worst = max(worst, float(np.nanmax(p[usable] / p0[usable, None])))
+    if worst == 0.0:
+        return None
+    return max(1.0, margin * worst)
 
 
 def calibration_runs(
@@ -447,6 +492,12 @@ def calibrate_damadics_bank(
     summary = calibrate(
         bank, free, faulty, kappa=settings.kappa, min_count=settings.min_count, write=True
     )
+    ratio = learn_single_stage_ratio(
+        bank, free, window=settings.single_stage_window_s, margin=settings.single_stage_margin
+    )
+    if ratio is not None:
+        bank.calibration["fdi"]["single_stage_ratio"] = ratio
+        bank.calibration["fdi"]["single_stage_window_s"] = settings.single_stage_window_s
     bank.calibration.setdefault("settings", {})
     bank.calibration["settings"] = {
         "kappa": settings.kappa,

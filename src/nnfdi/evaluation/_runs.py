@@ -36,7 +36,9 @@ from ._settings import ReproductionSettings, fingerprint
 __all__ = ["RunSpec", "StageCache", "evaluate_run", "run_specs"]
 
 #: Version of the run summaries; part of their fingerprint, bumped when their content changes.
-RESULT_VERSION = 2
+RESULT_VERSION = 3
+# Bumped when calibration code changes what it stores (2: the learnt single-stage ratio).
+CALIBRATION_VERSION = 2
 
 Progress = Callable[[str, int, int], None]
 
@@ -237,7 +239,7 @@ def calibration_stage(
     cal = CalibrationSettings(
         **{**asdict(s.calibration), "noise": noise, "fault_free": s.calibration.fault_free}
     )
-    fp = fingerprint(name, bank_fp, _cal_dict(cal))
+    fp = fingerprint(name, CALIBRATION_VERSION, bank_fp, _cal_dict(cal))
     summary_path = out / "cache" / f"{name}-summary.json"
     if cache.valid(name, fp, target / "bank.json", summary_path):
         return ModelBank.load(target), fp, json.loads(summary_path.read_text())
@@ -247,7 +249,9 @@ def calibration_stage(
         bank, cal, jobs=jobs, progress=lambda d, t: progress(f"calibrate ({noise_name})", d, t)
     )
     bank.save(target)
-    write_json(summary.to_dict(), summary_path)
+    summary_dict = summary.to_dict()
+    summary_dict["single_stage_ratio"] = bank.calibration["fdi"].get("single_stage_ratio")
+    write_json(summary_dict, summary_path)
     cache.mark(name, fp, seconds=time.perf_counter() - t0)
     return ModelBank.load(target), fp, json.loads(summary_path.read_text())
 

@@ -119,10 +119,12 @@ class ReproductionSettings:
         find f5); reported beside the first.
     confirmation, outlier_tolerance : int
         Diagnoser options.
-    single_stage_ratio : float
+    single_stage_ratio : float or None
         Single-stage detection when max_j P_j > ratio * P_0 (the undetectable
         group holds f14, whose model equals NNFM(0) on X and F, so a ratio of
-        1 fires on fault-free data).
+        1 fires on fault-free data). None (default) uses the ratio learnt on
+        the fault-free calibration records
+        (:func:`nnfdi.workflows.learn_single_stage_ratio`).
     discard_s : float
         Start-up transient dropped from every record before diagnosis [s].
     showcase : tuple of ShowcaseScenario
@@ -173,7 +175,7 @@ class ReproductionSettings:
     compare_scheme: str | None = "combined"
     confirmation: int = 1
     outlier_tolerance: int = 0
-    single_stage_ratio: float = 2.0
+    single_stage_ratio: float | None = None
     discard_s: float = 20.0
     showcase: tuple = field(default_factory=_default_showcase)
     max_horizon_s: float | None = None

@@ -411,6 +411,7 @@ def _build_tables(out, s, structure, banks, cal_summaries, rows, ps):
                 "S_F0": th["thresholds"][1],
                 "fault_free_alarms": summ["fault_free_alarms"],
                 "fault_free_samples": summ["fault_free_samples"],
+                "single_stage_ratio": summ.get("single_stage_ratio"),
             }
         )
     _write(tables, out, "thresholds", pd.DataFrame(cal))

@@ -215,6 +215,9 @@ def _same(a, b):
     return a == b
 
 
+DEFAULT_SINGLE_STAGE_RATIO = 2.0
+
+
 class _Plan:
     """Constant arrays of one diagnoser configuration, as the kernel wants them."""
 
@@ -300,7 +303,12 @@ class _Plan:
         self.iparams[K.P_RECOMPUTE] = max(window_samples, 1)
         self.fparams = np.zeros(K.N_FPARAMS, dtype=np.float64)
         self.fparams[K.F_DT] = self.dt
-        self.fparams[K.F_RATIO] = d.single_stage_ratio
+        ratio = d.single_stage_ratio
+        if ratio is None:
+            section = (getattr(bank, "calibration", None) or {}).get("fdi", {})
+            ratio = float(section.get("single_stage_ratio", DEFAULT_SINGLE_STAGE_RATIO))
+        self.single_stage_ratio = ratio
+        self.fparams[K.F_RATIO] = ratio
         self.p_columns = [f"P_{lab}" for lab in self.labels]
         # index -1 (none) maps to the last entry
         self.labels_or_ff = np.array(self.labels + [FAULT_FREE], dtype=object)
@@ -587,8 +595,14 @@ class Diagnoser:
     single_stage_faults : list of str, optional
         Faults of the single stage; default the undetectable group (all-zero
         signature), or every faulty model when the bank has no signature table.
-    single_stage_ratio : float, default 1.0
-        Single-stage detection when max_j P_j > ratio * P_0.
+    single_stage_ratio : float or None, default None
+        Single-stage detection when max_j P_j > ratio * P_0. The paper's rule
+        is ratio 1; but the undetectable group holds faults whose models are
+        indistinguishable from NNFM(0) on X and F (f8, f14 on DAMADICS), whose
+        P_j then exceeds P_0 on fault-free data about half of the time. None
+        takes the ratio learnt on fault-free records by
+        ``nnfdi.workflows.calibrate_damadics_bank`` (stored as
+        ``bank.calibration["fdi"]["single_stage_ratio"]``), else 2.0.
     dt : float, optional
         Sampling period in s; default the calibration's (1 s).
     fill_gaps : bool, default True
@@ -632,7 +646,7 @@ class Diagnoser:
         confirmation=1,
         outlier_tolerance=0,
         single_stage_faults=None,
-        single_stage_ratio=1.0,
+        single_stage_ratio=None,
         dt=None,
         fill_gaps=True,
         range_tolerance=0.0,
@@ -657,6 +671,8 @@ class Diagnoser:
             )
         for name, (kind, low) in self._parameter_constraints.items():
             v = getattr(self, name)
+            if v is None and name == "single_stage_ratio":
+                continue
             if kind == "int":
                 ok = isinstance(v, numbers.Integral) and not isinstance(v, bool) and v >= low
                 what = f"an int >= {low}"
