@@ -57,6 +57,9 @@ def main() -> None:
     rows = record[["t", "CV", "P1", "P2", "T1", "X", "F"]].to_numpy()
     diagnoser = Diagnoser(bank)
 
+    warm = diagnoser.monitor()  # compile or load every kernel before timing
+    for row in rows[:100]:
+        warm.update(row)
     monitor = diagnoser.monitor()
     lat = np.empty(len(rows))
     t_all = time.perf_counter()

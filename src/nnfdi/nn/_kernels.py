@@ -12,7 +12,21 @@ __all__ = ["_mlp_jacobian_backward", "_narx_run"]
 _YMIN = -1.0  # mapminmax lower bound of the scaled range
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _tanh(x):
+    """tanh through one exp: about twice as fast as libm's in this hot loop.
+
+    Absolute error below 4e-16 (the cancellation near 0 is absolute, not
+    relative), far under the models' own errors; batch and streaming share it.
+    """
+    if x > 20.0:
+        return 1.0
+    if x < -20.0:
+        return -1.0
+    return 1.0 - 2.0 / (math.exp(2.0 * x) + 1.0)
+
+
+@njit(cache=True, inline="always")
 def _mlp_eval_one(W, m, sizes, a_in, a_out, n_layers):
     """Forward pass of model ``m`` of a stacked weight array, in place in buffers.
 
@@ -33,7 +47,7 @@ def _mlp_eval_one(W, m, sizes, a_in, a_out, n_layers):
                 acc += src[j] * W[m, row + j]
             acc += W[m, boff + i]
             if l < n_layers - 1:
-                acc = math.tanh(acc)
+                acc = _tanh(acc)
             dst[i] = acc
         off = boff + nout
         tmp = src

@@ -407,6 +407,7 @@ class BankStreamer:
         """Forget all past samples (lags must be filled again)."""
         self._state = None
         self._single = None
+        self._fast = None
         self.n_streams = None
         self.n_samples_seen = 0
 
@@ -436,6 +437,14 @@ class BankStreamer:
             ``measured - estimate`` for each model; NaN while the lags are not
             yet filled (the first ``max_lag`` samples).
         """
+        if self._fast is not None and getattr(u, "shape", None) == (4,):
+            # One stream, the monitor's case: reuse preallocated buffers.
+            U, Y, out, group, state = self._fast
+            U[0, 0] = u
+            Y[0, 0] = y
+            self._ev._run_group(group, state, U, Y, self.parallel, 0, out)
+            self.n_samples_seen += 1
+            return Y[0, 0][None, :] - out[0, 0]
         u = np.asarray(u, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
         single = u.ndim == 1
@@ -452,6 +461,11 @@ class BankStreamer:
             self._state = self._ev.new_state(S)
             self.n_streams = S
             self._single = single
+            if single and len(self._ev._groups) == 1:
+                n_models = self._ev.n_models
+                self._fast = (np.empty((1, 1, 4)), np.empty((1, 1, 2)),
+                              np.empty((1, 1, n_models, 2)), self._ev._groups[0],
+                              self._state[0])  # fmt: skip
         elif S != self.n_streams:
             raise ValueError(f"this streamer has {self.n_streams} streams, got {S}; call reset()")
         est = self._ev.run(u[None], y[None], self._state, self.parallel, 0)[0]
