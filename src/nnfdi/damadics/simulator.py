@@ -336,7 +336,7 @@ def simulate_many(
     configs = list(configs)
     for c in configs:
         if not isinstance(c, SimulationConfig):
-            raise FaultSpecError(f"expected SimulationConfig, got {type(c).__name__}")
+            raise TypeError(f"expected SimulationConfig, got {type(c).__name__}")
     n_jobs = (os.cpu_count() or 1) if n_jobs is None else int(n_jobs)
     if n_jobs < 1:
         raise ValueError(f"n_jobs must be >= 1, got {n_jobs}")
