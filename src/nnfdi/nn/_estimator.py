@@ -81,7 +81,25 @@ def _check_random_state(v):
     return v is None or _is_int(v) or isinstance(v, np.random.Generator)
 
 
-class MLPRegressorLM:
+class ParamsMixin:
+    """``get_params`` / ``set_params`` over the names in ``_PARAM_NAMES`` (scikit-learn style)."""
+
+    _PARAM_NAMES: tuple[str, ...] = ()
+
+    def get_params(self, deep=True):
+        """Constructor parameters as a dict."""
+        return {k: getattr(self, k) for k in self._PARAM_NAMES}
+
+    def set_params(self, **params):
+        """Set constructor parameters; returns self."""
+        for k, v in params.items():
+            if k not in self._PARAM_NAMES:
+                raise ValueError(f"unknown parameter {k!r}")
+            setattr(self, k, v)
+        return self
+
+
+class MLPRegressorLM(ParamsMixin):
     """Multilayer perceptron regressor trained by Levenberg-Marquardt.
 
     tanh hidden layers, linear output layer, MATLAB ``mapminmax`` scaling of
@@ -185,18 +203,6 @@ class MLPRegressorLM:
         "init_weights",
         "random_state",
     )
-
-    def get_params(self, deep=True):
-        """Constructor parameters as a dict."""
-        return {k: getattr(self, k) for k in self._PARAM_NAMES}
-
-    def set_params(self, **params):
-        """Set constructor parameters; returns self."""
-        for k, v in params.items():
-            if k not in self._PARAM_NAMES:
-                raise ValueError(f"unknown parameter {k!r}")
-            setattr(self, k, v)
-        return self
 
     def _validate_params(self):
         check_params(self.get_params(), self._parameter_constraints)

@@ -8,6 +8,7 @@ from ._estimator import (
     _LM_CONSTRAINTS,
     MLPRegressorLM,
     NotFittedError,
+    ParamsMixin,
     _check_hidden,
     _is_int,
     check_params,
@@ -424,7 +425,7 @@ def _check_mode(mode):
 
 
 # ----------------------------------------------------------------------------- model
-class NARXModel:
+class NARXModel(ParamsMixin):
     """NARX neural model of the actuator: ``[CV, P1, P2, T1, X, F] -> [X, F](t)``.
 
     Parameters
@@ -510,18 +511,6 @@ class NARXModel:
         self.mu_inc = mu_inc
         self.mu_max = mu_max
         self.random_state = random_state
-
-    def get_params(self, deep=True):
-        """Constructor parameters as a dict."""
-        return {k: getattr(self, k) for k in self._PARAM_NAMES}
-
-    def set_params(self, **params):
-        """Set constructor parameters; returns self."""
-        for k, v in params.items():
-            if k not in self._PARAM_NAMES:
-                raise ValueError(f"unknown parameter {k!r}")
-            setattr(self, k, v)
-        return self
 
     def _validate_params(self):
         check_params(self.get_params(), _LM_CONSTRAINTS)
