@@ -498,7 +498,6 @@ def calibrate_damadics_bank(
     if ratio is not None:
         bank.calibration["fdi"]["single_stage_ratio"] = ratio
         bank.calibration["fdi"]["single_stage_window_s"] = settings.single_stage_window_s
-    bank.calibration.setdefault("settings", {})
     bank.calibration["settings"] = {
         "kappa": settings.kappa,
         "source": str(data) if data is not None else "simulator",
