@@ -437,7 +437,11 @@ class BankStreamer:
             ``measured - estimate`` for each model; NaN while the lags are not
             yet filled (the first ``max_lag`` samples).
         """
-        if self._fast is not None and getattr(u, "shape", None) == (4,):
+        if (
+            self._fast is not None
+            and getattr(u, "shape", None) == (4,)
+            and getattr(y, "shape", None) == (2,)
+        ):
             # One stream, the monitor's case: reuse preallocated buffers.
             U, Y, out, group, state = self._fast
             U[0, 0] = u
