@@ -1,11 +1,15 @@
 """Benchmark of ``nnfdi.nn``: Levenberg-Marquardt training and bank streaming.
 
-Run with ``python benchmarks/bench_lm.py [--repeats 3] [--quick]``. Prints:
+Run with ``OMP_NUM_THREADS=1 python benchmarks/bench_lm.py [--repeats 3] [--quick]``.
+Prints:
 
 * LM (trainlm semantics) time per epoch and to convergence for a (6, 3, 2)
-  network on 10,000 samples of a smooth 6-input, 2-output function;
+  network (sizes (6, 6, 3, 2)) on 10,000 samples of a smooth 6-input, 2-output function;
 * scipy ``least_squares(method="lm")`` time to reach the same MSE from the same
-  start;
+  start (its residuals and Jacobian by ``mlp_forward`` / ``mlp_jacobian``; the
+  time MINPACK spends outside them is printed too, a lower bound of scipy's
+  time with free residuals and Jacobians), and the ratio of LM's time to
+  convergence (validation stop included) to it;
 * scikit-learn ``MLPRegressor`` (lbfgs, adam) MSE reached in the same time;
 * streaming residuals of a 20-model (6, 3, 2) bank: samples/s in one stream and
   model evaluations/s batched over many streams.
@@ -85,31 +89,45 @@ def bench_training(repeats, n=10_000, max_nfev=1000):
         from scipy.optimize import least_squares
 
         trace = []
+        inside = [0.0]  # time spent in fun and jac (our NumPy code, not MINPACK)
         t0 = time.perf_counter()
 
         def fun(w):
+            t1 = time.perf_counter()
             e = (Ys - mlp_forward(w, Xs, sizes)).ravel()
             mse = float(np.mean(e * e))
-            trace.append((time.perf_counter() - t0, mse))
+            t2 = time.perf_counter()
+            inside[0] += t2 - t1
+            trace.append((t2 - t0, mse, inside[0]))
             if mse <= target:
                 raise _Reached  # stop MINPACK as soon as LM's MSE is matched
             return e
 
         def jac(w):
-            return -mlp_jacobian(w, Xs, sizes)[1]
+            t1 = time.perf_counter()
+            J = -mlp_jacobian(w, Xs, sizes)[1]
+            inside[0] += time.perf_counter() - t1
+            return J
 
         try:
             least_squares(fun, w0, jac=jac, method="lm", max_nfev=max_nfev)
         except _Reached:
             pass
-        hit = [t for t, m in trace if m <= target]
-        return (hit[0] if hit else np.nan), len(trace), min(m for _, m in trace)
+        hit = [(t, t - t_in) for t, m, t_in in trace if m <= target]
+        t_hit, t_minpack = hit[0] if hit else (np.nan, np.nan)
+        return t_hit, len(trace), min(m for _, m, _ in trace), t_minpack
 
     sp = [run_scipy() for _ in range(repeats)]
     t_hit = float(np.median([s[0] for s in sp]))
     print("== scipy.optimize.least_squares(method='lm'), same start ==")
     if np.isfinite(t_hit):
+        t_minpack = float(np.median([s[3] for s in sp]))
         print(f"  time to LM's MSE          : {t_hit:8.2f} s")
+        print(f"  of which MINPACK itself   : {t_minpack:8.2f} s  (time outside fun/jac)")
+        print(
+            f"  ratio LM / scipy          : {t_lm / t_hit:8.2f}   "
+            f"(LM / MINPACK alone: {t_lm / t_minpack:.2f})"
+        )
     else:
         print("  time to LM's MSE          :  not reached")
     print(

@@ -8,7 +8,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import lapack
 
-from ._mlp import mlp_forward, mlp_jacobian, mlp_n_weights
+from ._lm_kernels import _lm_normal_equations, _lm_sse
+from ._mlp import mlp_n_weights
 
 __all__ = ["LM_DEFAULTS", "STOP_MESSAGES", "LMResult", "TrainingRecord", "train_lm"]
 
@@ -122,8 +123,10 @@ class LMResult:
 
 
 def _mse(w, X, T, sizes):
-    e = T - mlp_forward(w, X, sizes)
-    return float(np.mean(e * e))
+    """MSE of the MLP ``w`` on C-contiguous float64 ``X``, ``T`` (2-D)."""
+    if T.size == 0:
+        return float("nan")
+    return _lm_sse(w, X, T, np.asarray(sizes, dtype=np.int64)) / T.size
 
 
 def _solve_damped(JJ, JE, mu):
@@ -295,13 +298,17 @@ def _train_lm(
 ):
     """Main body of ``train_lm``."""
 
+    sizes_arr = np.asarray(sizes, dtype=np.int64)
+    nw = w.shape[0]
+    # J^T J and J^T e straight from the samples (J is never formed); the
+    # buffers are reused because each epoch's matrices replace the previous.
+    JJ_buf = np.empty((nw, nw))
+    JE_buf = np.empty(nw)
+
     def evaluate(wv):
-        Y, J = mlp_jacobian(wv, X, sizes)
-        e = (T - Y).ravel()
-        perf_ = float(np.mean(e * e))
-        JE_ = J.T @ e
-        JJ_ = J.T @ J
-        return perf_, JE_, JJ_, float(np.sqrt(JE_ @ JE_))
+        sse = _lm_normal_equations(wv, X, T, sizes_arr, JJ_buf, JE_buf)
+        perf_ = sse / T.size if T.size else float("nan")
+        return perf_, JE_buf, JJ_buf, float(np.sqrt(JE_buf @ JE_buf))
 
     perf, JE, JJ, gradient = evaluate(w)
     vperf = _mse(w, X_val, T_val, sizes) if has_val else np.nan
