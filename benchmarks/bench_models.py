@@ -6,6 +6,9 @@ Prints:
   first 4000 s of another run; DGen never repeats exactly since P2's period
   is pi seconds);
 - the residual std on noisy held-out data against the sensor noise sigma;
+- both with the flow network taking X(t) (the default) and X(t-1) only;
+- the noise budget of the noisy residual: its std when groups of regressors
+  are replaced by their noise-free twin (same run simulated without noise);
 - series-parallel against parallel residuals: mean |r| after the onset of
   big abrupt faults over the fault-free residual std (higher separates better),
   and the fault-free residual std of each mode;
@@ -22,14 +25,14 @@ import numpy as np
 
 from nnfdi.damadics import profile_for_mode, simulate
 from nnfdi.damadics.records import RecordSettings, fault_records
-from nnfdi.nn import NARXModel, split_records
+from nnfdi.nn import NARXModel, build_regressors, regressor_names, split_records
 from nnfdi.workflows import ModelSettings
 
 SIGMA = 1.4142e-3
 
 
-def _fit(noise: bool):
-    m = ModelSettings()
+def _fit(noise: bool, flow_from_position: bool = True):
+    m = ModelSettings(flow_from_position=flow_from_position)
     train, val, _ = split_records(fault_records(0, RecordSettings(noise=noise)), m.fractions)
     t0 = time.perf_counter()
     model = NARXModel(
@@ -37,6 +40,7 @@ def _fit(noise: bool):
         input_lags=m.input_lags,
         output_lags=m.output_lags,
         separate_outputs=m.separate_outputs,
+        flow_from_position=m.flow_from_position,
         max_fail=m.max_fail,
         random_state=0,
     ).fit(train, val)
@@ -48,32 +52,66 @@ def _held_out(noise: bool):
     return df[df["t"] >= 6500].reset_index(drop=True)
 
 
+def _noise_budget(model) -> None:
+    """Residual std when groups of regressors are replaced by their noise-free twin.
+
+    The same DGen run is simulated with and without noise; only the
+    regressors are swapped, the target keeps its noise. This shows where the
+    noisy residual comes from.
+    """
+    il, ol = model.input_lags_, model.output_lags_
+    names = regressor_names(il, ol)
+    noisy = _held_out(True)
+    clean = simulate(7500, None, noise=False, seed=987654)
+    clean = clean[clean["t"] >= 6500].reset_index(drop=True)
+    Pn, Tn, _ = build_regressors(noisy, il, ol)
+    Pc, Tc, _ = build_regressors(clean, il, ol)
+    groups = {
+        "no regressor": [],
+        "X, F at t-k": [i for i, n in enumerate(names) if n[0] in "XF"],
+        "P1, P2": [i for i, n in enumerate(names) if n.startswith(("P1", "P2"))],
+        "every regressor": list(range(len(names))),
+    }
+    for label, cols in groups.items():
+        P = Pn.copy()
+        P[:, cols] = Pc[:, cols]
+        position = Tc[:, 0] if cols == list(range(len(names))) else Tn[:, 0]
+        r = (Tn - model.predict_regressors(P, position=position)).std(axis=0) / SIGMA
+        print(f"    noise-free {label:>15}: residual std X {r[0]:.2f} sigma, F {r[1]:.2f} sigma")
+
+
 def main() -> None:
     for noise in (False, True):
-        model, wall = _fit(noise)
-        rec = _held_out(noise)
-        r = rec[["X", "F"]].to_numpy() - model.predict(rec, mode="series-parallel")
-        r = r[np.isfinite(r).all(axis=1)]
-        if not noise:
-            rms = np.sqrt(np.mean(r**2, axis=0))
-            print(f"noise-free NNFM(0): residual RMS X {rms[0]:.2e}, F {rms[1]:.2e} "
-                  f"(target 1e-3); training {wall:.1f} s")  # fmt: skip
-            continue
-        std = r.std(axis=0)
-        print(f"noisy NNFM(0): residual std X {std[0]:.2e} ({std[0] / SIGMA:.2f} sigma), "
-              f"F {std[1]:.2e} ({std[1] / SIGMA:.2f} sigma) (target 1.5 sigma); "
-              f"training {wall:.1f} s")  # fmt: skip
-        free = simulate(1500, None, seed=3)
-        for mode in ("series-parallel", "parallel"):
-            r0 = free[["X", "F"]].to_numpy() - model.predict(free, mode=mode)
-            s0 = np.nanstd(r0[300:900], axis=0)
-            ratios = []
-            for fault in ("f1", "f2", "f7", "f15", "f18", "f19"):
-                df = simulate(1500, profile_for_mode(fault, "abrupt-big"), seed=4)
-                rf = df[["X", "F"]].to_numpy() - model.predict(df, mode=mode)
-                ratios.append(f"{fault} {np.max(np.nanmean(np.abs(rf[905:]), axis=0) / s0):.0f}")
-            print(f"  {mode:>15}: fault-free std X {s0[0]:.2e} F {s0[1]:.2e}; "
-                  f"persistence ratios {', '.join(ratios)}")  # fmt: skip
+        for position in (True, False):
+            model, wall = _fit(noise, position)
+            label = "F from X(t)" if position else "F from X(t-1)"
+            rec = _held_out(noise)
+            r = rec[["X", "F"]].to_numpy() - model.predict(rec, mode="series-parallel")
+            r = r[np.isfinite(r).all(axis=1)]
+            if not noise:
+                rms = np.sqrt(np.mean(r**2, axis=0))
+                print(f"noise-free NNFM(0), {label}: residual RMS X {rms[0]:.2e}, "
+                      f"F {rms[1]:.2e} (target 1e-3); training {wall:.1f} s")  # fmt: skip
+                continue
+            std = r.std(axis=0)
+            print(f"noisy NNFM(0), {label}: residual std X {std[0]:.2e} "
+                  f"({std[0] / SIGMA:.2f} sigma), F {std[1]:.2e} ({std[1] / SIGMA:.2f} sigma) "
+                  f"(target 1.5 sigma); training {wall:.1f} s")  # fmt: skip
+            if not position:
+                continue
+            _noise_budget(model)
+            free = simulate(1500, None, seed=3)
+            for mode in ("series-parallel", "parallel"):
+                r0 = free[["X", "F"]].to_numpy() - model.predict(free, mode=mode)
+                s0 = np.nanstd(r0[300:900], axis=0)
+                ratios = []
+                for fault in ("f1", "f2", "f7", "f15", "f18", "f19"):
+                    df = simulate(1500, profile_for_mode(fault, "abrupt-big"), seed=4)
+                    rf = df[["X", "F"]].to_numpy() - model.predict(df, mode=mode)
+                    ratio = np.max(np.nanmean(np.abs(rf[905:]), axis=0) / s0)
+                    ratios.append(f"{fault} {ratio:.0f}")
+                print(f"  {mode:>15}: fault-free std X {s0[0]:.2e} F {s0[1]:.2e}; "
+                      f"persistence ratios {', '.join(ratios)}")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ TRAINED = (*FAULTS, "f14")
 @pytest.fixture(scope="module")
 def bank():
     bank = train_damadics_bank(
-        ",".join(TRAINED), records=RecordSettings(duration_s=1000.0), random_state=3
+        ",".join(TRAINED), records=RecordSettings(duration_s=2000.0), random_state=3
     )
     calibrate_damadics_bank(
         bank, CalibrationSettings(run_duration_s=500.0, onset_s=200.0,

@@ -262,13 +262,24 @@ def train(
     mode: Annotated[
         str, typer.Option("--mode", help="Residual mode: series-parallel or parallel.")
     ] = "series-parallel",
+    flow_from_position: Annotated[
+        bool,
+        typer.Option(
+            "--flow-from-position/--no-flow-from-position",
+            help="The flow network also takes the position X(t).",
+        ),
+    ] = True,
 ) -> None:
     """Train the model bank NNFM(0) and NNFM(i) (records simulated unless --data)."""
     from nnfdi.damadics.records import RecordSettings
     from nnfdi.workflows import ModelSettings, bank_summary, parse_faults, train_damadics_bank
 
     n_models = 1 + len(parse_faults(faults))
-    model = ModelSettings(hidden_layer_sizes=_structure(structure), residual_mode=mode)
+    model = ModelSettings(
+        hidden_layer_sizes=_structure(structure),
+        residual_mode=mode,
+        flow_from_position=flow_from_position,
+    )
     records = RecordSettings(
         duration_s=duration,
         excitations=tuple(e for e in excitations.replace(" ", "").split(",") if e),

@@ -74,6 +74,12 @@ class ModelSettings:
         Lags of X, F in the regressor (empty: no output feedback).
     separate_outputs : bool
         One network per output instead of one with two outputs.
+    flow_from_position : bool
+        The flow network also takes the position X(t) (needs
+        ``separate_outputs``). The valve's flow is a static function of the
+        plug position and the pressures: given X(t), NNFM(0) estimates F to
+        about 1e-4 on noise-free data instead of inheriting the 1e-3 error of
+        the one-step X estimate (see the README).
     residual_mode : {"series-parallel", "parallel"}
         How the bank computes residuals.
     epochs, max_fail : int
@@ -86,10 +92,18 @@ class ModelSettings:
     input_lags: tuple[int, ...] = (0, 1, 2)
     output_lags: tuple[int, ...] = (1,)
     separate_outputs: bool = True
+    flow_from_position: bool = True
     residual_mode: str = "series-parallel"
     epochs: int = 1000
     max_fail: int = 6
     fractions: tuple[float, float, float] = (0.7, 0.15, 0.15)
+
+    def __post_init__(self):
+        if self.flow_from_position and not self.separate_outputs:
+            raise ValueError(
+                "flow_from_position=True needs separate_outputs=True "
+                "(or set flow_from_position=False for one network with two outputs)"
+            )
 
     def to_dict(self) -> dict:
         """Plain-data form."""
@@ -239,6 +253,7 @@ def train_damadics_bank(
         input_lags=model.input_lags,
         output_lags=model.output_lags,
         separate_outputs=model.separate_outputs,
+        flow_from_position=model.flow_from_position,
         fractions=model.fractions,
         lm_params={"epochs": model.epochs, "max_fail": model.max_fail},
         residual_mode=model.residual_mode,
@@ -280,6 +295,7 @@ def structure_selection_table(
         input_lags=model.input_lags,
         output_lags=model.output_lags,
         separate_outputs=model.separate_outputs,
+        flow_from_position=model.flow_from_position,
         epochs=model.epochs,
         max_fail=model.max_fail,
         random_state=random_state,

@@ -8,6 +8,7 @@ from typer.testing import CliRunner
 
 from nnfdi.cli import app
 from nnfdi.damadics import profile_for_mode, simulate
+from nnfdi.nn import ModelBank
 
 runner = CliRunner()
 
@@ -118,6 +119,14 @@ def test_train_from_a_folder_of_records(tmp_path):
     result = runner.invoke(app, ["train", "--out", str(out), "--faults", "f1", "--data",
                                  str(folder)])  # fmt: skip
     assert result.exit_code == 0, result.output
+    assert all(m.model.flow_from_position for m in ModelBank.load(out).models)
+    plain = tmp_path / "plain"
+    result = runner.invoke(app, ["train", "--out", str(plain), "--faults", "none", "--data",
+                                 str(folder), "--no-flow-from-position"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    (model,) = ModelBank.load(plain).models
+    assert not model.model.flow_from_position
+    assert [n.n_features_in_ for n in model.model.networks_] == [14, 14]
     result = runner.invoke(app, ["train", "--out", str(tmp_path / "b2"), "--faults", "f2",
                                  "--data", str(folder)])  # fmt: skip
     assert result.exit_code != 0 and "no records for f2" in result.output

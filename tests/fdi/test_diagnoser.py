@@ -293,3 +293,49 @@ def test_invalid_parameters(fake):
             Diagnoser(fake, **kwargs).run(make_record(20))
     with pytest.raises(ValueError, match="shape"):
         Diagnoser(fake).run_residuals(np.zeros((5, 3, 2)))
+
+
+@pytest.fixture(scope="module")
+def narx_bank():
+    """A real bank of small NARX models (trained on the synthetic records) and
+    calibrated: the monitor evaluates it inside its fused kernel."""
+    from nnfdi.fdi import calibrate
+    from nnfdi.nn import BankModel, ModelBank, NARXModel
+
+    from ._fakes import OFFSETS
+
+    models = []
+    for number, label in [(0, None), *((int(lab[1:]), lab) for lab in OFFSETS)]:
+        rec = make_record(400, fault=label, onset=0, seed=300 + number)
+        narx = NARXModel(
+            (3,), input_lags=(0, 1), separate_outputs=True, flow_from_position=True,
+            epochs=30, random_state=number,
+        ).fit(rec.iloc[:300], rec.iloc[300:])  # fmt: skip
+        models.append(BankModel(number, narx))
+    bank = ModelBank(models)
+    free = [make_record(600, seed=400), make_record(600, seed=401)]
+    faulty = {
+        lab: [(make_record(400, fault=lab, onset=200, seed=410 + i), 200.0)]
+        for i, lab in enumerate(OFFSETS)
+    }
+    calibrate(bank, free, faulty)
+    return bank
+
+
+@pytest.mark.parametrize("scheme", ["combined", "hierarchical", "single-stage"])
+def test_batch_equals_streaming_with_a_narx_bank(narx_bank, scheme):
+    rec = make_record(400, fault="f2", onset=200, seed=16)
+    rec.loc[[40, 260], "F"] = np.nan
+    rec.loc[[41], "P1"] = np.nan
+    rec = rec.drop(index=[100, 101, 300])
+    diagnoser = Diagnoser(narx_bank, scheme=scheme)
+    with pytest.warns(MissingSampleWarning):
+        res = diagnoser.run(rec)
+    monitor = diagnoser.monitor()
+    decisions = [monitor.update(row) for row in rec.itertuples(index=False)]
+    assert monitor._fused is not None  # the compiled bank path, not the generic streamer
+    _decisions_equal(res, decisions, np.searchsorted(res.timepts, rec.t.to_numpy()))
+    assert monitor.diagnosis == res.diagnosis
+    monitor.reset()
+    again = [monitor.update(row) for row in rec.itertuples(index=False)]
+    _decisions_equal(res, again, np.searchsorted(res.timepts, rec.t.to_numpy()))

@@ -138,3 +138,52 @@ def test_bad_lags_and_mode_raise():
     m = NARXModel((2,), epochs=2).fit(rec)
     with pytest.raises(ValueError, match="mode"):
         m.predict(rec, mode="free")
+
+
+@pytest.fixture(scope="module")
+def position_model():
+    rec = toy_record(400, seed=11)
+    train, val, _ = split_records(rec)
+    return NARXModel(
+        (5, 3), separate_outputs=True, flow_from_position=True, epochs=30, random_state=2
+    ).fit(train, val)
+
+
+def test_flow_from_position_takes_measured_position(position_model):
+    m = position_model
+    assert [net.n_features_in_ for net in m.networks_] == [m.n_regressors_, m.n_regressors_ + 1]
+    rec = toy_record(200, seed=12)
+    Phi, T, idx = build_regressors(rec)
+    est = m.predict(rec, "series-parallel")
+    ref = m.predict_regressors(Phi, position=T[:, 0])
+    np.testing.assert_allclose(est[idx[:, 1]], ref, atol=1e-13)
+    # the flow estimate follows the measured X(t): perturb X at one sample only
+    bumped = rec.copy()
+    bumped.loc[100, "X"] += 0.05
+    est2 = m.predict(bumped, "series-parallel")
+    assert est2[100, 1] != est[100, 1] and est2[100, 0] == est[100, 0]
+    np.testing.assert_array_equal(est2[:100], est[:100])
+
+
+@pytest.mark.parametrize("start", [None, 40])
+def test_flow_from_position_free_run_uses_own_position(position_model, start):
+    rec = toy_record(200, seed=13)
+    est = position_model.predict(rec, "parallel", start=start)
+    ref = narx_parallel_reference(position_model, rec, start=start)
+    np.testing.assert_allclose(est, ref, atol=1e-12, equal_nan=True)
+
+
+def test_flow_from_position_round_trip_and_validation(position_model):
+    rec = toy_record(120, seed=14)
+    m2 = NARXModel.from_dict(position_model.to_dict())
+    assert m2.flow_from_position
+    for mode in ("series-parallel", "parallel"):
+        np.testing.assert_array_equal(m2.predict(rec, mode), position_model.predict(rec, mode))
+    with pytest.raises(ValueError, match="separate_outputs"):
+        NARXModel(flow_from_position=True).fit(rec)
+    with pytest.raises(ValueError, match="flow_from_position"):
+        NARXModel(separate_outputs=True, flow_from_position=1).fit(rec)
+    d = position_model.to_dict()
+    d["meta"]["params"]["flow_from_position"] = False
+    with pytest.raises(ValueError, match="inputs do not match"):
+        NARXModel.from_dict(d)

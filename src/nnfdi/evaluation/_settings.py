@@ -64,6 +64,7 @@ def _model(**changes) -> ModelSettings:
         "input_lags": (0, 1, 2),
         "output_lags": (1,),
         "separate_outputs": True,
+        "flow_from_position": True,
         "residual_mode": "series-parallel",
         "epochs": 1000,
         "max_fail": 6,
@@ -203,7 +204,8 @@ def full_settings(random_state: int = 0) -> ReproductionSettings:
     """The full reproduction (under 20 min on 2 cores).
 
     The project's model defaults ((10, 8) network per output, input lags
-    0-2, X and F at t - 1, series-parallel residuals) trained for up to 200
+    0-2, X and F at t - 1, the flow network also taking X(t), series-parallel
+    residuals) trained for up to 200
     LM epochs on one 4000 s DGen record per model; the signature runs with
     every benchmark mode; the 44 scenarios over their whole horizons.
     """
@@ -240,7 +242,9 @@ def smoke_settings(random_state: int = 0) -> ReproductionSettings:
     """
     return ReproductionSettings(
         preset="smoke",
-        model=_model(hidden_layer_sizes=(6, 3), separate_outputs=False, epochs=8),
+        model=_model(
+            hidden_layer_sizes=(6, 3), separate_outputs=False, flow_from_position=False, epochs=8
+        ),
         records=RecordSettings(duration_s=400.0, excitations=("dgen",), noise=False),
         structures=((6, 3), (10, 8)),
         structure_records=RecordSettings(duration_s=300.0, excitations=("dgen",), noise=False),

@@ -13,6 +13,7 @@ import pandas as pd
 
 from . import _kernels as K
 from ._calibration import read_calibration
+from ._fused import _monitor_sample_packed
 from ._records import SampleReader, compute_residuals
 from .base import FAULT_FREE, CalibrationError, MissingSampleWarning, NotCalibratedError
 
@@ -26,6 +27,7 @@ SCHEMES = {
 }
 _CACHE_LIMIT = 1024
 _packed_kernel = K._diagnose_sample_packed
+_fused_kernel = _monitor_sample_packed
 _O_ALARM, _O_DETECTED, _O_DET_IDX, _O_TAU = K.O_ALARM, K.O_DETECTED, K.O_DET_IDX, K.O_TAU
 _O_MISSING, _O_BEST, _O_ISOLATED, _O_ISO_IDX = K.O_MISSING, K.O_BEST, K.O_ISOLATED, K.O_ISO_IDX
 _O_GROUP, _O_UNKNOWN = K.O_GROUP, K.O_UNKNOWN
@@ -809,17 +811,22 @@ class Monitor:
         self._t = None
         self._n = 0
         self._reader.reset()
-        if self._streamer is not None:
-            self._streamer.reset()
+        self._streamer = None
+        self._fused = None
 
     @property
     def n_samples(self):
         """int: samples processed since the last reset (filled gaps included)."""
         return self._n
 
+    def _start_streamer(self):
+        self._streamer = self._diagnoser.bank.streamer(mode=self._diagnoser.mode)
+        if self._plan.n_outputs == 2 and hasattr(self._streamer, "one_stream_kernel"):
+            # a bank of nnfdi.nn NARX models: evaluated inside the decision kernel
+            fc, ic, nst, ctl = self._streamer.one_stream_kernel()
+            self._fused = (fc, ic, nst, ctl, np.empty(self._nan_row.shape))
+
     def _streamer_update(self, values):
-        if self._streamer is None:
-            self._streamer = self._diagnoser.bank.streamer(mode=self._diagnoser.mode)
         r = self._streamer.update(np.array(values[:4]), np.array(values[4:]))
         r = np.ascontiguousarray(r, dtype=np.float64)
         if r.shape != self._nan_row.shape:
@@ -845,6 +852,18 @@ class Monitor:
         """
         t, values, missing, n_absent, gap_values = self._reader.read(sample)
         last_t = self._t
+        if self._streamer is None:
+            self._start_streamer()
+        if self._fused is not None:
+            fc, ic, nst, ctl, r = self._fused
+            bufs = (self._fbuf, self._ibuf, self._offsets)
+            if n_absent:
+                gap = np.array(gap_values, dtype=np.float64)
+                for j in range(n_absent):
+                    _fused_kernel(gap, True, fc, ic, nst, ctl, r, *bufs)
+                    self._decision(last_t + (j + 1) * self._plan.dt)
+            _fused_kernel(np.array(values, dtype=np.float64), missing, fc, ic, nst, ctl, r, *bufs)
+            return self._decision(t)
         for j in range(n_absent):
             self._streamer_update(gap_values)
             self._step(self._nan_row, last_t + (j + 1) * self._plan.dt)
@@ -875,8 +894,12 @@ class Monitor:
         return self._step(r, float(t))
 
     def _step(self, r, t):
-        plan = self._plan
         _packed_kernel(r, self._fbuf, self._ibuf, self._offsets)
+        return self._decision(t)
+
+    def _decision(self, t):
+        """The decision of the sample the kernel just processed, at time ``t``."""
+        plan = self._plan
         n = self._n
         self._n = n + 1
         self._t = t

@@ -13,9 +13,9 @@ from ._estimator import (
     _is_int,
     check_params,
 )
-from ._kernels import _narx_run
 from ._lm import LM_DEFAULTS
 from ._mlp import mlp_n_weights, unpack_weights
+from ._narx_kernels import _narx_run
 
 __all__ = [
     "INPUT_COLUMNS",
@@ -226,57 +226,106 @@ def split_records(records, fractions=(0.7, 0.15, 0.15)):
 
 
 # ----------------------------------------------------------------------------- evaluator
-def _effective_mlp(networks, d):
-    """One MLP on the full raw regressor with 2 raw outputs, from 1 or 2 networks.
+def _flatten_networks(models, d):
+    """Flat ``fc`` / ``ic`` buffers of the bank kernel (``_narx_kernels``).
 
-    Returns ``(sizes, w, xoff, xgain, yoff, ygain)``. Removed (constant) input
-    columns get zero weights, zero offset and zero gain. Two single-output
-    networks are combined block-diagonally (exact: the off-diagonal weights
-    are zeros).
+    Networks of the same shape are gathered in packs whose weights are
+    interleaved network by network, so that the kernel's innermost loop runs
+    over the networks of a pack. Each network reads only the regressor
+    columns it uses; shorter input lists are padded with a constant column
+    of zero weight. The flow network of a ``flow_from_position`` model
+    takes X(t) as regressor column ``d`` and is put in a second stage, after
+    the X networks.
     """
-    ref = networks[0]
-    mask = ref.input_mask_
-    for net in networks[1:]:
-        if not (
-            np.array_equal(net.input_mask_, mask)
-            and np.array_equal(net.x_scaler_.x_min_, ref.x_scaler_.x_min_)
-            and np.array_equal(net.x_scaler_.x_max_, ref.x_scaler_.x_max_)
+    from . import _narx_kernels as NK
+
+    position = any(getattr(m, "flow_from_position", False) for m in models)
+    width = d + 1 if position else d
+    packs = {}
+    yoff = np.zeros((len(models), 2))
+    ygain = np.ones((len(models), 2))
+    for mi, model in enumerate(models):
+        q0 = 0
+        for net in model.networks_:
+            stage = int(q0 == 1 and bool(getattr(model, "flow_from_position", False)))
+            if net.n_features_in_ != d + stage:
+                raise ValueError("network inputs do not match the model's regressors")
+            sizes = tuple(int(s) for s in net.layer_sizes_)
+            k = sizes[-1]
+            yoff[mi, q0 : q0 + k] = net.y_scaler_.x_offset_
+            ygain[mi, q0 : q0 + k] = net.y_scaler_.gain_
+            packs.setdefault((stage, sizes[1:]), []).append((mi, q0, net))
+            q0 += k
+        if q0 != 2:
+            raise ValueError("the networks of a NARX model must have 2 outputs in total")
+    il, ol = models[0].input_lags_, models[0].output_lags_
+    table_at = NK.HEADER + len(il) + len(ol)
+    int_at = table_at + NK.PACK_FIELDS * len(packs)
+    floats, ints, table = [], [], []
+    float_at, buffer = 0, 1
+    for (stage, tail), nets in sorted(packs.items(), key=lambda kv: kv[0]):
+        P = len(nets)
+        nin = max(int(net.input_mask_.sum()) for _, _, net in nets)
+        sizes = (nin, *tail)
+        buffer = max(buffer, max(sizes) * P)
+        cols = np.full((nin, P), width, dtype=np.int64)  # column ``width`` holds 0.0
+        xoff = np.zeros((nin, P))
+        xgain = np.zeros((nin, P))
+        layers = [
+            (np.zeros((a, b, P)), np.zeros((b, P)))
+            for a, b in zip(sizes[:-1], sizes[1:], strict=True)
+        ]
+        for n, (_, _, net) in enumerate(nets):
+            used = np.flatnonzero(net.input_mask_)
+            cols[: used.size, n] = used
+            xoff[: used.size, n] = net.x_scaler_.x_offset_
+            xgain[: used.size, n] = net.x_scaler_.gain_
+            for (W, b), (Wp, bp) in zip(
+                unpack_weights(net.weights_, net.layer_sizes_), layers, strict=True
+            ):
+                Wp[: W.shape[1], :, n] = W.T
+                bp[:, n] = b
+        row = np.zeros(NK.PACK_FIELDS, dtype=np.int64)
+        row[NK.P_NETS], row[NK.P_LAYERS], row[NK.P_STAGE] = P, len(sizes) - 1, stage
+        for field, arr in (
+            (NK.P_SIZES, np.array(sizes, dtype=np.int64)),
+            (NK.P_COLS, cols.ravel()),
+            (NK.P_MODEL, np.array([mi for mi, _, _ in nets], dtype=np.int64)),
+            (NK.P_Q0, np.array([q0 for _, q0, _ in nets], dtype=np.int64)),
         ):
-            raise ValueError("networks of one NARX model must share the input scaling")
-        if len(net.layer_sizes_) != len(ref.layer_sizes_):
-            raise ValueError("networks of one NARX model must have the same number of layers")
-    xoff = np.zeros(d)
-    xgain = np.zeros(d)
-    xoff[mask] = ref.x_scaler_.x_offset_
-    xgain[mask] = ref.x_scaler_.gain_
-    n_layers = len(ref.layer_sizes_) - 1
-    widths = [sum(net.layer_sizes_[l] for net in networks) for l in range(1, n_layers + 1)]
-    sizes = (d, *widths)
-    w = np.zeros(mlp_n_weights(sizes))
-    layers = unpack_weights(w, sizes)
-    r0 = [0] * (n_layers + 1)  # running offsets of each network's block per layer
-    for net in networks:
-        for l, (Wn, bn) in enumerate(unpack_weights(net.weights_, net.layer_sizes_)):
-            We, be = layers[l]
-            nout, nin = Wn.shape
-            rows = slice(r0[l + 1], r0[l + 1] + nout)
-            if l == 0:
-                We[rows, np.flatnonzero(mask)] = Wn
-            else:
-                We[rows, r0[l] : r0[l] + nin] = Wn
-            be[rows] = bn
-        for l in range(1, n_layers + 1):
-            r0[l] += net.layer_sizes_[l]
-    yoff = np.concatenate([net.y_scaler_.x_offset_ for net in networks])
-    ygain = np.concatenate([net.y_scaler_.gain_ for net in networks])
-    return sizes, w, xoff, xgain, yoff, ygain
+            row[field] = int_at
+            ints.append(arr)
+            int_at += arr.size
+        row[NK.P_X] = float_at
+        row[NK.P_W] = float_at + 2 * xoff.size
+        parts = [xoff.ravel(), xgain.ravel()]
+        for Wp, bp in layers:
+            parts += [Wp.ravel(), bp.ravel()]
+        floats += parts
+        float_at += sum(x.size for x in parts)
+        table.append(row)
+    header = np.zeros(NK.HEADER, dtype=np.int64)
+    header[NK.H_MODELS], header[NK.H_PACKS] = len(models), len(packs)
+    header[NK.H_N_IN_LAGS], header[NK.H_N_OUT_LAGS] = len(il), len(ol)
+    header[NK.H_MAX_LAG] = _max_lag(il, ol)
+    header[NK.H_LU] = max(il)
+    header[NK.H_LY] = max(ol) if ol else 0
+    header[NK.H_WIDTH] = width
+    header[NK.H_POSITION] = int(position)
+    header[NK.H_BUFFER] = buffer
+    header[NK.H_YOFF] = float_at
+    lags = np.array([*il, *ol], dtype=np.int64)
+    ic = np.concatenate([header, lags, *table, *ints]).astype(np.int64)
+    fc = np.concatenate([*floats, yoff.ravel(), ygain.ravel()])
+    return np.ascontiguousarray(fc), np.ascontiguousarray(ic)
 
 
 class NARXEvaluator:
     """Compiled evaluation of several NARX models with common lags.
 
-    Models with the same (effective) layer sizes are stacked and evaluated
-    together by one numba kernel.
+    The networks of all models are flattened into two buffers and evaluated
+    by one numba kernel, networks of the same shape side by side
+    (``nnfdi.nn._narx_kernels``).
 
     Parameters
     ----------
@@ -295,62 +344,39 @@ class NARXEvaluator:
         self.output_lags = ol
         self.max_lag = _max_lag(il, ol)
         self.n_models = len(models)
-        d = 4 * len(il) + 2 * len(ol)
-        groups = {}
-        for i, m in enumerate(models):
-            sizes, w, xoff, xgain, yoff, ygain = _effective_mlp(m.networks_, d)
-            groups.setdefault(sizes, []).append((i, w, xoff, xgain, yoff, ygain))
-        self._groups = []
-        for sizes, items in groups.items():
-            self._groups.append(
-                {
-                    "index": np.array([it[0] for it in items], dtype=np.int64),
-                    "sizes": np.array(sizes, dtype=np.int64),
-                    "W": np.ascontiguousarray(np.stack([it[1] for it in items])),
-                    "xoff": np.ascontiguousarray(np.stack([it[2] for it in items])),
-                    "xgain": np.ascontiguousarray(np.stack([it[3] for it in items])),
-                    "yoff": np.ascontiguousarray(np.stack([it[4] for it in items])),
-                    "ygain": np.ascontiguousarray(np.stack([it[5] for it in items])),
-                }
-            )
-        self._il = np.array(il, dtype=np.int64)
-        self._ol = np.array(ol, dtype=np.int64)
-        self._Lu = max(il)
-        self._Ly = max(ol) if ol else 0
+        self.fc, self.ic = _flatten_networks(models, 4 * len(il) + 2 * len(ol))
+        Lu, Ly = max(il), (max(ol) if ol else 0)
+        self._Lu, self._Ly = Lu, Ly
+        self.state_size = 4 * Lu + 2 * Ly + 2 * Ly * self.n_models
 
     def new_state(self, n_streams):
-        """Fresh evaluation state for ``n_streams`` streams (per model group)."""
-        S = int(n_streams)
-        return [
-            {
-                "u_hist": np.zeros((S, self._Lu, 4)),
-                "y_hist": np.zeros((S, self._Ly, 2)),
-                "yhat_hist": np.zeros((S, g["index"].size, self._Ly, 2)),
-                "count": np.zeros(1, dtype=np.int64),
-            }
-            for g in self._groups
-        ]
+        """Fresh evaluation state: ``(per-stream rows, sample counter)``."""
+        return np.zeros((int(n_streams), self.state_size)), np.zeros(1, dtype=np.int64)
 
-    @staticmethod
-    def resync(state):
+    def resync(self, state):
         """Make every model's past outputs equal to the measured ones (free-run restart)."""
-        for st in state:
-            st["yhat_hist"][...] = st["y_hist"][:, None, :, :]
+        rows = state[0]
+        lo = 4 * self._Lu
+        hi = lo + 2 * self._Ly
+        seen = rows[:, hi:].reshape(rows.shape[0], self.n_models, -1)
+        seen[...] = rows[:, None, lo:hi]
 
-    def run(self, U, Y, state, parallel, free_from=0):
+    def run(self, U, Y, state, parallel, free_from=0, out=None):
         """Estimates for a block of steps.
 
         Parameters
         ----------
         U : ndarray of shape (n_steps, n_streams, 4)
         Y : ndarray of shape (n_steps, n_streams, 2)
-        state : list
+        state : tuple
             From ``new_state`` (updated in place).
         parallel : bool
             Free-run (True) or one-step-ahead (False).
         free_from : int
             First sample number (counted from the start of the state) to
             estimate; earlier samples give NaN and feed measured outputs.
+        out : ndarray of shape (n_steps, n_streams, n_models, 2), optional
+            Where to write the estimates.
 
         Returns
         -------
@@ -358,40 +384,10 @@ class NARXEvaluator:
         """
         U = np.ascontiguousarray(U, dtype=np.float64)
         Y = np.ascontiguousarray(Y, dtype=np.float64)
-        T, S = U.shape[0], U.shape[1]
-        if len(self._groups) == 1:
-            g = self._groups[0]
-            out = np.empty((T, S, self.n_models, 2))
-            self._run_group(g, state[0], U, Y, parallel, free_from, out)
-            return out
-        out = np.empty((T, S, self.n_models, 2))
-        for g, st in zip(self._groups, state, strict=True):
-            o = np.empty((T, S, g["index"].size, 2))
-            self._run_group(g, st, U, Y, parallel, free_from, o)
-            out[:, :, g["index"], :] = o
+        if out is None:
+            out = np.empty((U.shape[0], U.shape[1], self.n_models, 2))
+        _narx_run(U, Y, out, self.fc, self.ic, state[0], state[1], bool(parallel), int(free_from))
         return out
-
-    def _run_group(self, g, st, U, Y, parallel, free_from, out):
-        _narx_run(
-            U,
-            Y,
-            st["u_hist"],
-            st["y_hist"],
-            st["yhat_hist"],
-            st["count"],
-            bool(parallel),
-            int(free_from),
-            int(self.max_lag),
-            self._il,
-            self._ol,
-            g["sizes"],
-            g["W"],
-            g["xoff"],
-            g["xgain"],
-            g["yoff"],
-            g["ygain"],
-            out,
-        )
 
     def estimates(self, U, Y, mode="series-parallel", start=None):
         """Batch estimates of one record.
@@ -438,6 +434,10 @@ class NARXModel(ParamsMixin):
         Lags of the outputs ``X, F`` fed back; ``()`` for no output feedback.
     separate_outputs : bool, default False
         False: one network with two outputs; True: one network per output.
+    flow_from_position : bool, default False
+        The flow network also takes the position X(t): measured in
+        series-parallel evaluation, the model's own estimate of X(t) in
+        parallel (free-run) evaluation. Needs ``separate_outputs=True``.
     epochs, goal, max_fail, min_grad, mu, mu_dec, mu_inc, mu_max
         Levenberg-Marquardt parameters (see ``MLPRegressorLM``).
     random_state : int >= 0 or None, default 0
@@ -465,8 +465,9 @@ class NARXModel(ParamsMixin):
     -----
     The regressor of sample t is, for each input lag ``d``,
     ``CV, P1, P2, T1`` at ``t - d``, then for each output lag ``d``, ``X, F`` at
-    ``t - d`` (``regressor_names`` gives the column names). Regressor
-    columns that are constant in the training data are removed by the
+    ``t - d`` (``regressor_names`` gives the column names); with
+    ``flow_from_position`` the flow network's regressor ends with ``X(t)``.
+    Regressor columns that are constant in the training data are removed by the
     networks. Training is always series-parallel (measured past outputs in the
     regressors), with early stopping on the validation records. Estimates can
     be computed series-parallel (one step ahead) or parallel (free run on the
@@ -478,6 +479,7 @@ class NARXModel(ParamsMixin):
         "input_lags",
         "output_lags",
         "separate_outputs",
+        "flow_from_position",
         *LM_DEFAULTS,
         "random_state",
     )
@@ -488,6 +490,7 @@ class NARXModel(ParamsMixin):
         input_lags=(0,),
         output_lags=(1,),
         separate_outputs=False,
+        flow_from_position=False,
         epochs=1000,
         goal=0.0,
         max_fail=6,
@@ -502,6 +505,7 @@ class NARXModel(ParamsMixin):
         self.input_lags = input_lags
         self.output_lags = output_lags
         self.separate_outputs = separate_outputs
+        self.flow_from_position = flow_from_position
         self.epochs = epochs
         self.goal = goal
         self.max_fail = max_fail
@@ -523,6 +527,12 @@ class NARXModel(ParamsMixin):
             raise ValueError(
                 f"parameter 'separate_outputs' must be a bool, got {self.separate_outputs!r}"
             )
+        if not isinstance(self.flow_from_position, (bool, np.bool_)):
+            raise ValueError(
+                f"parameter 'flow_from_position' must be a bool, got {self.flow_from_position!r}"
+            )
+        if self.flow_from_position and not self.separate_outputs:
+            raise ValueError("flow_from_position=True needs separate_outputs=True")
         rs = self.random_state
         if not (rs is None or (_is_int(rs) and rs >= 0)):
             raise ValueError(f"parameter 'random_state' must be an int >= 0 or None, got {rs!r}")
@@ -560,10 +570,13 @@ class NARXModel(ParamsMixin):
             if Pv.shape[0] == 0:
                 Pv = Tv = None
         if self.separate_outputs:
+            position = bool(self.flow_from_position)
             nets = []
             for k in range(2):
                 net = self._network(derive_seed(self.random_state, k))
-                net.fit(Phi, T[:, k], Pv, None if Tv is None else Tv[:, k])
+                Xk = _network_inputs(Phi, T, k, position)
+                Xvk = None if Pv is None else _network_inputs(Pv, Tv, k, position)
+                net.fit(Xk, T[:, k], Xvk, None if Tv is None else Tv[:, k])
                 nets.append(net)
         else:
             nets = [self._network(self.random_state).fit(Phi, T, Pv, Tv)]
@@ -605,12 +618,16 @@ class NARXModel(ParamsMixin):
             self._evaluator = NARXEvaluator([self])
         return self._evaluator
 
-    def predict_regressors(self, Phi):
-        """Estimates ``[X, F](t)`` from a regressor matrix (series-parallel).
+    def predict_regressors(self, Phi, position=None):
+        """Estimates ``[X, F](t)`` from a regressor matrix.
 
         Parameters
         ----------
         Phi : ndarray of shape (n_rows, n_regressors_)
+        position : ndarray of shape (n_rows,), optional
+            X(t) for the flow network of a ``flow_from_position`` model:
+            the measured position (series-parallel); by default the model's
+            own estimate of X(t) (as in a free run).
 
         Returns
         -------
@@ -619,7 +636,13 @@ class NARXModel(ParamsMixin):
         self._check_fitted()
         if len(self.networks_) == 1:
             return self.networks_[0].predict(Phi)
-        return np.column_stack([n.predict(Phi) for n in self.networks_])
+        x_hat = self.networks_[0].predict(Phi)
+        if getattr(self, "flow_from_position", False):
+            x_in = x_hat if position is None else np.asarray(position, dtype=np.float64)
+            f_hat = self.networks_[1].predict(np.column_stack([Phi, x_in]))
+        else:
+            f_hat = self.networks_[1].predict(Phi)
+        return np.column_stack([x_hat, f_hat])
 
     def predict(self, record, mode="series-parallel", start=None):
         """Estimates of X and F for every sample of one record.
@@ -681,6 +704,7 @@ class NARXModel(ParamsMixin):
         params["input_lags"] = [int(v) for v in params["input_lags"]]
         params["output_lags"] = [int(v) for v in params["output_lags"]]
         params["separate_outputs"] = bool(params["separate_outputs"])
+        params["flow_from_position"] = bool(params["flow_from_position"])
         for k in LM_DEFAULTS:
             v = params[k]
             params[k] = int(v) if _is_int(v) else float(v)
@@ -720,12 +744,29 @@ class NARXModel(ParamsMixin):
         if len(nets) not in (1, 2):
             raise ValueError(f"a NARXModel has 1 or 2 networks, got {len(nets)}")
         il, ol = _check_lags(meta["input_lags"], meta["output_lags"])
-        for net in nets:
-            if net.n_features_in_ != 4 * len(il) + 2 * len(ol):
+        position = bool(params.get("flow_from_position", False))
+        if position and len(nets) != 2:
+            raise ValueError("a flow_from_position model has one network per output")
+        for k, net in enumerate(nets):
+            extra = 1 if position and k == 1 else 0
+            if net.n_features_in_ != 4 * len(il) + 2 * len(ol) + extra:
                 raise ValueError("network inputs do not match the lags")
         if sum(n.n_outputs_ for n in nets) != 2:
             raise ValueError("the networks must have 2 outputs in total")
         return model._set_networks(nets, il, ol)
+
+
+def _network_inputs(Phi, T, k, position):
+    """Inputs of network ``k`` (0: X, 1: F) of a separate-output model.
+
+    With ``position``, the flow network also takes the position X(t) (the
+    first column of ``T``): the valve's flow is a static function of the
+    plug position and the pressures, so given X(t) it is learnt to about
+    1e-4 instead of inheriting the error of the one-step X estimate.
+    """
+    if k == 1 and position:
+        return np.column_stack([Phi, T[:, 0]])
+    return Phi
 
 
 def _remove_hidden_unit(weights, sizes, layer, unit):

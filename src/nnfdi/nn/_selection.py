@@ -8,7 +8,13 @@ import numpy as np
 
 from ._estimator import MLPRegressorLM, _is_real
 from ._mlp import unpack_weights
-from ._narx import NARXModel, _as_record_list, _remove_hidden_unit, build_regressors
+from ._narx import (
+    NARXModel,
+    _as_record_list,
+    _network_inputs,
+    _remove_hidden_unit,
+    build_regressors,
+)
 
 __all__ = [
     "DEFAULT_CANDIDATES",
@@ -212,14 +218,16 @@ def prune_hidden_units(model, train, val, tol=0.05, max_trials=None) -> PruningR
     nets = list(model.networks_)
     rows, removed = [], []
     trials = 0
+    position = bool(getattr(model, "flow_from_position", False))
     for k, net in enumerate(nets):
         cols = [k] if len(nets) == 2 else [0, 1]
         yt = T[:, cols[0]] if len(cols) == 1 else T
         yv = Tv[:, cols[0]] if len(cols) == 1 else Tv
-        ref = _val_mse_raw(net, Xv, yv)
+        Xk, Xvk = _network_inputs(X, T, k, position), _network_inputs(Xv, Tv, k, position)
+        ref = _val_mse_raw(net, Xvk, yv)
         current = net
         while True:
-            sal = _saliency(current, X)
+            sal = _saliency(current, Xk)
             order = sorted(
                 ((s, l + 1, u) for l, sl in enumerate(sal) for u, s in enumerate(sl)),
                 key=lambda t: (t[0], t[1], t[2]),
@@ -234,8 +242,8 @@ def prune_hidden_units(model, train, val, tol=0.05, max_trials=None) -> PruningR
                 w0, sizes = _remove_hidden_unit(current.weights_, current.layer_sizes_, layer, unit)
                 params = current.get_params()
                 params.update(hidden_layer_sizes=tuple(sizes[1:-1]), init_weights=w0)
-                cand = MLPRegressorLM(**params).fit(X, yt, Xv, yv)
-                v = _val_mse_raw(cand, Xv, yv)
+                cand = MLPRegressorLM(**params).fit(Xk, yt, Xvk, yv)
+                v = _val_mse_raw(cand, Xvk, yv)
                 ok = v <= (1.0 + tol) * ref
                 rows.append(
                     {

@@ -421,6 +421,30 @@ class BankStreamer:
         if self._state is not None:
             self._ev.resync(self._state)
 
+    def one_stream_kernel(self):
+        """Buffers of the compiled one-stream step, for callers that fuse it.
+
+        Returns
+        -------
+        fc, ic : ndarray
+            The flattened bank (read only).
+        state : ndarray of float64
+            A fresh state of one stream, with scratch space.
+        control : ndarray of int64
+            Samples seen, parallel flag and state length.
+
+        Notes
+        -----
+        ``nnfdi.nn._narx_kernels.bank_step(u, y, out, fc, ic, state, control)``
+        advances that state by one sample exactly as ``update`` would; the
+        streamer's own state is not used (the monitor of ``nnfdi.fdi`` calls it
+        from its fused kernel).
+        """
+        from ._narx_kernels import one_stream_buffers
+
+        state, control = one_stream_buffers(self._ev.ic, self.parallel)
+        return self._ev.fc, self._ev.ic, state, control
+
     def update(self, u, y):
         """Process one sample and return its residuals.
 
@@ -443,10 +467,10 @@ class BankStreamer:
             and getattr(y, "shape", None) == (2,)
         ):
             # One stream, the monitor's case: reuse preallocated buffers.
-            U, Y, out, group, state = self._fast
+            U, Y, out = self._fast
             U[0, 0] = u
             Y[0, 0] = y
-            self._ev._run_group(group, state, U, Y, self.parallel, 0, out)
+            self._ev.run(U, Y, self._state, self.parallel, 0, out)
             self.n_samples_seen += 1
             return Y[0, 0][None, :] - out[0, 0]
         u = np.asarray(u, dtype=np.float64)
@@ -465,11 +489,9 @@ class BankStreamer:
             self._state = self._ev.new_state(S)
             self.n_streams = S
             self._single = single
-            if single and len(self._ev._groups) == 1:
-                n_models = self._ev.n_models
+            if single:
                 self._fast = (np.empty((1, 1, 4)), np.empty((1, 1, 2)),
-                              np.empty((1, 1, n_models, 2)), self._ev._groups[0],
-                              self._state[0])  # fmt: skip
+                              np.empty((1, 1, self._ev.n_models, 2)))  # fmt: skip
         elif S != self.n_streams:
             raise ValueError(f"this streamer has {self.n_streams} streams, got {S}; call reset()")
         est = self._ev.run(u[None], y[None], self._state, self.parallel, 0)[0]
@@ -645,6 +667,7 @@ def train_bank(
     input_lags=(0,),
     output_lags=(1,),
     separate_outputs=False,
+    flow_from_position=False,
     fractions=(0.7, 0.15, 0.15),
     lm_params=None,
     residual_mode="series-parallel",
@@ -667,7 +690,7 @@ def train_bank(
     strengths : None, float, dict or sequence, default None
         Fault strength of each model's data (metadata only): one value for all
         faulty models, a dict by fault number or one entry per fault number.
-    hidden_layer_sizes, input_lags, output_lags, separate_outputs
+    hidden_layer_sizes, input_lags, output_lags, separate_outputs, flow_from_position
         ``NARXModel`` structure.
     fractions : sequence of float, default (0.7, 0.15, 0.15)
         Contiguous train / validation / test split of each record.
@@ -714,6 +737,7 @@ def train_bank(
         "input_lags": tuple(int(v) for v in input_lags),
         "output_lags": tuple(int(v) for v in output_lags),
         "separate_outputs": bool(separate_outputs),
+        "flow_from_position": bool(flow_from_position),
         **lm,
     }
     NARXModel(**base)._validate_params()

@@ -1,0 +1,46 @@
+"""Fused streaming kernel: the residuals of a NARX bank and the decision in one call.
+
+The monitor's per-sample cost is dominated by calls from Python into
+compiled code (each costs microseconds of argument checking); with a bank
+of ``nnfdi.nn`` NARX models, one call computes the 20 models' estimates,
+the residuals and the decision. It runs the same per-sample kernels as the
+batch path (``nnfdi.nn._narx_kernels._bank_sample`` and
+``_kernels._diagnose_sample``), so results are identical to
+``Diagnoser.run``. No fast-math flags anywhere on that path: results must
+not depend on how each caller's copy of the code is vectorised.
+
+Numba's on-disk cache of this kernel does not notice edits to the kernels it
+calls in other modules; after changing ``nnfdi/nn/_narx_kernels.py`` or
+``_kernels.py`` in a source tree, delete the ``*.nbi`` / ``*.nbc`` files
+under ``src/nnfdi`` (an installed release changes every file at once).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..nn._narx_kernels import bank_step
+from ._kernels import _diagnose_sample_packed
+
+__all__ = ["_monitor_sample_packed"]
+
+
+@njit(cache=True)
+def _monitor_sample_packed(values, missing, fc, ic, nst, ctl, r, fbuf, ibuf, offsets):
+    """One sample of `Monitor.update` on a NARX bank.
+
+    Parameters
+    ----------
+    values : (6,) CV, P1, P2, T1, X, F (held values for a missing sample).
+    missing : bool, the sample is missing (its residuals are NaN).
+    fc, ic, nst, ctl : the bank and its one-stream state
+        (``nnfdi.nn._narx_kernels.one_stream_buffers``), updated.
+    r : (n_models, 2) scratch; holds the residuals afterwards.
+    fbuf, ibuf, offsets : the monitor's packed decision state, updated.
+    """
+    bank_step(values[:4], values[4:6], r, fc, ic, nst, ctl)
+    for m in range(r.shape[0]):
+        for q in range(2):
+            r[m, q] = np.nan if missing else values[4 + q] - r[m, q]
+    _diagnose_sample_packed(r, fbuf, ibuf, offsets)

@@ -1,0 +1,277 @@
+"""Numba kernels that evaluate a bank of NARX models one sample at a time.
+
+A bank is flattened by ``NARXEvaluator`` into a float buffer ``fc`` (weights
+and scalings) and an int buffer ``ic`` (header, lags and a table of packs);
+the state of one stream is a float row (past inputs, past outputs, past
+outputs seen by each model). Networks of the same shape form a pack whose
+weights are interleaved network by network, so that the innermost loops run
+over the networks of the pack and vectorise, and tanh is applied to a whole
+layer of a pack at once (``_tanh_block``). Each network reads only the
+regressor columns it uses; there are no zero blocks.
+
+Batch (``_narx_run``) and streaming (``bank_step``, called by the monitor's
+fused kernel) run the same per-sample code, ``_bank_sample``, so their
+results are identical. Kernels do not validate; callers allocate.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["HEADER", "PACK_FIELDS", "_bank_sample", "_narx_run", "bank_step", "one_stream_buffers"]
+
+_YMIN = -1.0  # mapminmax lower bound of the scaled range
+
+# ---- header of ``ic`` ----
+H_MODELS = 0  # M
+H_PACKS = 1  # number of packs of networks
+H_N_IN_LAGS = 2
+H_N_OUT_LAGS = 3
+H_MAX_LAG = 4
+H_LU = 5  # largest input lag (rows of the input history)
+H_LY = 6  # largest output lag (rows of the output histories)
+H_WIDTH = 7  # regressor width D (the last column is X(t) when H_POSITION)
+H_POSITION = 8  # 1: some network takes X(t) as regressor column D - 1
+H_BUFFER = 9  # scratch length of a layer of a pack (max width * nets)
+H_YOFF = 10  # offset in fc of yoff (M, 2); ygain (M, 2) follows it
+HEADER = 11
+# ---- one row per pack in the table after the lags ----
+P_NETS = 0  # networks in the pack (P)
+P_LAYERS = 1  # weight layers
+P_SIZES = 2  # offset in ic of the layer sizes (n_layers + 1 ints)
+P_COLS = 3  # offset in ic of the input columns, (n_in, P); column D = constant 0
+P_MODEL = 4  # offset in ic of each network's model index (P)
+P_Q0 = 5  # offset in ic of each network's first output, 0 = X, 1 = F (P)
+P_X = 6  # offset in fc of the input offsets (n_in, P), then the input gains
+P_W = 7  # offset in fc of the layers: W (n_in, n_out, P), then b (n_out, P)
+P_STAGE = 8  # 0, or 1 for flow networks that take X(t) (evaluated after stage 0)
+PACK_FIELDS = 9
+
+
+@njit(cache=True, error_model="numpy")
+def _tanh_block(x, n, tmp):
+    """``x[:n] = tanh(x[:n])`` in three loops that vectorise; ``tmp`` is scratch.
+
+    exp(2x) = 2**k * e**r with k = round(2x / ln 2) and |r| <= ln2 / 2: a
+    degree-13 Taylor polynomial (Estrin's scheme) for e**r, and 2**k from the
+    bits of ``k + 1023`` left by the round-to-integer trick, shifted into the
+    exponent field. Absolute error below 4e-16 against ``np.tanh`` (the
+    cancellation of ``1 - 2 / (e**2x + 1)`` near 0 is absolute, not
+    relative); about three times faster than libm's tanh on AVX2.
+    """
+    bits = tmp.view(np.int64)
+    for i in range(n):
+        z = 2.0 * x[i]
+        z = -40.0 if z < -40.0 else z  # tanh(20) is 1 to double precision; NaN stays NaN
+        z = 40.0 if z > 40.0 else z
+        kb = z * 1.4426950408889634 + 6755399441055744.0  # 1.5 * 2**52: rounds z / ln2
+        k = kb - 6755399441055744.0
+        r = (z - k * 6.93147180369123816490e-01) - k * 1.90821492927058770002e-10
+        r2 = r * r
+        r4 = r2 * r2
+        r8 = r4 * r4
+        q0 = 1.0 + r
+        q1 = 0.5 + r * (1.0 / 6.0)
+        q2 = 1.0 / 24.0 + r * (1.0 / 120.0)
+        q3 = 1.0 / 720.0 + r * (1.0 / 5040.0)
+        q4 = 1.0 / 40320.0 + r * (1.0 / 362880.0)
+        q5 = 1.0 / 3628800.0 + r * (1.0 / 39916800.0)
+        q6 = 1.0 / 479001600.0 + r * (1.0 / 6227020800.0)
+        x[i] = (q0 + r2 * q1) + r4 * (q2 + r2 * q3) + r8 * ((q4 + r2 * q5) + r4 * q6)
+        tmp[i] = kb + 1023.0  # low mantissa bits: k + 1023, the biased exponent
+    for i in range(n):
+        bits[i] = bits[i] << 52
+    for i in range(n):
+        x[i] = 1.0 - 2.0 / (x[i] * tmp[i] + 1.0)
+
+
+@njit(cache=True, error_model="numpy")
+def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
+    """Estimates of every model for one sample of one stream; update its state.
+
+    Parameters
+    ----------
+    u : (4,) inputs CV, P1, P2, T1 at t; y : (2,) measured X, F at t.
+    out : (M, 2) estimates, written (NaN when not ``active``).
+    fc, ic : flattened bank (see the module docstring).
+    st : (state_size,) the stream's state, updated.
+    active : bool, estimate this sample (lags filled and free run started).
+    parallel : bool, feed back the models' own estimates.
+    V : (M, D + 1), a, b, work : (H_BUFFER,) scratch.
+    """
+    M = ic[H_MODELS]
+    n_packs = ic[H_PACKS]
+    n_il = ic[H_N_IN_LAGS]
+    n_ol = ic[H_N_OUT_LAGS]
+    Lu = ic[H_LU]
+    Ly = ic[H_LY]
+    D = ic[H_WIDTH]
+    position = ic[H_POSITION] == 1
+    yoff = ic[H_YOFF]
+    ygain = yoff + 2 * M
+    il0 = HEADER
+    ol0 = il0 + n_il
+    pt0 = ol0 + n_ol
+    yh0 = Lu * 4
+    yhat0 = yh0 + Ly * 2
+    if active:
+        # regressors: one row shared by all models, or one per model (free run)
+        rows = M if parallel else 1
+        for m in range(rows):
+            k = 0
+            for i in range(n_il):
+                lag = ic[il0 + i]
+                for q in range(4):
+                    V[m, k] = u[q] if lag == 0 else st[(lag - 1) * 4 + q]
+                    k += 1
+            src0 = yhat0 + m * Ly * 2 if parallel else yh0
+            for i in range(n_ol):
+                lag = ic[ol0 + i]
+                for q in range(2):
+                    V[m, k] = st[src0 + (lag - 1) * 2 + q]
+                    k += 1
+            if position:
+                V[m, D - 1] = y[0]
+            V[m, D] = 0.0
+        staged = False
+        for p in range(n_packs):
+            row = pt0 + p * PACK_FIELDS
+            P = ic[row + P_NETS]
+            n_layers = ic[row + P_LAYERS]
+            so = ic[row + P_SIZES]
+            co = ic[row + P_COLS]
+            mo = ic[row + P_MODEL]
+            qo = ic[row + P_Q0]
+            xo = ic[row + P_X]
+            off = ic[row + P_W]
+            if parallel and position and ic[row + P_STAGE] == 1 and not staged:
+                # free run: the flow networks see their model's own X(t)
+                for m in range(M):
+                    V[m, D - 1] = out[m, 0]
+                staged = True
+            nin = ic[so]
+            g = xo + nin * P
+            for j in range(nin):
+                for n in range(P):
+                    m = ic[mo + n] if parallel else 0
+                    c = j * P + n
+                    a[c] = (V[m, ic[co + c]] - fc[xo + c]) * fc[g + c] + _YMIN
+            src = a
+            dst = b
+            for l in range(n_layers):
+                ni = ic[so + l]
+                no = ic[so + l + 1]
+                bo = off + ni * no * P
+                for c in range(no * P):
+                    dst[c] = fc[bo + c]
+                for j in range(ni):
+                    for i in range(no):
+                        w0 = off + (j * no + i) * P
+                        d0 = i * P
+                        s0 = j * P
+                        for n in range(P):
+                            dst[d0 + n] += fc[w0 + n] * src[s0 + n]
+                if l < n_layers - 1:
+                    _tanh_block(dst, no * P, work)
+                off = bo + no * P
+                src, dst = dst, src
+            for q in range(ic[so + n_layers]):
+                for n in range(P):
+                    m = ic[mo + n]
+                    qq = ic[qo + n] + q
+                    out[m, qq] = (src[q * P + n] - _YMIN) / fc[ygain + 2 * m + qq] + fc[
+                        yoff + 2 * m + qq
+                    ]
+    else:
+        for m in range(M):
+            out[m, 0] = np.nan
+            out[m, 1] = np.nan
+    if Ly > 0:
+        for m in range(M):
+            base = yhat0 + m * Ly * 2
+            for j in range(Ly - 1, 0, -1):
+                st[base + 2 * j] = st[base + 2 * j - 2]
+                st[base + 2 * j + 1] = st[base + 2 * j - 1]
+            if parallel and active:
+                st[base] = out[m, 0]
+                st[base + 1] = out[m, 1]
+            else:
+                st[base] = y[0]
+                st[base + 1] = y[1]
+        for j in range(Ly - 1, 0, -1):
+            st[yh0 + 2 * j] = st[yh0 + 2 * j - 2]
+            st[yh0 + 2 * j + 1] = st[yh0 + 2 * j - 1]
+        st[yh0] = y[0]
+        st[yh0 + 1] = y[1]
+    for j in range(Lu - 1, 0, -1):
+        for q in range(4):
+            st[4 * j + q] = st[4 * (j - 1) + q]
+    if Lu > 0:
+        for q in range(4):
+            st[q] = u[q]
+
+
+@njit(cache=True, error_model="numpy")
+def _narx_run(U, Y, out, fc, ic, state, count, parallel, free_from):
+    """Estimates of a bank over a block of steps of several streams.
+
+    Parameters
+    ----------
+    U : (T, S, 4) inputs; Y : (T, S, 2) measured outputs.
+    out : (T, S, M, 2) estimates, NaN where not computed.
+    fc, ic : flattened bank.
+    state : (S, state_size) stream states, updated.
+    count : int64 (1,) samples seen so far by the streams, updated.
+    parallel : bool; free_from : int, first sample number to estimate.
+    """
+    T = U.shape[0]
+    S = U.shape[1]
+    V = np.zeros((ic[H_MODELS], ic[H_WIDTH] + 1))
+    a = np.empty(max(ic[H_BUFFER], 1))
+    b = np.empty(max(ic[H_BUFFER], 1))
+    work = np.empty(max(ic[H_BUFFER], 1))
+    for t in range(T):
+        c = count[0]
+        active = c >= ic[H_MAX_LAG] and c >= free_from
+        for s in range(S):
+            _bank_sample(
+                U[t, s], Y[t, s], out[t, s], fc, ic, state[s], active, parallel, V, a, b, work
+            )
+        count[0] = c + 1
+
+
+# ---- one stream in one buffer: the fused streaming path of nnfdi.fdi ----
+C_COUNT = 0  # samples seen
+C_PARALLEL = 1  # 1: free run
+C_STATE = 2  # length of the stream state at the start of the buffer
+N_CONTROL = 3
+
+
+def one_stream_buffers(ic, parallel):
+    """Float buffer (state, then scratch V, a, b, work) and int64 control of ``bank_step``."""
+    M, D, buf = int(ic[H_MODELS]), int(ic[H_WIDTH]), max(int(ic[H_BUFFER]), 1)
+    n_state = 4 * int(ic[H_LU]) + 2 * int(ic[H_LY]) * (1 + M)
+    nst = np.zeros(n_state + M * (D + 1) + 3 * buf)
+    ctl = np.zeros(N_CONTROL, dtype=np.int64)
+    ctl[C_PARALLEL] = int(bool(parallel))
+    ctl[C_STATE] = n_state
+    return nst, ctl
+
+
+@njit(cache=True, error_model="numpy")
+def bank_step(u, y, out, fc, ic, nst, ctl):
+    """``_bank_sample`` on the buffers of ``one_stream_buffers`` (counts the sample)."""
+    M = ic[H_MODELS]
+    W = ic[H_WIDTH] + 1
+    buf = max(ic[H_BUFFER], 1)
+    n_state = ctl[C_STATE]
+    v0 = n_state + M * W
+    V = nst[n_state:v0].reshape((M, W))
+    a = nst[v0 : v0 + buf]
+    b = nst[v0 + buf : v0 + 2 * buf]
+    work = nst[v0 + 2 * buf : v0 + 3 * buf]
+    c = ctl[C_COUNT]
+    active = c >= ic[H_MAX_LAG]
+    _bank_sample(u, y, out, fc, ic, nst[:n_state], active, ctl[C_PARALLEL] == 1, V, a, b, work)
+    ctl[C_COUNT] = c + 1

@@ -1,0 +1,95 @@
+"""The compiled bank evaluator against the networks' NumPy forward pass."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from nnfdi.nn import BankModel, ModelBank, NARXModel, build_regressors, split_records
+from nnfdi.nn._narx_kernels import _tanh_block
+
+from ._data import toy_record
+from ._reference import narx_parallel_reference
+
+
+@given(st.lists(st.floats(-60, 60, allow_nan=False), min_size=1, max_size=300))
+@settings(max_examples=60, deadline=None)
+def test_tanh_block_matches_numpy(values):
+    x = np.array(values)
+    y = x.copy()
+    _tanh_block(y, x.size, np.empty(x.size))
+    np.testing.assert_allclose(y, np.tanh(x), rtol=0, atol=4e-16)
+
+
+def test_tanh_block_edges_and_partial_length():
+    x = np.array([np.nan, np.inf, -np.inf, 0.0, 19.99, 20.01, -40.5, 0.5, 3.0])
+    y = x.copy()
+    _tanh_block(y, 8, np.empty(8))
+    assert np.isnan(y[0])
+    np.testing.assert_allclose(y[1:8], np.tanh(x[1:8]), rtol=0, atol=4e-16)
+    assert y[8] == 3.0  # beyond n: untouched
+
+
+@pytest.fixture(scope="module")
+def mixed_bank():
+    """Joint, separate and flow-from-position models of several shapes, one
+    trained where T1 is constant (its column is removed by the networks)."""
+    rec = toy_record(300, seed=21)
+    train, val, _ = split_records(rec)
+    flat = rec.copy()
+    flat["T1"] = 0.4
+    ftrain, fval, _ = split_records(flat)
+    kw = {"input_lags": (0, 1), "output_lags": (1, 2), "epochs": 8}
+    models = [
+        NARXModel((4, 2), random_state=1, **kw).fit(train, val),
+        NARXModel((3,), separate_outputs=True, random_state=2, **kw).fit(train, val),
+        NARXModel((4, 2), random_state=3, **kw).fit(ftrain, fval),
+        NARXModel((4, 2), separate_outputs=True, flow_from_position=True, random_state=4, **kw).fit(
+            train, val
+        ),
+        NARXModel((4, 2), separate_outputs=True, random_state=5, **kw).fit(ftrain, fval),
+    ]
+    assert models[2].networks_[0].input_mask_.sum() < models[0].networks_[0].input_mask_.sum()
+    return ModelBank([BankModel(i, m) for i, m in enumerate(models)])
+
+
+def test_bank_kernel_equals_numpy_series_parallel(mixed_bank):
+    rec = toy_record(150, seed=22)
+    est = mixed_bank.estimates(rec, "series-parallel")
+    for i, bm in enumerate(mixed_bank.models):
+        m = bm.model
+        Phi, T, idx = build_regressors(rec, m.input_lags_, m.output_lags_)
+        ref = m.predict_regressors(Phi, position=T[:, 0])
+        np.testing.assert_allclose(est[idx[:, 1], i], ref, rtol=0, atol=1e-13)
+        assert np.isnan(est[: m.max_lag_, i]).all()
+
+
+def test_bank_kernel_equals_reference_free_run(mixed_bank):
+    rec = toy_record(150, seed=23)
+    est = mixed_bank.estimates(rec, "parallel", start=30)
+    for i, bm in enumerate(mixed_bank.models):
+        ref = narx_parallel_reference(bm.model, rec, start=30)
+        np.testing.assert_allclose(est[:, i], ref, rtol=0, atol=1e-12, equal_nan=True)
+
+
+@pytest.mark.parametrize("mode", ["series-parallel", "parallel"])
+def test_bank_streams_equal_batch_exactly(mixed_bank, mode):
+    recs = [toy_record(80, seed=s) for s in (31, 32, 33)]
+    batch = np.stack([mixed_bank.residuals(r, mode) for r in recs], axis=1)
+    many = mixed_bank.streamer(mode)
+    one = mixed_bank.streamer(mode)
+    cols_u, cols_y = ["CV", "P1", "P2", "T1"], ["X", "F"]
+    for t in range(80):
+        u = np.stack([r[cols_u].to_numpy()[t] for r in recs])
+        y = np.stack([r[cols_y].to_numpy()[t] for r in recs])
+        np.testing.assert_array_equal(many.update(u, y), batch[t])
+        np.testing.assert_array_equal(one.update(u[1], y[1]), batch[t, 1])
+
+
+def test_nan_regressor_gives_nan_estimates(mixed_bank):
+    rec = toy_record(60, seed=24)
+    rec.loc[30, "P1"] = np.nan
+    est = mixed_bank.estimates(rec, "series-parallel")
+    assert np.isnan(est[30]).all()  # P1(t) enters every model at t = 30 and 31
+    assert np.isnan(est[31]).all()
+    assert np.isfinite(est[32]).all()
