@@ -104,3 +104,25 @@ def test_changed_setting_invalidates_only_what_depends_on_it(first_run):
     assert "diagnose-noise-off" in res.computed and "diagnose-noise-on" in res.computed
     assert "bank-noise-off" in res.reused and "calibrate-noise-on" in res.reused
     assert "records-noise-off" in res.reused
+
+
+def test_a_given_bank_is_used_for_both_noise_settings(first_run, tmp_path):
+    import shutil
+
+    from nnfdi.nn import ModelBank
+
+    out, _, _ = first_run
+    given = ModelBank.load(out / "bank-noise-on")
+    second = tmp_path / "given"
+    for part in ("records", "cache"):  # the simulated records do not depend on the bank
+        shutil.copytree(out / part, second / part)
+    res = reproduce(second, jobs=2, settings=smoke_settings(), bank=out / "bank-noise-on")
+    assert "bank-noise-off" in res.computed and "bank-noise-on" in res.computed
+    assert "records-noise-off" in res.reused and "calibrate-noise-off" in res.computed
+    for noise in ("noise-off", "noise-on"):
+        used = ModelBank.load(second / f"bank-{noise}")
+        for a, b in zip(used.models, given.models, strict=True):
+            for na, nb in zip(a.model.networks_, b.model.networks_, strict=True):
+                assert (na.weights_ == nb.weights_).all()
+    summary = json.loads((second / "summary.json").read_text())
+    assert {row["noise"] for row in summary} == {True, False}
