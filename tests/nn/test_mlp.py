@@ -92,6 +92,17 @@ def test_mapminmax_constant_column_passes_through():
     np.testing.assert_array_equal(sc2.transform(X), Z)
 
 
+def test_mapminmax_subnormal_range_is_constant_without_warning():
+    import warnings
+
+    X = np.array([[0.0, 0.0], [1e-308, 1.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sc = MapMinMax().fit(X)
+    assert sc.constant_.tolist() == [True, False]
+    assert np.isfinite(sc.gain_).all()
+
+
 @settings(max_examples=50, deadline=None)
 @given(
     arrays(

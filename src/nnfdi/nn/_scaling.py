@@ -68,7 +68,8 @@ class MapMinMax:
         x_max = np.asarray(x_max, dtype=np.float64).copy()
         xrange = x_max - x_min
         constant = ~(np.abs(xrange) >= np.finfo(np.float64).eps)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        # a range below eps (even a subnormal one, whose gain overflows) is constant
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             gain = (ymax - ymin) / xrange
         gain[constant] = 1.0
         offset = x_min.copy()
