@@ -440,6 +440,16 @@ def signatures(
         write_table(table.to_frame().reset_index(), csv)
 
 
+StartOpt = Annotated[
+    float,
+    typer.Option(
+        "--start",
+        help="Diagnose from this time [s] on; the simulator's records begin with a start-up "
+        "transient of 20 s. 0 keeps every sample.",
+    ),
+]
+
+
 @app.command()
 @handle_errors
 def diagnose(
@@ -455,6 +465,7 @@ def diagnose(
         Path | None, typer.Option("--out", help="Write the per-sample table (.csv/.parquet).")
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+    start: StartOpt = 20.0,
 ) -> None:
     """Detect and isolate faults in a record; print the diagnosis."""
     import json
@@ -472,7 +483,7 @@ def diagnose(
     record = read_table(data)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        result = diagnose_record(b, record, window=window, scheme=scheme)
+        result = diagnose_record(b, record, window=window, scheme=scheme, start_s=start)
     for w in caught:
         err.print(f"warning: {w.message}", highlight=False)
     if out_path is not None:
@@ -522,13 +533,17 @@ def monitor(
     ] = "-",
     window: Annotated[float, typer.Option("--window", help="Window T [s].")] = 50.0,
     scheme: Annotated[str, typer.Option("--scheme", help="Decision scheme.")] = "combined",
+    start: StartOpt = 20.0,
 ) -> None:
     """Diagnose CSV rows as they arrive; print a line whenever the decision changes."""
     from nnfdi.workflows import monitor_stream
 
     stream = sys.stdin if input_path == "-" else open(input_path, encoding="utf-8")  # noqa: SIM115
     try:
-        for line in monitor_stream(_load_bank(bank), stream, window=window, scheme=scheme):
+        lines = monitor_stream(
+            _load_bank(bank), stream, window=window, scheme=scheme, start_s=start
+        )
+        for line in lines:
             print(line, flush=True)
     finally:
         if stream is not sys.stdin:

@@ -46,6 +46,7 @@ __all__ = [
     "describe_decision",
     "diagnose_record",
     "learn_single_stage_ratio",
+    "STARTUP_S",
     "monitor_stream",
     "parse_faults",
     "read_records",
@@ -526,22 +527,42 @@ def calibrate_damadics_bank(
     return summary
 
 
+#: Length of the simulator's start-up transient (the rod starts at rest), in s.
+STARTUP_S = 20.0
+
+
+def _check_start(start_s):
+    start = float(start_s)
+    if not math.isfinite(start):
+        raise ValueError(f"start time must be finite, got {start_s!r}")
+    return start
+
+
 def diagnose_record(bank, record: pd.DataFrame, window: float | None = 50.0,
-                    scheme: str = "combined", **options):  # fmt: skip
+                    scheme: str = "combined", start_s: float | None = None,
+                    **options):  # fmt: skip
     """Run the decision block over a record (see :class:`nnfdi.fdi.Diagnoser`).
 
-    ``window`` is T in s (None or inf: everything since tau). Returns the
+    ``window`` is T in s (None or inf: everything since tau). ``start_s``
+    leaves out the samples before that time (None keeps all); records of
+    the simulator need ``STARTUP_S`` for its start-up transient. Returns the
     :class:`nnfdi.fdi.DiagnosisResult`.
     """
     from nnfdi.fdi import Diagnoser
 
     if window is not None and math.isinf(window):
         window = None
+    if start_s is not None and "t" in record.columns:
+        start = _check_start(start_s)
+        record = record[record["t"].to_numpy(dtype=np.float64) >= start]
+        if record.empty:
+            raise ValueError(f"the record has no sample at or after t = {start:g} s")
     return Diagnoser(bank, window=window, scheme=scheme, **options).run(record)
 
 
 def _decision_key(d) -> tuple:
-    return (d.detected, d.group, d.isolated, d.most_probable)
+    # before detection the single stage's leaning is not a decision
+    return (d.detected, d.group, d.isolated, d.most_probable if d.detected else None)
 
 
 def describe_decision(d) -> str:
@@ -566,7 +587,8 @@ def describe_decision(d) -> str:
 
 
 def monitor_stream(bank, lines: Iterable[str], window: float | None = 50.0,
-                   scheme: str = "combined", **options):  # fmt: skip
+                   scheme: str = "combined", start_s: float | None = None,
+                   **options):  # fmt: skip
     """Diagnose CSV lines as they arrive; yield a line whenever the decision changes.
 
     Parameters
@@ -578,6 +600,8 @@ def monitor_stream(bank, lines: Iterable[str], window: float | None = 50.0,
         sample per line (1 s sampling; empty fields are missing values).
     window, scheme, **options
         As in :class:`nnfdi.fdi.Diagnoser`.
+    start_s : float or None
+        Samples before this time are read but not diagnosed (None: all).
 
     Yields
     ------
@@ -590,6 +614,7 @@ def monitor_stream(bank, lines: Iterable[str], window: float | None = 50.0,
 
     if window is not None and math.isinf(window):
         window = None
+    start = -math.inf if start_s is None else _check_start(start_s)
     monitor = Diagnoser(bank, window=window, scheme=scheme, **options).monitor()
     iterator = iter(lines)
     header = None
@@ -617,6 +642,8 @@ def monitor_stream(bank, lines: Iterable[str], window: float | None = 50.0,
             values = [float(fields[i]) if fields[i].strip() else math.nan for i in index]
         except ValueError:
             raise ValueError(f"line {number}: not a number in {line.strip()!r}") from None
+        if values[0] < start:
+            continue
         decision = monitor.update(dict(zip(RECORD_COLUMNS, values, strict=True)))
         key = _decision_key(decision)
         if key != last:

@@ -77,6 +77,24 @@ def test_calibrate_signatures_and_diagnose(calibrated, faulty_record, tmp_path):
     assert d["most_probable"] == "f18"
 
 
+def test_start_leaves_out_the_start_up_transient(calibrated, tmp_path):
+    df = simulate(700, profile_for_mode("f18", "abrupt-big", onset_s=400), seed=12)
+    path = tmp_path / "from0.csv"
+    df.to_csv(path, index=False)  # begins at t = 0, with the rod at rest
+    base = ["diagnose", "--bank", str(calibrated), "--data", str(path), "--json"]
+    d = json.loads(runner.invoke(app, base).output)
+    assert d["detected"] and d["detection_time"] >= 400
+    d0 = json.loads(runner.invoke(app, [*base, "--start", "0"]).output)
+    assert d0["detected"] and d0["detection_time"] < 20
+    late = runner.invoke(app, [*base, "--start", "1e6"])
+    assert late.exit_code != 0 and "no sample at or after" in late.output
+    result = runner.invoke(app, ["monitor", "--bank", str(calibrated), "--input", str(path)])
+    assert result.exit_code == 0, result.output
+    lines = result.output.strip().splitlines()
+    assert lines[0].startswith("t=20 s: no fault detected")
+    assert int(lines[1].split("fault detected at ")[1].split(" s")[0]) >= 400
+
+
 def test_monitor_reads_stdin(calibrated, faulty_record):
     text = faulty_record.read_text()
     result = runner.invoke(app, ["monitor", "--bank", str(calibrated)], input=text)
