@@ -322,13 +322,21 @@ def narx_bank():
     return bank
 
 
-@pytest.mark.parametrize("scheme", ["combined", "hierarchical", "single-stage"])
-def test_batch_equals_streaming_with_a_narx_bank(narx_bank, scheme):
+@pytest.mark.parametrize(
+    ("scheme", "mode"),
+    [
+        ("combined", None),
+        ("hierarchical", None),
+        ("single-stage", None),
+        ("combined", "parallel"),
+    ],
+)
+def test_batch_equals_streaming_with_a_narx_bank(narx_bank, scheme, mode):
     rec = make_record(400, fault="f2", onset=200, seed=16)
     rec.loc[[40, 260], "F"] = np.nan
     rec.loc[[41], "P1"] = np.nan
     rec = rec.drop(index=[100, 101, 300])
-    diagnoser = Diagnoser(narx_bank, scheme=scheme)
+    diagnoser = Diagnoser(narx_bank, scheme=scheme, mode=mode)
     with pytest.warns(MissingSampleWarning):
         res = diagnoser.run(rec)
     monitor = diagnoser.monitor()
