@@ -331,6 +331,14 @@ class NARXEvaluator:
     ----------
     models : list of NARXModel
         Fitted models with identical ``input_lags`` and ``output_lags``.
+
+    Attributes
+    ----------
+    fc, ic : ndarray of float64, int64
+        The flattened bank (layout in ``nnfdi.nn._narx_kernels``).
+    state_size : int
+        Length of one stream's state: past inputs, past measured outputs and
+        the past outputs each model sees.
     """
 
     def __init__(self, models):
