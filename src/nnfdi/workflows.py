@@ -79,7 +79,7 @@ class ModelSettings:
         The flow network also takes the position X(t) (needs
         ``separate_outputs``). The valve's flow is a static function of the
         plug position and the pressures: given X(t), NNFM(0) estimates F to
-        about 1e-4 on noise-free data instead of inheriting the 1e-3 error of
+        about 1e-5 on noise-free data instead of inheriting the 1e-3 error of
         the one-step X estimate (see the README).
     residual_mode : {"series-parallel", "parallel"}
         How the bank computes residuals.

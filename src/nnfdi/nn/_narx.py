@@ -770,7 +770,7 @@ def _network_inputs(Phi, T, k, position):
     With ``position``, the flow network also takes the position X(t) (the
     first column of ``T``): the valve's flow is a static function of the
     plug position and the pressures, so given X(t) it is learnt to about
-    1e-4 instead of inheriting the error of the one-step X estimate.
+    1e-5 instead of inheriting the error of the one-step X estimate.
     """
     if k == 1 and position:
         return np.column_stack([Phi, T[:, 0]])
