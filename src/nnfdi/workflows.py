@@ -304,7 +304,8 @@ def structure_selection_table(
 
 
 def bank_summary(bank) -> pd.DataFrame:
-    """One row per model: fault, strength, structure, epochs, stop reason, MSEs."""
+    """One row per model: fault, strength, structure (and whether the flow
+    network takes X(t)), epochs, stop reason, MSEs."""
     rows = []
     for m in bank.models:
         narx = m.model
@@ -314,6 +315,7 @@ def bank_summary(bank) -> pd.DataFrame:
                 "fault": m.fault_label,
                 "strength": m.strength,
                 "structure": str((*narx.hidden_layer_sizes, 2)),
+                "flow_from_position": bool(getattr(narx, "flow_from_position", False)),
                 "epochs": max(narx.n_epochs_),
                 "stop_reason": ",".join(narx.stop_reasons_),
                 "train_mse": m.data_settings.get("train_mse"),

@@ -46,6 +46,7 @@ def test_bank_info_json(bank_dir):
     assert [m["fault"] for m in info["models"]] == ["fault-free", "f1", "f18"]
     assert info["models"][1]["strength"] == 0.75
     assert all(m["structure"] == "(6, 3, 2)" and m["epochs"] >= 1 for m in info["models"])
+    assert all(m["flow_from_position"] is True for m in info["models"])
     assert info["calibrated"] in (False, True)
 
 
