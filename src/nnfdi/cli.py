@@ -17,6 +17,7 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
@@ -26,6 +27,8 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    # help texts are plain: units such as [s] must not be read as Rich markup
+    rich_markup_mode=None,
 )
 # Piped output gets a wide console so that tables are not squeezed to 80 columns.
 out = Console(width=None if sys.stdout.isatty() else 160)
@@ -39,7 +42,7 @@ NoiseOpt = Annotated[
 
 
 def _fail(message: str) -> None:
-    err.print(f"[bold red]Error:[/] {message}", highlight=False)
+    err.print(f"[bold red]Error:[/] {escape(str(message))}", highlight=False)
     raise typer.Exit(code=2)
 
 
@@ -193,8 +196,8 @@ def scenarios(
     df = scenario_table()
     table = Table("#")
     table.add_column("id", no_wrap=True)
-    for name in ("strength", "ramp [s]", "t_on", "t_from", "t_hor"):
-        table.add_column(name, justify="right")
+    for name in ("strength", "ramp [s]", "t_on [s]", "t_from [s]", "t_hor [s]"):
+        table.add_column(escape(name), justify="right")
     table.add_column("fault")
     for r in df.itertuples(index=False):
         table.add_row(
@@ -297,9 +300,11 @@ def train(
 
 
 def _print_frame(df, title: str | None = None) -> None:
-    table = Table(*[str(c) for c in df.columns], title=title)
+    table = Table(
+        *[escape(str(c)) for c in df.columns], title=None if title is None else escape(title)
+    )
     for row in df.itertuples(index=False):
-        table.add_row(*(_fmt(v) for v in row))
+        table.add_row(*(escape(_fmt(v)) for v in row))
     out.print(table)
 
 
@@ -485,7 +490,7 @@ def diagnose(
         warnings.simplefilter("always")
         result = diagnose_record(b, record, window=window, scheme=scheme, start_s=start)
     for w in caught:
-        err.print(f"warning: {w.message}", highlight=False)
+        err.print(f"warning: {escape(str(w.message))}", highlight=False)
     if out_path is not None:
         write_table(result.table, out_path)
     d = result.diagnosis.to_dict()

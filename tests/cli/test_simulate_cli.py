@@ -17,6 +17,17 @@ def test_scenarios_lists_the_catalogue(tmp_path):
     assert len(table) == 44
     assert sorted(table["t_hor_s"].unique()) == [1500, 2400, 5100, 85500]
     assert "f13-incipient" in result.output
+    assert "ramp [s]" in result.output  # units are text, not Rich markup
+
+
+@pytest.mark.parametrize(
+    ("command", "unit"),
+    [("simulate", "Record length [s]"), ("diagnose", "Window T [s]"), ("monitor", "[s]")],
+)
+def test_help_keeps_the_units(command, unit):
+    result = runner.invoke(app, [command, "--help"])
+    assert result.exit_code == 0, result.output
+    assert unit in " ".join(result.output.split())
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])
