@@ -46,7 +46,6 @@ __all__ = [
     "describe_decision",
     "diagnose_record",
     "learn_single_stage_ratio",
-    "STARTUP_S",
     "monitor_stream",
     "parse_faults",
     "read_records",
@@ -529,10 +528,6 @@ def calibrate_damadics_bank(
     return summary
 
 
-#: Length of the simulator's start-up transient (the rod starts at rest), in s.
-STARTUP_S = 20.0
-
-
 def _check_start(start_s):
     start = float(start_s)
     if not math.isfinite(start):
@@ -547,7 +542,8 @@ def diagnose_record(bank, record: pd.DataFrame, window: float | None = 50.0,
 
     ``window`` is T in s (None or inf: everything since tau). ``start_s``
     leaves out the samples before that time (None keeps all); records of
-    the simulator need ``STARTUP_S`` for its start-up transient. Returns the
+    the simulator need 20 s for their start-up transient (what
+    ``RecordSettings.discard_s`` drops from training records). Returns the
     :class:`nnfdi.fdi.DiagnosisResult`.
     """
     from nnfdi.fdi import Diagnoser

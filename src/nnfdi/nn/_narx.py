@@ -15,7 +15,7 @@ from ._estimator import (
 )
 from ._lm import LM_DEFAULTS
 from ._mlp import mlp_n_weights, unpack_weights
-from ._narx_kernels import _narx_run
+from ._narx_kernels import _narx_run, state_length
 
 __all__ = [
     "INPUT_COLUMNS",
@@ -355,7 +355,7 @@ class NARXEvaluator:
         self.fc, self.ic = _flatten_networks(models, 4 * len(il) + 2 * len(ol))
         Lu, Ly = max(il), (max(ol) if ol else 0)
         self._Lu, self._Ly = Lu, Ly
-        self.state_size = 4 * Lu + 2 * Ly + 2 * Ly * self.n_models
+        self.state_size = state_length(self.ic)
 
     def new_state(self, n_streams):
         """Fresh evaluation state: ``(per-stream rows, sample counter)``."""

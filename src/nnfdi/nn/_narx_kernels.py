@@ -19,7 +19,15 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["HEADER", "PACK_FIELDS", "_bank_sample", "_narx_run", "bank_step", "one_stream_buffers"]
+__all__ = [
+    "HEADER",
+    "PACK_FIELDS",
+    "_bank_sample",
+    "_narx_run",
+    "bank_step",
+    "one_stream_buffers",
+    "state_length",
+]
 
 _YMIN = -1.0  # mapminmax lower bound of the scaled range
 
@@ -248,10 +256,15 @@ C_STATE = 2  # length of the stream state at the start of the buffer
 N_CONTROL = 3
 
 
+def state_length(ic):
+    """Length of one stream's state: past inputs, past outputs, per-model outputs."""
+    return 4 * int(ic[H_LU]) + 2 * int(ic[H_LY]) * (1 + int(ic[H_MODELS]))
+
+
 def one_stream_buffers(ic, parallel):
     """Float buffer (state, then scratch V, a, b, work) and int64 control of ``bank_step``."""
     M, D, buf = int(ic[H_MODELS]), int(ic[H_WIDTH]), max(int(ic[H_BUFFER]), 1)
-    n_state = 4 * int(ic[H_LU]) + 2 * int(ic[H_LY]) * (1 + M)
+    n_state = state_length(ic)
     nst = np.zeros(n_state + M * (D + 1) + 3 * buf)
     ctl = np.zeros(N_CONTROL, dtype=np.int64)
     ctl[C_PARALLEL] = int(bool(parallel))

@@ -406,7 +406,6 @@ class BankStreamer:
     def reset(self):
         """Forget all past samples (lags must be filled again)."""
         self._state = None
-        self._single = None
         self._fast = None
         self.n_streams = None
         self.n_samples_seen = 0
@@ -488,7 +487,6 @@ class BankStreamer:
         if self._state is None:
             self._state = self._ev.new_state(S)
             self.n_streams = S
-            self._single = single
             if single:
                 self._fast = (np.empty((1, 1, 4)), np.empty((1, 1, 2)),
                               np.empty((1, 1, self._ev.n_models, 2)))  # fmt: skip
