@@ -6,7 +6,9 @@ Prints:
   first 4000 s of another run; DGen never repeats exactly since P2's period
   is pi seconds);
 - the residual std on noisy held-out data against the sensor noise sigma;
-- both with the flow network taking X(t) (the default) and X(t-1) only;
+- for the default model (flow network taking X(t), pressure predictors of
+  20 taps), without pressure predictors, and with the flow network taking
+  X(t-1) only;
 - the noise budget of the noisy residual: its std when groups of regressors
   are replaced by their noise-free twin (same run simulated without noise);
 - series-parallel against parallel residuals: mean |r| after the onset of
@@ -25,14 +27,21 @@ import numpy as np
 
 from nnfdi.damadics import profile_for_mode, simulate
 from nnfdi.damadics.records import RecordSettings, fault_records
-from nnfdi.nn import NARXModel, build_regressors, regressor_names, split_records
+from nnfdi.nn import NARXModel, regressor_names, split_records
 from nnfdi.workflows import ModelSettings
 
 SIGMA = 1.4142e-3
 
 
-def _fit(noise: bool, flow_from_position: bool = True):
-    m = ModelSettings(flow_from_position=flow_from_position)
+VARIANTS = {
+    "default": {},
+    "no pressure predictors": {"pressure_taps": 0},
+    "F from X(t-1)": {"flow_from_position": False},
+}
+
+
+def _fit(noise: bool, **changes):
+    m = ModelSettings(**changes)
     train, val, _ = split_records(fault_records(0, RecordSettings(noise=noise)), m.fractions)
     t0 = time.perf_counter()
     model = NARXModel(
@@ -41,6 +50,7 @@ def _fit(noise: bool, flow_from_position: bool = True):
         output_lags=m.output_lags,
         separate_outputs=m.separate_outputs,
         flow_from_position=m.flow_from_position,
+        pressure_taps=m.pressure_taps,
         max_fail=m.max_fail,
         random_state=0,
     ).fit(train, val)
@@ -59,32 +69,32 @@ def _noise_budget(model) -> None:
     regressors are swapped, the target keeps its noise. This shows where the
     noisy residual comes from.
     """
-    il, ol = model.input_lags_, model.output_lags_
-    names = regressor_names(il, ol)
+    names = regressor_names(model.input_lags_, model.output_lags_, model.pressure_taps_)
     noisy = _held_out(True)
     clean = simulate(7500, None, noise=False, seed=987654)
     clean = clean[clean["t"] >= 6500].reset_index(drop=True)
-    Pn, Tn, _ = build_regressors(noisy, il, ol)
-    Pc, Tc, _ = build_regressors(clean, il, ol)
+    Pn, Tn, _ = model.regressors(noisy)
+    Pc, Tc, _ = model.regressors(clean)
     groups = {
         "no regressor": [],
         "X, F at t-k": [i for i, n in enumerate(names) if n[0] in "XF"],
         "P1, P2": [i for i, n in enumerate(names) if n.startswith(("P1", "P2"))],
+        "X(t)": None,
         "every regressor": list(range(len(names))),
     }
     for label, cols in groups.items():
         P = Pn.copy()
-        P[:, cols] = Pc[:, cols]
-        position = Tc[:, 0] if cols == list(range(len(names))) else Tn[:, 0]
+        clean_position = cols is None or cols == list(range(len(names)))
+        P[:, cols or []] = Pc[:, cols or []]
+        position = Tc[:, 0] if clean_position else Tn[:, 0]
         r = (Tn - model.predict_regressors(P, position=position)).std(axis=0) / SIGMA
         print(f"    noise-free {label:>15}: residual std X {r[0]:.2f} sigma, F {r[1]:.2f} sigma")
 
 
 def main() -> None:
     for noise in (False, True):
-        for position in (True, False):
-            model, wall = _fit(noise, position)
-            label = "F from X(t)" if position else "F from X(t-1)"
+        for label, changes in VARIANTS.items():
+            model, wall = _fit(noise, **changes)
             rec = _held_out(noise)
             r = rec[["X", "F"]].to_numpy() - model.predict(rec, mode="series-parallel")
             r = r[np.isfinite(r).all(axis=1)]
@@ -97,7 +107,7 @@ def main() -> None:
             print(f"noisy NNFM(0), {label}: residual std X {std[0]:.2e} "
                   f"({std[0] / SIGMA:.2f} sigma), F {std[1]:.2e} ({std[1] / SIGMA:.2f} sigma) "
                   f"(target 1.5 sigma); training {wall:.1f} s")  # fmt: skip
-            if not position:
+            if label != "default":
                 continue
             _noise_budget(model)
             free = simulate(1500, None, seed=3)

@@ -257,7 +257,7 @@ def train(
     ] = None,
     duration: Annotated[
         float, typer.Option("--duration", help="Length of each simulated record [s].")
-    ] = 4000.0,
+    ] = 12000.0,
     excitations: Annotated[
         str,
         typer.Option("--excitations", help="Records per model: dgen, multisine, steps (a list)."),
@@ -272,6 +272,14 @@ def train(
             help="The flow network also takes the position X(t).",
         ),
     ] = True,
+    pressure_taps: Annotated[
+        int,
+        typer.Option(
+            "--pressure-taps",
+            min=0,
+            help="Past samples of the one-step predictors of P1, P2 (0: no predictors).",
+        ),
+    ] = 20,
 ) -> None:
     """Train the model bank NNFM(0) and NNFM(i) (records simulated unless --data)."""
     from nnfdi.damadics.records import RecordSettings
@@ -282,6 +290,7 @@ def train(
         hidden_layer_sizes=_structure(structure),
         residual_mode=mode,
         flow_from_position=flow_from_position,
+        pressure_taps=pressure_taps,
     )
     records = RecordSettings(
         duration_s=duration,

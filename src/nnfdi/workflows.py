@@ -80,6 +80,11 @@ class ModelSettings:
         plug position and the pressures: given X(t), NNFM(0) estimates F to
         about 1e-5 on noise-free data instead of inheriting the 1e-3 error of
         the one-step X estimate (see the README).
+    pressure_taps : int
+        Past samples of the linear one-step predictors of P1 and P2 whose
+        predictions join the regressors (0: none). The transducer noise on
+        the measured pressures passes into the X estimate through the plug
+        force; the predictions carry about a third of it (see the README).
     residual_mode : {"series-parallel", "parallel"}
         How the bank computes residuals.
     epochs, max_fail : int
@@ -93,6 +98,7 @@ class ModelSettings:
     output_lags: tuple[int, ...] = (1,)
     separate_outputs: bool = True
     flow_from_position: bool = True
+    pressure_taps: int = 20
     residual_mode: str = "series-parallel"
     epochs: int = 1000
     max_fail: int = 6
@@ -254,6 +260,7 @@ def train_damadics_bank(
         output_lags=model.output_lags,
         separate_outputs=model.separate_outputs,
         flow_from_position=model.flow_from_position,
+        pressure_taps=model.pressure_taps,
         fractions=model.fractions,
         lm_params={"epochs": model.epochs, "max_fail": model.max_fail},
         residual_mode=model.residual_mode,
@@ -296,6 +303,7 @@ def structure_selection_table(
         output_lags=model.output_lags,
         separate_outputs=model.separate_outputs,
         flow_from_position=model.flow_from_position,
+        pressure_taps=model.pressure_taps,
         epochs=model.epochs,
         max_fail=model.max_fail,
         random_state=random_state,
@@ -315,6 +323,7 @@ def bank_summary(bank) -> pd.DataFrame:
                 "strength": m.strength,
                 "structure": str((*narx.hidden_layer_sizes, 2)),
                 "flow_from_position": bool(getattr(narx, "flow_from_position", False)),
+                "pressure_taps": int(getattr(narx, "pressure_taps_", 0)),
                 "epochs": max(narx.n_epochs_),
                 "stop_reason": ",".join(narx.stop_reasons_),
                 "train_mse": m.data_settings.get("train_mse"),

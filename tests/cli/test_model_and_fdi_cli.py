@@ -16,8 +16,10 @@ runner = CliRunner()
 @pytest.fixture(scope="module")
 def bank_dir(tmp_path_factory):
     path = tmp_path_factory.mktemp("bank") / "bank"
+    # short pressure predictors: the first estimate comes at t = 4 s, inside
+    # the start-up transient that test_start_leaves_out_the_start_up_transient needs
     args = ["train", "--out", str(path), "--faults", "f1,f18", "--duration", "400",
-            "--seed", "1", "--jobs", "1"]  # fmt: skip
+            "--seed", "1", "--jobs", "1", "--pressure-taps", "2"]  # fmt: skip
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     return path
@@ -144,8 +146,15 @@ def test_train_from_a_folder_of_records(tmp_path):
                                  str(folder), "--no-flow-from-position"])  # fmt: skip
     assert result.exit_code == 0, result.output
     (model,) = ModelBank.load(plain).models
-    assert not model.model.flow_from_position
-    assert [n.n_features_in_ for n in model.model.networks_] == [14, 14]
+    assert not model.model.flow_from_position and model.model.pressure_taps_ == 20
+    # inputs at lags 0-2, X and F at t-1, predicted P1 and P2 at lags 0-2
+    assert [n.n_features_in_ for n in model.model.networks_] == [20, 20]
+    result = runner.invoke(app, ["train", "--out", str(plain), "--faults", "none", "--data",
+                                 str(folder), "--pressure-taps", "0"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    (model,) = ModelBank.load(plain).models
+    assert model.model.pressure_predictor_ is None
+    assert [n.n_features_in_ for n in model.model.networks_] == [14, 15]
     result = runner.invoke(app, ["train", "--out", str(tmp_path / "b2"), "--faults", "f2",
                                  "--data", str(folder)])  # fmt: skip
     assert result.exit_code != 0 and "no records for f2" in result.output

@@ -57,6 +57,21 @@ def lm_reference(
     return hist, w
 
 
+def predicted_pressures_reference(coef, U):
+    """One-step predictions of P1, P2 (columns 1, 2 of U), one sum per sample."""
+    if coef is None:
+        return None
+    taps = coef.shape[1] - 1
+    out = np.full((U.shape[0], 2), np.nan)
+    for t in range(taps, U.shape[0]):
+        for q in range(2):
+            acc = coef[q, taps]
+            for k in range(1, taps + 1):
+                acc += coef[q, k - 1] * U[t - k, 1 + q]
+            out[t, q] = acc
+    return out
+
+
 def narx_parallel_reference(model, record, start=None):
     """Free-run simulation of a NARXModel, one numpy predict per step."""
     from nnfdi.nn import INPUT_COLUMNS, OUTPUT_COLUMNS
@@ -67,10 +82,13 @@ def narx_parallel_reference(model, record, start=None):
     start = L if start is None else max(start, L)
     seen = Y.copy()  # outputs the model sees: measured before start, own estimates after
     est = np.full_like(Y, np.nan)
+    predicted = predicted_pressures_reference(model.pressure_predictor_, U)
     for t in range(start, len(record)):
         phi = [U[t - lag] for lag in model.input_lags_] + [
             seen[t - lag] for lag in model.output_lags_
         ]
+        if predicted is not None:
+            phi += [predicted[t - lag] for lag in model.input_lags_]
         est[t] = model.predict_regressors(np.concatenate(phi)[None, :])[0]
         seen[t] = est[t]
     return est

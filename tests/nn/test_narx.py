@@ -5,12 +5,13 @@ import pytest
 from nnfdi.nn import (
     NARXModel,
     build_regressors,
+    fit_pressure_predictor,
     regressor_names,
     split_records,
 )
 
 from ._data import toy_record
-from ._reference import narx_parallel_reference
+from ._reference import narx_parallel_reference, predicted_pressures_reference
 
 
 @pytest.fixture(scope="module")
@@ -187,3 +188,103 @@ def test_flow_from_position_round_trip_and_validation(position_model):
     d["meta"]["params"]["flow_from_position"] = False
     with pytest.raises(ValueError, match="inputs do not match"):
         NARXModel.from_dict(d)
+
+
+# ----------------------------------------------------------------------------- pressure predictors
+def _sine_record(n, offset, omega=0.6, seed=0):
+    t = np.arange(n, dtype=float)
+    rng = np.random.default_rng(seed)
+    return pd.DataFrame(
+        {
+            "t": t,
+            "CV": rng.uniform(0, 1, n),
+            "P1": offset + 0.04 * np.sin(omega * t),
+            "P2": 0.5 * offset + 0.01 * np.cos(omega * t),
+            "T1": np.full(n, 0.2),
+            "X": rng.uniform(0, 1, n),
+            "F": rng.uniform(0, 1, n),
+        }
+    )
+
+
+def test_pressure_predictor_is_exact_on_a_sinusoid_and_never_straddles_records():
+    # (1 - q^-1)(1 - 2 cos(w) q^-1 + q^-2) annihilates c + A sin(w t + phi) for
+    # any offset c: s(t) = (1 + 2 cos w)(s(t-1) - s(t-2)) + s(t-3). A row
+    # across the two records (offsets 0.8 and 0.3) would break it.
+    recs = [_sine_record(60, 0.8), _sine_record(50, 0.3)]
+    coef = fit_pressure_predictor(recs, 3)
+    g = 1 + 2 * np.cos(0.6)
+    np.testing.assert_allclose(coef, [[g, -g, 1.0, 0.0]] * 2, atol=1e-8)
+    Phi, T, idx = build_regressors(recs, (0, 1), (1,), coef)
+    assert Phi.shape == (56 + 46, 4 * 2 + 2 + 2 * 2)
+    assert regressor_names((0, 1), (1,), 3)[-4:] == [
+        "P1_pred(t-0)", "P2_pred(t-0)", "P1_pred(t-1)", "P2_pred(t-1)",
+    ]  # fmt: skip
+    U = np.vstack([r[["CV", "P1", "P2", "T1"]].to_numpy() for r in recs])
+    rows = idx[:, 1] + np.where(idx[:, 0] == 1, 60, 0)
+    np.testing.assert_allclose(Phi[:, -4:-2], U[rows][:, 1:3], atol=1e-10)  # exact prediction
+    np.testing.assert_allclose(Phi[:, -2:], U[rows - 1][:, 1:3], atol=1e-10)
+    assert idx[0, 1] == 4  # max input lag 1 + 3 taps
+
+
+def test_pressure_predictor_columns_match_the_slow_reference():
+    rec = toy_record(120, seed=15)
+    coef = fit_pressure_predictor(rec, 5)
+    Phi, _, idx = build_regressors(rec, (0, 2), (1,), coef)
+    ref = predicted_pressures_reference(coef, rec[["CV", "P1", "P2", "T1"]].to_numpy())
+    np.testing.assert_allclose(Phi[:, -4:-2], ref[idx[:, 1]], rtol=0, atol=1e-13)
+    np.testing.assert_allclose(Phi[:, -2:], ref[idx[:, 1] - 2], rtol=0, atol=1e-13)
+
+
+def test_pressure_predictor_reduces_dgen_transducer_noise():
+    from nnfdi.damadics import simulate
+
+    noisy = simulate(1200, None, noise=True, seed=41)
+    clean = simulate(1200, None, noise=False, seed=41)
+    coef = fit_pressure_predictor(noisy.iloc[20:800], 20)
+    U = noisy[["CV", "P1", "P2", "T1"]].to_numpy()[800:]
+    Uc = clean[["CV", "P1", "P2", "T1"]].to_numpy()[800:]
+    pred = predicted_pressures_reference(coef, U)[20:]
+    sigma = 1.4142e-3
+    measured = np.std(U[20:, 1:3] - Uc[20:, 1:3], axis=0) / sigma
+    predicted = np.std(pred - Uc[20:, 1:3], axis=0) / sigma
+    assert np.all(np.abs(measured - 1) < 0.15)
+    assert np.all(predicted < 0.6), predicted
+
+
+@pytest.fixture(scope="module")
+def predictor_model():
+    rec = toy_record(400, seed=16)
+    train, val, _ = split_records(rec)
+    return NARXModel(
+        (4,), separate_outputs=True, flow_from_position=True, pressure_taps=4, epochs=20
+    ).fit(train, val)
+
+
+def test_pressure_taps_model_shapes_and_round_trip(predictor_model):
+    m = predictor_model
+    assert m.pressure_taps_ == 4 and m.pressure_predictor_.shape == (2, 5)
+    assert m.max_lag_ == 4 and m.n_regressors_ == 4 + 2 + 2
+    rec = toy_record(100, seed=17)
+    Phi, T, idx = m.regressors(rec)
+    np.testing.assert_allclose(
+        m.predict(rec)[idx[:, 1]], m.predict_regressors(Phi, position=T[:, 0]), atol=1e-13
+    )
+    m2 = NARXModel.from_dict(m.to_dict())
+    np.testing.assert_array_equal(m2.pressure_predictor_, m.pressure_predictor_)
+    for mode in ("series-parallel", "parallel"):
+        np.testing.assert_array_equal(m2.predict(rec, mode), m.predict(rec, mode))
+    d = m.to_dict()
+    del d["arrays"]["pressure_predictor"]
+    with pytest.raises(ValueError, match="pressure predictor"):
+        NARXModel.from_dict(d)
+    d = m.to_dict()
+    d["arrays"]["pressure_predictor"] = d["arrays"]["pressure_predictor"][:, :3]
+    with pytest.raises(ValueError, match="pressure_taps"):
+        NARXModel.from_dict(d)
+
+
+@pytest.mark.parametrize("bad", [-1, 2.5, "3", True])
+def test_bad_pressure_taps_raise(bad):
+    with pytest.raises(ValueError, match="pressure_taps"):
+        NARXModel(pressure_taps=bad).fit(toy_record(50, seed=0))

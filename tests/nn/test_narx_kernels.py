@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from nnfdi.nn import BankModel, ModelBank, NARXModel, build_regressors, split_records
+from nnfdi.nn import BankModel, ModelBank, NARXModel, split_records
 from nnfdi.nn._narx_kernels import _tanh_block
 
 from ._data import toy_record
@@ -30,16 +30,17 @@ def test_tanh_block_edges_and_partial_length():
     assert y[8] == 3.0  # beyond n: untouched
 
 
-@pytest.fixture(scope="module")
-def mixed_bank():
+@pytest.fixture(scope="module", params=[0, 3], ids=["no-predictors", "pressure-taps-3"])
+def mixed_bank(request):
     """Joint, separate and flow-from-position models of several shapes, one
-    trained where T1 is constant (its column is removed by the networks)."""
+    trained where T1 is constant (its column is removed by the networks);
+    without and with pressure predictors (each model has its own)."""
     rec = toy_record(300, seed=21)
     train, val, _ = split_records(rec)
     flat = rec.copy()
     flat["T1"] = 0.4
     ftrain, fval, _ = split_records(flat)
-    kw = {"input_lags": (0, 1), "output_lags": (1, 2), "epochs": 8}
+    kw = {"input_lags": (0, 1), "output_lags": (1, 2), "epochs": 8, "pressure_taps": request.param}
     models = [
         NARXModel((4, 2), random_state=1, **kw).fit(train, val),
         NARXModel((3,), separate_outputs=True, random_state=2, **kw).fit(train, val),
@@ -58,7 +59,7 @@ def test_bank_kernel_equals_numpy_series_parallel(mixed_bank):
     est = mixed_bank.estimates(rec, "series-parallel")
     for i, bm in enumerate(mixed_bank.models):
         m = bm.model
-        Phi, T, idx = build_regressors(rec, m.input_lags_, m.output_lags_)
+        Phi, T, idx = m.regressors(rec)
         ref = m.predict_regressors(Phi, position=T[:, 0])
         np.testing.assert_allclose(est[idx[:, 1], i], ref, rtol=0, atol=1e-13)
         assert np.isnan(est[: m.max_lag_, i]).all()
@@ -90,6 +91,17 @@ def test_nan_regressor_gives_nan_estimates(mixed_bank):
     rec = toy_record(60, seed=24)
     rec.loc[30, "P1"] = np.nan
     est = mixed_bank.estimates(rec, "series-parallel")
-    assert np.isnan(est[30]).all()  # P1(t) enters every model at t = 30 and 31
-    assert np.isnan(est[31]).all()
-    assert np.isfinite(est[32]).all()
+    m = mixed_bank.models[0].model
+    # P1(t) enters every model at t = 30 and 31, and the predicted P1 for
+    # pressure_taps more samples
+    last = 30 + max(m.input_lags_) + m.pressure_taps_
+    assert np.isnan(est[30 : last + 1]).all()
+    assert np.isfinite(est[last + 1]).all()
+
+
+def test_models_with_different_pressure_taps_do_not_share_a_bank():
+    train, val, _ = split_records(toy_record(200, seed=25))
+    a = NARXModel((3,), epochs=2, pressure_taps=2).fit(train, val)
+    b = NARXModel((3,), epochs=2, pressure_taps=4).fit(train, val)
+    with pytest.raises(ValueError, match="pressure_taps"):
+        ModelBank([BankModel(0, a), BankModel(1, b)])

@@ -34,7 +34,10 @@ class RecordSettings:
     Parameters
     ----------
     duration_s : float
-        Length of each record [s] before the start-up is discarded.
+        Length of each record [s] before the start-up is discarded. With
+        transducer noise, 12000 s brings NNFM(0)'s noisy X residual from
+        about 1.5 to 1.37 sigma against 4000 s (the README's models section),
+        at three times the training time.
     excitations : tuple of str
         One record per entry, from ``"dgen"``, ``"multisine"``, ``"steps"``.
         The default trains on the DGen sinusoids only, the conditions the
@@ -50,7 +53,7 @@ class RecordSettings:
         Base seed.
     """
 
-    duration_s: float = 4000.0
+    duration_s: float = 12000.0
     excitations: tuple[str, ...] = ("dgen",)
     noise: bool = True
     discard_s: float = 20.0

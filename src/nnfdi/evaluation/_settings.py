@@ -65,6 +65,7 @@ def _model(**changes) -> ModelSettings:
         "output_lags": (1,),
         "separate_outputs": True,
         "flow_from_position": True,
+        "pressure_taps": 20,
         "residual_mode": "series-parallel",
         "epochs": 1000,
         "max_fail": 6,

@@ -32,6 +32,8 @@ INPUT_COLUMNS, OUTPUT_COLUMNS, MODES
     ``(CV, P1, P2, T1)``, ``(X, F)``, ``("series-parallel", "parallel")``.
 build_regressors, regressor_names, record_arrays
     Regressor matrices from records (DataFrames), never across records.
+fit_pressure_predictor
+    Least-squares one-step predictors of P1, P2 from their own past.
 split_records
     Contiguous train / validation / test blocks of each record.
 NARXModel
@@ -84,6 +86,7 @@ from ._narx import (
     NARXModel,
     build_regressors,
     derive_seed,
+    fit_pressure_predictor,
     record_arrays,
     regressor_names,
     split_records,
@@ -131,6 +134,7 @@ __all__ = [
     "TrainingRecord",
     "build_regressors",
     "derive_seed",
+    "fit_pressure_predictor",
     "fault_label",
     "mlp_forward",
     "mlp_jacobian",

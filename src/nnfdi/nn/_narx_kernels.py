@@ -3,7 +3,9 @@
 A bank is flattened by ``NARXEvaluator`` into a float buffer ``fc`` (weights
 and scalings) and an int buffer ``ic`` (header, lags and a table of packs);
 the state of one stream is a float row (past inputs, past outputs, past
-outputs seen by each model). Networks of the same shape form a pack whose
+outputs seen by each model). Models with pressure predictors read their
+predicted P1, P2 from their own columns of the regressor row, computed here
+from the input history. Networks of the same shape form a pack whose
 weights are interleaved network by network, so that the innermost loops run
 over the networks of the pack and vectorise, and tanh is applied to a whole
 layer of a pack at once (``_tanh_block``). Each network reads only the
@@ -37,13 +39,16 @@ H_PACKS = 1  # number of packs of networks
 H_N_IN_LAGS = 2
 H_N_OUT_LAGS = 3
 H_MAX_LAG = 4
-H_LU = 5  # largest input lag (rows of the input history)
+H_LU = 5  # rows of the input history: largest input lag + pressure taps
 H_LY = 6  # largest output lag (rows of the output histories)
 H_WIDTH = 7  # regressor width D (the last column is X(t) when H_POSITION)
 H_POSITION = 8  # 1: some network takes X(t) as regressor column D - 1
 H_BUFFER = 9  # scratch length of a layer of a pack (max width * nets)
 H_YOFF = 10  # offset in fc of yoff (M, 2); ygain (M, 2) follows it
-HEADER = 11
+H_TAPS = 11  # taps N of the pressure predictors (0: none)
+H_PREDICTOR = 12  # offset in fc of their coefficients (M, 2, N + 1)
+H_ROW = 13  # length of a regressor row: D + 1, then M blocks of 2 * n_in_lags
+HEADER = 14
 # ---- one row per pack in the table after the lags ----
 P_NETS = 0  # networks in the pack (P)
 P_LAYERS = 1  # weight layers
@@ -106,7 +111,7 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
     st : (state_size,) the stream's state, updated.
     active : bool, estimate this sample (lags filled and free run started).
     parallel : bool, feed back the models' own estimates.
-    V : (M, D + 1), a, b, work : (H_BUFFER,) scratch.
+    V : (M, H_ROW), a, b, work : (H_BUFFER,) scratch.
     """
     M = ic[H_MODELS]
     n_packs = ic[H_PACKS]
@@ -142,6 +147,21 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
             if position:
                 V[m, D - 1] = y[0]
             V[m, D] = 0.0
+        taps = ic[H_TAPS]
+        if taps > 0:
+            # each model's one-step predictions of P1, P2 at each input lag
+            K = 2 * n_il
+            for m in range(M):
+                r = m if parallel else 0
+                c0 = ic[H_PREDICTOR] + m * 2 * (taps + 1)
+                for i in range(n_il):
+                    lag = ic[il0 + i]
+                    for q in range(2):
+                        cq = c0 + q * (taps + 1)
+                        acc = fc[cq + taps]
+                        for k in range(1, taps + 1):
+                            acc += fc[cq + k - 1] * st[(lag + k - 1) * 4 + 1 + q]
+                        V[r, D + 1 + m * K + 2 * i + q] = acc
         staged = False
         for p in range(n_packs):
             row = pt0 + p * PACK_FIELDS
@@ -235,7 +255,7 @@ def _narx_run(U, Y, out, fc, ic, state, count, parallel, free_from):
     """
     T = U.shape[0]
     S = U.shape[1]
-    V = np.zeros((ic[H_MODELS], ic[H_WIDTH] + 1))
+    V = np.zeros((ic[H_MODELS], ic[H_ROW]))
     a = np.empty(max(ic[H_BUFFER], 1))
     b = np.empty(max(ic[H_BUFFER], 1))
     work = np.empty(max(ic[H_BUFFER], 1))
@@ -263,9 +283,9 @@ def state_length(ic):
 
 def one_stream_buffers(ic, parallel):
     """Float buffer (state, then scratch V, a, b, work) and int64 control of ``bank_step``."""
-    M, D, buf = int(ic[H_MODELS]), int(ic[H_WIDTH]), max(int(ic[H_BUFFER]), 1)
+    M, W, buf = int(ic[H_MODELS]), int(ic[H_ROW]), max(int(ic[H_BUFFER]), 1)
     n_state = state_length(ic)
-    nst = np.zeros(n_state + M * (D + 1) + 3 * buf)
+    nst = np.zeros(n_state + M * W + 3 * buf)
     ctl = np.zeros(N_CONTROL, dtype=np.int64)
     ctl[C_PARALLEL] = int(bool(parallel))
     ctl[C_STATE] = n_state
@@ -276,7 +296,7 @@ def one_stream_buffers(ic, parallel):
 def bank_step(u, y, out, fc, ic, nst, ctl):
     """``_bank_sample`` on the buffers of ``one_stream_buffers`` (counts the sample)."""
     M = ic[H_MODELS]
-    W = ic[H_WIDTH] + 1
+    W = ic[H_ROW]
     buf = max(ic[H_BUFFER], 1)
     n_state = ctl[C_STATE]
     v0 = n_state + M * W

@@ -13,7 +13,6 @@ from ._narx import (
     _as_record_list,
     _network_inputs,
     _remove_hidden_unit,
-    build_regressors,
 )
 
 __all__ = [
@@ -210,8 +209,8 @@ def prune_hidden_units(model, train, val, tol=0.05, max_trials=None) -> PruningR
     tol = _check_tol(tol)
     model._check_fitted()
     il, ol = model.input_lags_, model.output_lags_
-    X, T, _ = build_regressors(train, il, ol)
-    Xv, Tv, _ = build_regressors(val, il, ol)
+    X, T, _ = model.regressors(train)
+    Xv, Tv, _ = model.regressors(val)
     if Xv.shape[0] == 0:
         raise ValueError("pruning needs validation data")
     ref_mse = model.mse(val)
@@ -265,7 +264,7 @@ def prune_hidden_units(model, train, val, tol=0.05, max_trials=None) -> PruningR
                 break
         nets[k] = current
     pruned = NARXModel(**model.get_params())
-    pruned._set_networks(nets, il, ol)
+    pruned._set_networks(nets, il, ol, model.pressure_predictor_)
     if len(nets) == 1:
         pruned.hidden_layer_sizes = tuple(nets[0].layer_sizes_[1:-1])
     table = pd.DataFrame(

@@ -666,6 +666,7 @@ def train_bank(
     output_lags=(1,),
     separate_outputs=False,
     flow_from_position=False,
+    pressure_taps=0,
     fractions=(0.7, 0.15, 0.15),
     lm_params=None,
     residual_mode="series-parallel",
@@ -688,7 +689,7 @@ def train_bank(
     strengths : None, float, dict or sequence, default None
         Fault strength of each model's data (metadata only): one value for all
         faulty models, a dict by fault number or one entry per fault number.
-    hidden_layer_sizes, input_lags, output_lags, separate_outputs, flow_from_position
+    hidden_layer_sizes, input_lags, output_lags, separate_outputs, flow_from_position, pressure_taps
         ``NARXModel`` structure.
     fractions : sequence of float, default (0.7, 0.15, 0.15)
         Contiguous train / validation / test split of each record.
@@ -736,6 +737,7 @@ def train_bank(
         "output_lags": tuple(int(v) for v in output_lags),
         "separate_outputs": bool(separate_outputs),
         "flow_from_position": bool(flow_from_position),
+        "pressure_taps": pressure_taps,
         **lm,
     }
     NARXModel(**base)._validate_params()
