@@ -72,3 +72,19 @@ def test_pruning_respects_max_trials(data):
     model = NARXModel((3, 2), epochs=10, random_state=0).fit(train, val)
     res = prune_hidden_units(model, train, val, tol=0.0, max_trials=2)
     assert len(res.table) <= 2
+
+
+def test_pruning_keeps_the_pressure_predictors(data):
+    train, val, _ = data
+    model = NARXModel(
+        (4,), separate_outputs=True, flow_from_position=True, pressure_taps=3, epochs=20
+    ).fit(train, val)
+    res = prune_hidden_units(model, train, val, tol=0.5)
+    assert res.model.pressure_taps_ == 3
+    np.testing.assert_array_equal(res.model.pressure_predictor_, model.pressure_predictor_)
+    assert res.model.mse(val) <= 1.5 * res.reference_val_mse * (1 + 1e-9)
+    assert res.model.max_lag_ == 3  # input lag 0 + 3 taps
+    rec = toy_record(100, seed=9)
+    for mode in ("series-parallel", "parallel"):
+        est = res.model.predict(rec, mode)
+        assert np.isnan(est[:3]).all() and np.isfinite(est[3:]).all()
