@@ -284,6 +284,18 @@ def test_pressure_taps_model_shapes_and_round_trip(predictor_model):
         NARXModel.from_dict(d)
 
 
+def test_pressure_predictor_refuses_short_or_nan_records():
+    rec = toy_record(30, seed=18)
+    with pytest.raises(ValueError, match="too short"):
+        fit_pressure_predictor(rec.iloc[:5], 5)
+    bad = rec.copy()
+    bad.loc[10, "P2"] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        fit_pressure_predictor(bad, 3)
+    with pytest.raises(ValueError, match="taps"):
+        fit_pressure_predictor(rec, 0)
+
+
 @pytest.mark.parametrize("bad", [-1, 2.5, "3", True])
 def test_bad_pressure_taps_raise(bad):
     with pytest.raises(ValueError, match="pressure_taps"):

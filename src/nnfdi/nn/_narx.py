@@ -141,7 +141,7 @@ def fit_pressure_predictor(records, taps):
     Parameters
     ----------
     records : DataFrame or list of DataFrame
-        Records with columns ``CV, P1, P2, T1`` (normalised units).
+        Records with columns ``CV, P1, P2, T1, X, F`` (normalised units).
     taps : int >= 1
         Number of past samples.
 
@@ -160,6 +160,8 @@ def fit_pressure_predictor(records, taps):
         b = [U[taps:, q] for U in blocks if U.shape[0] > taps]
         if not A:
             raise ValueError(f"the records are too short for {taps} pressure taps")
+        if not all(np.isfinite(U[:, q]).all() for U in blocks):
+            raise ValueError("the pressures of the training records must be finite (no NaN)")
         coef[i] = np.linalg.lstsq(np.vstack(A), np.concatenate(b), rcond=None)[0]
     return coef
 
