@@ -105,3 +105,18 @@ def test_models_with_different_pressure_taps_do_not_share_a_bank():
     b = NARXModel((3,), epochs=2, pressure_taps=4).fit(train, val)
     with pytest.raises(ValueError, match="pressure_taps"):
         ModelBank([BankModel(0, a), BankModel(1, b)])
+
+
+def test_resync_restarts_the_free_run_and_keeps_the_predicted_pressures(mixed_bank):
+    # resync rewrites only the models' past outputs; with pressure predictors
+    # the block of predicted pressures behind them must survive it
+    rec = toy_record(120, seed=26)
+    batch = mixed_bank.residuals(rec, "parallel", start=50)
+    st_ = mixed_bank.streamer("parallel")
+    U, Y = rec[["CV", "P1", "P2", "T1"]].to_numpy(), rec[["X", "F"]].to_numpy()
+    out = []
+    for t in range(120):
+        if t == 50:
+            st_.resync()
+        out.append(st_.update(U[t], Y[t]))
+    np.testing.assert_array_equal(np.array(out)[50:], batch[50:])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import _narx_kernels as NK
 from ._estimator import (
     _LM_CONSTRAINTS,
     MLPRegressorLM,
@@ -336,8 +337,6 @@ def _flatten_networks(models, d):
     kernel's regressor rows (each model has its own predictor), where ``K``
     is the number of predicted regressors of a model.
     """
-    from . import _narx_kernels as NK
-
     position = any(getattr(m, "flow_from_position", False) for m in models)
     width = d + 1 if position else d
     il, ol = models[0].input_lags_, models[0].output_lags_
@@ -411,7 +410,7 @@ def _flatten_networks(models, d):
     header[NK.H_MODELS], header[NK.H_PACKS] = len(models), len(packs)
     header[NK.H_N_IN_LAGS], header[NK.H_N_OUT_LAGS] = len(il), len(ol)
     header[NK.H_MAX_LAG] = _max_lag(il, ol, taps)
-    header[NK.H_LU] = max(il) + taps
+    header[NK.H_LU] = max(max(il), taps)
     header[NK.H_LY] = max(ol) if ol else 0
     header[NK.H_WIDTH] = width
     header[NK.H_POSITION] = int(position)
@@ -420,6 +419,7 @@ def _flatten_networks(models, d):
     header[NK.H_TAPS] = taps
     header[NK.H_PREDICTOR] = float_at + yoff.size + ygain.size
     header[NK.H_ROW] = width + 1 + len(models) * K
+    header[NK.H_PRED_ROWS] = max(il) + 1 if taps else 0
     lags = np.array([*il, *ol], dtype=np.int64)
     ic = np.concatenate([header, lags, *table, *ints]).astype(np.int64)
     coefs = [m.pressure_predictor_.ravel() for m in models if taps]
@@ -462,8 +462,7 @@ class NARXEvaluator:
         self.max_lag = _max_lag(il, ol, taps)
         self.n_models = len(models)
         self.fc, self.ic = _flatten_networks(models, _n_regressors(il, ol, taps))
-        Lu, Ly = max(il) + taps, (max(ol) if ol else 0)
-        self._Lu, self._Ly = Lu, Ly
+        self._Lu, self._Ly = int(self.ic[NK.H_LU]), int(self.ic[NK.H_LY])
         self.state_size = state_length(self.ic)
 
     def new_state(self, n_streams):
@@ -475,7 +474,9 @@ class NARXEvaluator:
         rows = state[0]
         lo = 4 * self._Lu
         hi = lo + 2 * self._Ly
-        seen = rows[:, hi:].reshape(rows.shape[0], self.n_models, -1)
+        seen = rows[:, hi : hi + 2 * self._Ly * self.n_models].reshape(
+            rows.shape[0], self.n_models, -1
+        )
         seen[...] = rows[:, None, lo:hi]
 
     def run(self, U, Y, state, parallel, free_from=0, out=None):

@@ -3,13 +3,16 @@
 A bank is flattened by ``NARXEvaluator`` into a float buffer ``fc`` (weights
 and scalings) and an int buffer ``ic`` (header, lags and a table of packs);
 the state of one stream is a float row (past inputs, past outputs, past
-outputs seen by each model). Models with pressure predictors read their
-predicted P1, P2 from their own columns of the regressor row, computed here
-from the input history. Networks of the same shape form a pack whose
-weights are interleaved network by network, so that the innermost loops run
-over the networks of the pack and vectorise, and tanh is applied to a whole
-layer of a pack at once (``_tanh_block``). Each network reads only the
-regressor columns it uses; there are no zero blocks.
+outputs seen by each model, then each model's recent predicted pressures).
+Models with pressure predictors read their predicted P1, P2 from their own
+columns of the regressor row: each sample computes one prediction per model
+from the input history, and earlier lags come from the state.
+
+Networks of the same shape form a pack whose weights are interleaved network
+by network, so that the innermost loops run over the networks of the pack and
+vectorise, and tanh is applied to a whole layer of a pack at once
+(``_tanh_block``). Each network reads only the regressor columns it uses;
+there are no zero blocks.
 
 Batch (``_narx_run``) and streaming (``bank_step``, called by the monitor's
 fused kernel) run the same per-sample code, ``_bank_sample``, so their
@@ -39,7 +42,7 @@ H_PACKS = 1  # number of packs of networks
 H_N_IN_LAGS = 2
 H_N_OUT_LAGS = 3
 H_MAX_LAG = 4
-H_LU = 5  # rows of the input history: largest input lag + pressure taps
+H_LU = 5  # rows of the input history: max(largest input lag, pressure taps)
 H_LY = 6  # largest output lag (rows of the output histories)
 H_WIDTH = 7  # regressor width D (the last column is X(t) when H_POSITION)
 H_POSITION = 8  # 1: some network takes X(t) as regressor column D - 1
@@ -48,7 +51,8 @@ H_YOFF = 10  # offset in fc of yoff (M, 2); ygain (M, 2) follows it
 H_TAPS = 11  # taps N of the pressure predictors (0: none)
 H_PREDICTOR = 12  # offset in fc of their coefficients (M, 2, N + 1)
 H_ROW = 13  # length of a regressor row: D + 1, then M blocks of 2 * n_in_lags
-HEADER = 14
+H_PRED_ROWS = 14  # rows of each model's predicted P1, P2 (lags 0..largest input lag); 0: none
+HEADER = 15
 # ---- one row per pack in the table after the lags ----
 P_NETS = 0  # networks in the pack (P)
 P_LAYERS = 1  # weight layers
@@ -128,6 +132,24 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
     pt0 = ol0 + n_ol
     yh0 = Lu * 4
     yhat0 = yh0 + Ly * 2
+    taps = ic[H_TAPS]
+    Lp = ic[H_PRED_ROWS]
+    ph0 = yhat0 + M * Ly * 2
+    if taps > 0:
+        # every sample, also before the lags are filled: shift each model's
+        # predicted P1, P2 by one row and predict them at t from u(t-1..t-taps)
+        for m in range(M):
+            base = ph0 + m * Lp * 2
+            for j in range(Lp - 1, 0, -1):
+                st[base + 2 * j] = st[base + 2 * j - 2]
+                st[base + 2 * j + 1] = st[base + 2 * j - 1]
+            c0 = ic[H_PREDICTOR] + m * 2 * (taps + 1)
+            for q in range(2):
+                cq = c0 + q * (taps + 1)
+                acc = fc[cq + taps]
+                for k in range(taps):
+                    acc += fc[cq + k] * st[k * 4 + 1 + q]
+                st[base + q] = acc
     if active:
         # regressors: one row shared by all models, or one per model (free run)
         rows = M if parallel else 1
@@ -147,21 +169,15 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
             if position:
                 V[m, D - 1] = y[0]
             V[m, D] = 0.0
-        taps = ic[H_TAPS]
         if taps > 0:
-            # each model's one-step predictions of P1, P2 at each input lag
             K = 2 * n_il
             for m in range(M):
                 r = m if parallel else 0
-                c0 = ic[H_PREDICTOR] + m * 2 * (taps + 1)
+                base = ph0 + m * Lp * 2
                 for i in range(n_il):
                     lag = ic[il0 + i]
-                    for q in range(2):
-                        cq = c0 + q * (taps + 1)
-                        acc = fc[cq + taps]
-                        for k in range(1, taps + 1):
-                            acc += fc[cq + k - 1] * st[(lag + k - 1) * 4 + 1 + q]
-                        V[r, D + 1 + m * K + 2 * i + q] = acc
+                    V[r, D + 1 + m * K + 2 * i] = st[base + 2 * lag]
+                    V[r, D + 1 + m * K + 2 * i + 1] = st[base + 2 * lag + 1]
         staged = False
         for p in range(n_packs):
             row = pt0 + p * PACK_FIELDS
@@ -277,8 +293,10 @@ N_CONTROL = 3
 
 
 def state_length(ic):
-    """Length of one stream's state: past inputs, past outputs, per-model outputs."""
-    return 4 * int(ic[H_LU]) + 2 * int(ic[H_LY]) * (1 + int(ic[H_MODELS]))
+    """Length of one stream's state: past inputs, past outputs, per-model
+    outputs, per-model predicted pressures."""
+    M = int(ic[H_MODELS])
+    return 4 * int(ic[H_LU]) + 2 * int(ic[H_LY]) * (1 + M) + 2 * M * int(ic[H_PRED_ROWS])
 
 
 def one_stream_buffers(ic, parallel):
