@@ -1,7 +1,8 @@
 """Speed of the whole decision chain with a real 20-model bank.
 
 Times, with NNFM(0) and the 19 faulty models of a bank with the default
-structure ((10, 8) network per output, the flow network also taking X(t)):
+structure ((10, 8) network per output, the flow network also taking X(t),
+pressure predictors of 20 taps):
 - one stream: ``Diagnoser.monitor().update(sample)`` per sample, i.e. parsing,
   the 20 models' residuals and the decision (samples/s, median latency);
 - batched: the bank's streamer over many actuators at once (model
