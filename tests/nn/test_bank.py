@@ -290,3 +290,17 @@ def test_training_does_not_depend_on_jobs(bank):
         bank.models[0].model.networks_[0].weights_[:10],
         bank.models[1].model.networks_[0].weights_[:10],
     )
+
+
+def test_train_bank_with_pressure_predictors_saves_and_loads(tmp_path):
+    records_for = functools.partial(toy_records_for, n=200)
+    b = train_bank(records_for, [0, 1], lm_params=LM, pressure_taps=np.int64(3))
+    assert b.settings["training"]["pressure_taps"] == 3
+    assert all(m.model.pressure_taps_ == 3 for m in b.models)
+    b.save(tmp_path / "bank")
+    loaded = ModelBank.load(tmp_path / "bank")
+    rec = toy_record(80, seed=91)
+    np.testing.assert_array_equal(loaded.residuals(rec), b.residuals(rec))
+    assert np.isnan(b.residuals(rec)[:3]).all()
+    with pytest.raises(ValueError, match="pressure_taps"):
+        train_bank(records_for, [0], lm_params=LM, pressure_taps=-1)

@@ -21,7 +21,15 @@ import numpy as np
 
 from ._estimator import _is_int, _is_real
 from ._lm import LM_DEFAULTS
-from ._narx import MODES, NARXEvaluator, NARXModel, _check_mode, derive_seed, record_arrays
+from ._narx import (
+    MODES,
+    NARXEvaluator,
+    NARXModel,
+    _check_mode,
+    _check_taps,
+    derive_seed,
+    record_arrays,
+)
 from ._narx import split_records as _split_records
 
 __all__ = [
@@ -737,7 +745,7 @@ def train_bank(
         "output_lags": tuple(int(v) for v in output_lags),
         "separate_outputs": bool(separate_outputs),
         "flow_from_position": bool(flow_from_position),
-        "pressure_taps": pressure_taps,
+        "pressure_taps": _check_taps(pressure_taps),
         **lm,
     }
     NARXModel(**base)._validate_params()
