@@ -70,22 +70,19 @@ def _noise_budget(model) -> None:
     noisy residual comes from.
     """
     names = regressor_names(model.input_lags_, model.output_lags_, model.pressure_taps_)
-    noisy = _held_out(True)
-    clean = simulate(7500, None, noise=False, seed=987654)
-    clean = clean[clean["t"] >= 6500].reset_index(drop=True)
-    Pn, Tn, _ = model.regressors(noisy)
-    Pc, Tc, _ = model.regressors(clean)
+    Pn, Tn, _ = model.regressors(_held_out(True))
+    Pc, Tc, _ = model.regressors(_held_out(False))
+    # (regressor columns made noise-free, whether the flow network's X(t) is too)
     groups = {
-        "no regressor": [],
-        "X, F at t-k": [i for i, n in enumerate(names) if n[0] in "XF"],
-        "P1, P2": [i for i, n in enumerate(names) if n.startswith(("P1", "P2"))],
-        "X(t)": None,
-        "every regressor": list(range(len(names))),
+        "no regressor": ([], False),
+        "X, F at t-k": ([i for i, n in enumerate(names) if n[0] in "XF"], False),
+        "P1, P2": ([i for i, n in enumerate(names) if n.startswith(("P1", "P2"))], False),
+        "X(t)": ([], True),
+        "every regressor": (list(range(len(names))), True),
     }
-    for label, cols in groups.items():
+    for label, (cols, clean_position) in groups.items():
         P = Pn.copy()
-        clean_position = cols is None or cols == list(range(len(names)))
-        P[:, cols or []] = Pc[:, cols or []]
+        P[:, cols] = Pc[:, cols]
         position = Tc[:, 0] if clean_position else Tn[:, 0]
         r = (Tn - model.predict_regressors(P, position=position)).std(axis=0) / SIGMA
         print(f"    noise-free {label:>15}: residual std X {r[0]:.2f} sigma, F {r[1]:.2f} sigma")

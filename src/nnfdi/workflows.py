@@ -323,7 +323,7 @@ def bank_summary(bank) -> pd.DataFrame:
                 "strength": m.strength,
                 "structure": str((*narx.hidden_layer_sizes, 2)),
                 "flow_from_position": bool(getattr(narx, "flow_from_position", False)),
-                "pressure_taps": int(getattr(narx, "pressure_taps_", 0)),
+                "pressure_taps": narx.pressure_taps_,
                 "epochs": max(narx.n_epochs_),
                 "stop_reason": ",".join(narx.stop_reasons_),
                 "train_mse": m.data_settings.get("train_mse"),
