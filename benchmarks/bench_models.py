@@ -2,15 +2,20 @@
 
 Prints:
 - NNFM(0) one-step (series-parallel) residual RMS of X and F on noise-free
-  held-out data: the last 1000 s of a 7500 s DGen run (training uses the
-  first 4000 s of another run; DGen never repeats exactly since P2's period
-  is pi seconds);
-- the residual std on noisy held-out data against the sensor noise sigma;
+  held-out data, and the residual std on noisy held-out data against the
+  sensor noise sigma. Held out means the test block of NNFM(0)'s own records
+  (the last 15 %, never used for training or early stopping): the DGen
+  sinusoids are deterministic, so a noise-free DGen run over the training
+  block's time range would repeat training samples exactly;
 - for the default model (flow network taking X(t), pressure predictors of
-  20 taps), without pressure predictors, and with the flow network taking
-  X(t-1) only;
+  20 taps) with three seeds and their median, without pressure predictors,
+  and with the flow network taking X(t-1) only;
+- the same default model later in a DGen run, beyond the records' 12000 s:
+  the plant drifts slowly (the mean of X - CV rises by about 2 sigma over
+  30000 s), and the residuals grow with it;
 - the noise budget of the noisy residual: its std when groups of regressors
-  are replaced by their noise-free twin (same run simulated without noise);
+  are replaced by their noise-free twin (the same record simulated without
+  noise; CV noise moves the actuator, so the twin is close, not identical);
 - series-parallel against parallel residuals: mean |r| after the onset of
   big abrupt faults over the fault-free residual std (higher separates better),
   and the fault-free residual std of each mode;
@@ -33,6 +38,8 @@ from nnfdi.workflows import ModelSettings
 SIGMA = 1.4142e-3
 
 
+SEEDS = (0, 1, 2)
+LATER_WINDOWS_S = ((12500, 15500), (20000, 30000))
 VARIANTS = {
     "default": {},
     "no pressure predictors": {"pressure_taps": 0},
@@ -40,7 +47,7 @@ VARIANTS = {
 }
 
 
-def _fit(noise: bool, **changes):
+def _fit(noise: bool, random_state=0, **changes):
     m = ModelSettings(**changes)
     train, val, _ = split_records(fault_records(0, RecordSettings(noise=noise)), m.fractions)
     t0 = time.perf_counter()
@@ -52,14 +59,37 @@ def _fit(noise: bool, **changes):
         flow_from_position=m.flow_from_position,
         pressure_taps=m.pressure_taps,
         max_fail=m.max_fail,
-        random_state=0,
+        random_state=random_state,
     ).fit(train, val)
     return model, time.perf_counter() - t0
 
 
 def _held_out(noise: bool):
-    df = simulate(7500, None, noise=noise, seed=987654)
-    return df[df["t"] >= 6500].reset_index(drop=True)
+    """The test block of NNFM(0)'s records; noise-free: the same block without noise."""
+    m = ModelSettings()
+    return split_records(fault_records(0, RecordSettings(noise=noise)), m.fractions)[2][0]
+
+
+def _later(noise: bool, start_s: float, stop_s: float):
+    df = simulate(stop_s, None, noise=noise, seed=987654)
+    return df[df["t"] >= start_s].reset_index(drop=True)
+
+
+def _residual_figures(model, rec, noise: bool) -> np.ndarray:
+    """RMS of X, F (noise-free) or std in sensor sigmas (noisy) of the one-step residual."""
+    r = rec[["X", "F"]].to_numpy() - model.predict(rec, mode="series-parallel")
+    r = r[np.isfinite(r).all(axis=1)]
+    return r.std(axis=0) / SIGMA if noise else np.sqrt(np.mean(r**2, axis=0))
+
+
+def _report(noise: bool, label: str, figures: np.ndarray, wall: float | None = None) -> None:
+    timing = "" if wall is None else f"; training {wall:.1f} s"
+    if noise:
+        print(f"noisy NNFM(0), {label}: residual std X {figures[0]:.2f} sigma, "
+              f"F {figures[1]:.2f} sigma (target 1.5 sigma){timing}")  # fmt: skip
+    else:
+        print(f"noise-free NNFM(0), {label}: residual RMS X {figures[0]:.2e}, "
+              f"F {figures[1]:.2e} (target 1e-3){timing}")  # fmt: skip
 
 
 def _noise_budget(model) -> None:
@@ -90,21 +120,23 @@ def _noise_budget(model) -> None:
 
 def main() -> None:
     for noise in (False, True):
+        rec = _held_out(noise)
         for label, changes in VARIANTS.items():
-            model, wall = _fit(noise, **changes)
-            rec = _held_out(noise)
-            r = rec[["X", "F"]].to_numpy() - model.predict(rec, mode="series-parallel")
-            r = r[np.isfinite(r).all(axis=1)]
-            if not noise:
-                rms = np.sqrt(np.mean(r**2, axis=0))
-                print(f"noise-free NNFM(0), {label}: residual RMS X {rms[0]:.2e}, "
-                      f"F {rms[1]:.2e} (target 1e-3); training {wall:.1f} s")  # fmt: skip
-                continue
-            std = r.std(axis=0)
-            print(f"noisy NNFM(0), {label}: residual std X {std[0]:.2e} "
-                  f"({std[0] / SIGMA:.2f} sigma), F {std[1]:.2e} ({std[1] / SIGMA:.2f} sigma) "
-                  f"(target 1.5 sigma); training {wall:.1f} s")  # fmt: skip
+            seeds = SEEDS if label == "default" else SEEDS[:1]
+            runs = [_fit(noise, random_state=seed, **changes) for seed in seeds]
+            figures = [_residual_figures(model, rec, noise) for model, _ in runs]
+            for seed, f, (_, wall) in zip(seeds, figures, runs, strict=True):
+                _report(noise, f"{label}, seed {seed}", f, wall)
+            if len(seeds) > 1:
+                median = np.median(figures, axis=0)
+                _report(noise, f"{label}, median of {len(seeds)} seeds", median)
             if label != "default":
+                continue
+            model = runs[0][0]
+            for start_s, stop_s in LATER_WINDOWS_S:
+                f = _residual_figures(model, _later(noise, start_s, stop_s), noise)
+                _report(noise, f"seed 0, later in the run, t in [{start_s}, {stop_s}) s", f)
+            if not noise:
                 continue
             _noise_budget(model)
             free = simulate(1500, None, seed=3)

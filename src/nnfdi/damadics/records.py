@@ -35,9 +35,9 @@ class RecordSettings:
     ----------
     duration_s : float
         Length of each record [s] before the start-up is discarded. With
-        transducer noise, 12000 s brings NNFM(0)'s noisy X residual from
-        about 1.5 to 1.37 sigma against 4000 s (the README's models section),
-        at three times the training time.
+        transducer noise, 12000 s brings NNFM(0)'s noisy flow residual from
+        about 2.1 to 1.7 sigma against 4000 s, on held-out data (two seeds,
+        the README's models section), at three times the training time.
     excitations : tuple of str
         One record per entry, from ``"dgen"``, ``"multisine"``, ``"steps"``.
         The default trains on the DGen sinusoids only, the conditions the
