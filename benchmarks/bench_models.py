@@ -8,8 +8,10 @@ Prints:
   sinusoids are deterministic, so a noise-free DGen run over the training
   block's time range would repeat training samples exactly;
 - for the default model (flow network taking X(t), pressure predictors of
-  20 taps) with three seeds and their median, without pressure predictors,
-  and with the flow network taking X(t-1) only;
+  20 taps) with three seeds and their median; the same with 3 restarts per
+  network (noisy records only, where early stopping sometimes ends a run too
+  soon); without pressure predictors; and with the flow network taking
+  X(t-1) only;
 - the same default model later in a DGen run, beyond the records' 12000 s:
   the plant drifts slowly (the mean of X - CV rises by about 2 sigma over
   30000 s), and the residuals grow with it;
@@ -40,10 +42,12 @@ SIGMA = 1.4142e-3
 
 SEEDS = (0, 1, 2)
 LATER_WINDOWS_S = ((12500, 15500), (20000, 30000))
+# label: (changes to ModelSettings, seeds, noise settings)
 VARIANTS = {
-    "default": {},
-    "no pressure predictors": {"pressure_taps": 0},
-    "F from X(t-1)": {"flow_from_position": False},
+    "default": ({}, SEEDS, (False, True)),
+    "3 restarts": ({"n_restarts": 3}, SEEDS, (True,)),
+    "no pressure predictors": ({"pressure_taps": 0}, SEEDS[:1], (False, True)),
+    "F from X(t-1)": ({"flow_from_position": False}, SEEDS[:1], (False, True)),
 }
 
 
@@ -58,6 +62,7 @@ def _fit(noise: bool, random_state=0, **changes):
         separate_outputs=m.separate_outputs,
         flow_from_position=m.flow_from_position,
         pressure_taps=m.pressure_taps,
+        n_restarts=m.n_restarts,
         max_fail=m.max_fail,
         random_state=random_state,
     ).fit(train, val)
@@ -121,8 +126,9 @@ def _noise_budget(model) -> None:
 def main() -> None:
     for noise in (False, True):
         rec = _held_out(noise)
-        for label, changes in VARIANTS.items():
-            seeds = SEEDS if label == "default" else SEEDS[:1]
+        for label, (changes, seeds, noises) in VARIANTS.items():
+            if noise not in noises:
+                continue
             runs = [_fit(noise, random_state=seed, **changes) for seed in seeds]
             figures = [_residual_figures(model, rec, noise) for model, _ in runs]
             for seed, f, (_, wall) in zip(seeds, figures, runs, strict=True):

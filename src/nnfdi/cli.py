@@ -280,6 +280,14 @@ def train(
             help="Past samples of the one-step predictors of P1, P2 (0: no predictors).",
         ),
     ] = 20,
+    restarts: Annotated[
+        int,
+        typer.Option(
+            "--restarts",
+            min=1,
+            help="Networks trained per output, the lowest validation MSE kept.",
+        ),
+    ] = 1,
 ) -> None:
     """Train the model bank NNFM(0) and NNFM(i) (records simulated unless --data)."""
     from nnfdi.damadics.records import RecordSettings
@@ -291,6 +299,7 @@ def train(
         residual_mode=mode,
         flow_from_position=flow_from_position,
         pressure_taps=pressure_taps,
+        n_restarts=restarts,
     )
     records = RecordSettings(
         duration_s=duration,

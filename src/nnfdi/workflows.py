@@ -85,6 +85,11 @@ class ModelSettings:
         predictions join the regressors (0: none). The transducer noise on
         the measured pressures passes into the X estimate through the plug
         force; the predictions carry about a third of it (see the README).
+    n_restarts : int
+        Networks trained per output of each model, the lowest validation MSE
+        kept; on noisy records it guards against runs that early stopping
+        ended too soon, at ``n_restarts`` times the training time (see the
+        README).
     residual_mode : {"series-parallel", "parallel"}
         How the bank computes residuals.
     epochs, max_fail : int
@@ -99,6 +104,7 @@ class ModelSettings:
     separate_outputs: bool = True
     flow_from_position: bool = True
     pressure_taps: int = 20
+    n_restarts: int = 1
     residual_mode: str = "series-parallel"
     epochs: int = 1000
     max_fail: int = 6
@@ -261,6 +267,7 @@ def train_damadics_bank(
         separate_outputs=model.separate_outputs,
         flow_from_position=model.flow_from_position,
         pressure_taps=model.pressure_taps,
+        n_restarts=model.n_restarts,
         fractions=model.fractions,
         lm_params={"epochs": model.epochs, "max_fail": model.max_fail},
         residual_mode=model.residual_mode,
@@ -304,6 +311,7 @@ def structure_selection_table(
         separate_outputs=model.separate_outputs,
         flow_from_position=model.flow_from_position,
         pressure_taps=model.pressure_taps,
+        n_restarts=model.n_restarts,
         epochs=model.epochs,
         max_fail=model.max_fail,
         random_state=random_state,

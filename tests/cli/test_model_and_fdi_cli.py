@@ -150,11 +150,16 @@ def test_train_from_a_folder_of_records(tmp_path):
     # inputs at lags 0-2, X and F at t-1, predicted P1 and P2 at lags 0-2
     assert [n.n_features_in_ for n in model.model.networks_] == [20, 20]
     result = runner.invoke(app, ["train", "--out", str(plain), "--faults", "none", "--data",
-                                 str(folder), "--pressure-taps", "0"])  # fmt: skip
+                                 str(folder), "--pressure-taps", "0",
+                                 "--restarts", "2"])  # fmt: skip
     assert result.exit_code == 0, result.output
     (model,) = ModelBank.load(plain).models
     assert model.model.pressure_predictor_ is None
     assert [n.n_features_in_ for n in model.model.networks_] == [14, 15]
+    assert model.model.n_restarts == 2 and [len(s) for s in model.model.restart_mse_] == [2, 2]
+    result = runner.invoke(app, ["train", "--out", str(tmp_path / "b0"), "--faults", "none",
+                                 "--data", str(folder), "--restarts", "0"])  # fmt: skip
+    assert result.exit_code != 0 and "--restarts" in result.output
     result = runner.invoke(app, ["train", "--out", str(tmp_path / "b2"), "--faults", "f2",
                                  "--data", str(folder)])  # fmt: skip
     assert result.exit_code != 0 and "no records for f2" in result.output

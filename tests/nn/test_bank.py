@@ -304,3 +304,15 @@ def test_train_bank_with_pressure_predictors_saves_and_loads(tmp_path):
     assert np.isnan(b.residuals(rec)[:3]).all()
     with pytest.raises(ValueError, match="pressure_taps"):
         train_bank(records_for, [0], lm_params=LM, pressure_taps=-1)
+
+
+def test_train_bank_passes_restarts_to_every_model(tmp_path):
+    records_for = functools.partial(toy_records_for, n=200)
+    b = train_bank(records_for, [0, 2], lm_params=LM, n_restarts=np.int64(2))
+    assert b.settings["training"]["n_restarts"] == 2
+    assert all([len(s) for s in m.model.restart_mse_] == [2] for m in b.models)
+    b.save(tmp_path / "bank")
+    loaded = ModelBank.load(tmp_path / "bank")
+    assert [m.model.restart_mse_ for m in loaded.models] == [m.model.restart_mse_ for m in b.models]
+    with pytest.raises(ValueError, match="n_restarts"):
+        train_bank(records_for, [0], lm_params=LM, n_restarts=0)

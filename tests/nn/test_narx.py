@@ -132,6 +132,52 @@ def test_narx_seed_reproducibility():
     np.testing.assert_array_equal(a.networks_[0].weights_, b.networks_[0].weights_)
 
 
+def test_restarts_keep_the_lowest_validation_mse_and_round_trip():
+    rec = toy_record(300, seed=13)
+    train, val, _ = split_records(rec)
+    kw = {"hidden_layer_sizes": (4, 2), "separate_outputs": True, "epochs": 15, "random_state": 6}
+    one = NARXModel(**kw).fit(train, val)
+    three = NARXModel(**kw, n_restarts=3).fit(train, val)
+    assert [len(s) for s in one.restart_mse_] == [1, 1]
+    assert [len(s) for s in three.restart_mse_] == [3, 3]
+    kept = []
+    for k in range(2):
+        scores = three.restart_mse_[k]
+        # restart 0 is the single-start network; the others start elsewhere
+        assert scores[0] == one.restart_mse_[k][0] == one.networks_[k].val_mse_
+        assert len(set(scores)) == 3
+        assert three.networks_[k].val_mse_ == min(scores)
+        kept.append(int(np.argmin(scores)))
+        if kept[-1] == 0:
+            np.testing.assert_array_equal(three.networks_[k].weights_, one.networks_[k].weights_)
+    assert kept != [0, 0]  # these seeds exercise the choice of a later restart
+    again = NARXModel(**kw, n_restarts=3).fit(train, val)
+    assert again.restart_mse_ == three.restart_mse_
+    loaded = NARXModel.from_dict(three.to_dict())
+    assert loaded.n_restarts == 3 and loaded.restart_mse_ == three.restart_mse_
+    np.testing.assert_array_equal(loaded.predict(rec), three.predict(rec))
+    # without validation records the training MSE chooses
+    no_val = NARXModel(**kw, n_restarts=2).fit(train)
+    for net, scores in zip(no_val.networks_, no_val.restart_mse_, strict=True):
+        assert net.train_mse_ == min(scores)
+
+
+def test_models_saved_before_restarts_load_and_bad_restarts_raise():
+    rec = toy_record(200, seed=14)
+    m = NARXModel((3,), epochs=5, n_restarts=2).fit(rec)
+    d = m.to_dict()
+    del d["meta"]["restart_mse"], d["meta"]["params"]["n_restarts"]
+    old = NARXModel.from_dict(d)
+    assert old.n_restarts == 1 and old.restart_mse_ is None
+    d = m.to_dict()
+    d["meta"]["restart_mse"] = [["x"]]
+    with pytest.raises(ValueError, match="restart_mse"):
+        NARXModel.from_dict(d)
+    for bad in (0, 1.5, True, None):
+        with pytest.raises(ValueError, match="n_restarts"):
+            NARXModel((3,), n_restarts=bad).fit(rec)
+
+
 def test_bad_lags_and_mode_raise():
     rec = toy_record(50, seed=0)
     with pytest.raises(ValueError, match="output_lags"):

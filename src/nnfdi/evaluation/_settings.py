@@ -66,6 +66,7 @@ def _model(**changes) -> ModelSettings:
         "separate_outputs": True,
         "flow_from_position": True,
         "pressure_taps": 20,
+        "n_restarts": 1,
         "residual_mode": "series-parallel",
         "epochs": 1000,
         "max_fail": 6,

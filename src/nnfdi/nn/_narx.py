@@ -564,11 +564,18 @@ class NARXModel(ParamsMixin):
         pressures through the plug force, so the transducer noise on P1', P2'
         passes into the X estimate; the predictions carry much less of it,
         and the network learns how to blend them with the measured values.
+    n_restarts : int >= 1, default 1
+        Networks trained per output from different initialisations; the one
+        with the lowest validation MSE is kept (training MSE without
+        validation records). On noisy records early stopping sometimes ends
+        a run long before it has converged, and the validation MSE tells such
+        runs apart (see the README). Training time grows in proportion.
     epochs, goal, max_fail, min_grad, mu, mu_dec, mu_inc, mu_max
         Levenberg-Marquardt parameters (see ``MLPRegressorLM``).
     random_state : int >= 0 or None, default 0
         Seed of the initialisation (per-output networks use
-        ``derive_seed(random_state, k)``).
+        ``derive_seed(random_state, k)``; restart ``r >= 1`` of a network
+        seeded ``s`` uses ``derive_seed(s, r)``).
 
     Attributes
     ----------
@@ -592,6 +599,11 @@ class NARXModel(ParamsMixin):
         Stop reason of each network.
     n_epochs_ : list of int
         Epochs of each network.
+    restart_mse_ : list of list of float or None
+        Per network, the scaled-space MSE that chose among the restarts
+        (validation, else training), one entry per restart; the kept network
+        is the first with the lowest. None for models assembled from networks
+        (pruning) or loaded from files written before restarts existed.
 
     Notes
     -----
@@ -613,6 +625,7 @@ class NARXModel(ParamsMixin):
         "separate_outputs",
         "flow_from_position",
         "pressure_taps",
+        "n_restarts",
         *LM_DEFAULTS,
         "random_state",
     )
@@ -625,6 +638,7 @@ class NARXModel(ParamsMixin):
         separate_outputs=False,
         flow_from_position=False,
         pressure_taps=0,
+        n_restarts=1,
         epochs=1000,
         goal=0.0,
         max_fail=6,
@@ -641,6 +655,7 @@ class NARXModel(ParamsMixin):
         self.separate_outputs = separate_outputs
         self.flow_from_position = flow_from_position
         self.pressure_taps = pressure_taps
+        self.n_restarts = n_restarts
         self.epochs = epochs
         self.goal = goal
         self.max_fail = max_fail
@@ -669,6 +684,8 @@ class NARXModel(ParamsMixin):
         if self.flow_from_position and not self.separate_outputs:
             raise ValueError("flow_from_position=True needs separate_outputs=True")
         _check_taps(self.pressure_taps)
+        if not (_is_int(self.n_restarts) and self.n_restarts >= 1):
+            raise ValueError(f"parameter 'n_restarts' must be an int >= 1, got {self.n_restarts!r}")
         rs = self.random_state
         if not (rs is None or (_is_int(rs) and rs >= 0)):
             raise ValueError(f"parameter 'random_state' must be an int >= 0 or None, got {rs!r}")
@@ -681,6 +698,18 @@ class NARXModel(ParamsMixin):
             random_state=random_state,
             **lm,
         )
+
+    def _fit_network(self, seed, X, y, Xv, yv):
+        """Train ``n_restarts`` networks; the lowest validation (else training) MSE wins."""
+        best, best_score, scores = None, np.inf, []
+        for r in range(int(self.n_restarts)):
+            net = self._network(seed if r == 0 else derive_seed(seed, r)).fit(X, y, Xv, yv)
+            score = float(net.val_mse_ if Xv is not None else net.train_mse_)
+            scores.append(score)
+            # a NaN score (diverged run) never beats a finite one
+            if best is None or (np.isfinite(score) and score < best_score):
+                best, best_score = net, score if np.isfinite(score) else np.inf
+        return best, scores
 
     def fit(self, records, val_records=None):
         """Train series-parallel on the training records.
@@ -709,16 +738,17 @@ class NARXModel(ParamsMixin):
                 Pv = Tv = None
         if self.separate_outputs:
             position = bool(self.flow_from_position)
-            nets = []
+            fitted = []
             for k in range(2):
-                net = self._network(derive_seed(self.random_state, k))
                 Xk = _network_inputs(Phi, T, k, position)
                 Xvk = None if Pv is None else _network_inputs(Pv, Tv, k, position)
-                net.fit(Xk, T[:, k], Xvk, None if Tv is None else Tv[:, k])
-                nets.append(net)
+                yvk = None if Tv is None else Tv[:, k]
+                seed = derive_seed(self.random_state, k)
+                fitted.append(self._fit_network(seed, Xk, T[:, k], Xvk, yvk))
         else:
-            nets = [self._network(self.random_state).fit(Phi, T, Pv, Tv)]
-        self._set_networks(nets, il, ol, coef)
+            fitted = [self._fit_network(self.random_state, Phi, T, Pv, Tv)]
+        self._set_networks([net for net, _ in fitted], il, ol, coef)
+        self.restart_mse_ = [scores for _, scores in fitted]
         return self
 
     def _set_networks(self, nets, il, ol, pressure_predictor=None):
@@ -733,6 +763,7 @@ class NARXModel(ParamsMixin):
         self.records_ = [n.record_ for n in nets]
         self.stop_reasons_ = [n.stop_reason_ for n in nets]
         self.n_epochs_ = [n.n_epochs_ for n in nets]
+        self.restart_mse_ = None
         self._evaluator = None
         return self
 
@@ -862,6 +893,7 @@ class NARXModel(ParamsMixin):
         params["separate_outputs"] = bool(params["separate_outputs"])
         params["flow_from_position"] = bool(params["flow_from_position"])
         params["pressure_taps"] = int(params["pressure_taps"])
+        params["n_restarts"] = int(params["n_restarts"])
         for k in LM_DEFAULTS:
             v = params[k]
             params[k] = int(v) if _is_int(v) else float(v)
@@ -883,6 +915,8 @@ class NARXModel(ParamsMixin):
             "pressure_taps": int(self.pressure_taps_),
             "networks": nets_meta,
         }
+        if self.restart_mse_ is not None:
+            meta["restart_mse"] = [[_json_float(v) for v in s] for s in self.restart_mse_]
         return {"meta": meta, "arrays": arrays}
 
     @classmethod
@@ -921,7 +955,31 @@ class NARXModel(ParamsMixin):
                 raise ValueError("network inputs do not match the lags")
         if sum(n.n_outputs_ for n in nets) != 2:
             raise ValueError("the networks must have 2 outputs in total")
-        return model._set_networks(nets, il, ol, coef)
+        model._set_networks(nets, il, ol, coef)
+        restart_mse = meta.get("restart_mse")
+        if restart_mse is not None:
+            ok = isinstance(restart_mse, list) and len(restart_mse) == len(nets)
+            ok = ok and all(
+                isinstance(s, list) and s and all(v is None or _is_number(v) for v in s)
+                for s in restart_mse
+            )
+            if not ok:
+                raise ValueError("restart_mse must list the restarts' MSEs of each network")
+            model.restart_mse_ = [[_float_or_nan(v) for v in s] for s in restart_mse]
+        return model
+
+
+def _json_float(v):
+    v = float(v)
+    return v if np.isfinite(v) else None
+
+
+def _float_or_nan(v):
+    return float("nan") if v is None else float(v)
+
+
+def _is_number(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
 def _network_inputs(Phi, T, k, position):

@@ -675,6 +675,7 @@ def train_bank(
     separate_outputs=False,
     flow_from_position=False,
     pressure_taps=0,
+    n_restarts=1,
     fractions=(0.7, 0.15, 0.15),
     lm_params=None,
     residual_mode="series-parallel",
@@ -699,6 +700,9 @@ def train_bank(
         faulty models, a dict by fault number or one entry per fault number.
     hidden_layer_sizes, input_lags, output_lags, separate_outputs, flow_from_position, pressure_taps
         ``NARXModel`` structure.
+    n_restarts : int >= 1, default 1
+        Networks trained per output of each model; the lowest validation MSE
+        is kept (``NARXModel``).
     fractions : sequence of float, default (0.7, 0.15, 0.15)
         Contiguous train / validation / test split of each record.
     lm_params : dict or None
@@ -746,9 +750,11 @@ def train_bank(
         "separate_outputs": bool(separate_outputs),
         "flow_from_position": bool(flow_from_position),
         "pressure_taps": _check_taps(pressure_taps),
+        "n_restarts": n_restarts,
         **lm,
     }
     NARXModel(**base)._validate_params()
+    base["n_restarts"] = int(base["n_restarts"])  # numpy ints are not JSON
     tasks = [
         (f, {**base, "random_state": derive_seed(random_state, f)}, tuple(fractions))
         for f in fault_numbers
