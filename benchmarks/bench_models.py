@@ -21,7 +21,9 @@ Prints:
 - series-parallel against parallel residuals: mean |r| after the onset of
   big abrupt faults over the fault-free residual std (higher separates better),
   and the fault-free residual std of each mode;
-- training time of one model.
+- training time of one model;
+- the pressure predictors on multisine and random-step records: the test
+  blocks of the training records and records with other seeds.
 
 Run: ``python benchmarks/bench_models.py``.
 """
@@ -157,6 +159,50 @@ def main() -> None:
                     ratios.append(f"{fault} {ratio:.0f}")
                 print(f"  {mode:>15}: fault-free std X {s0[0]:.2e} F {s0[1]:.2e}; "
                       f"persistence ratios {', '.join(ratios)}")  # fmt: skip
+    _other_excitations()
+
+
+def _other_excitations(n_other: int = 4) -> None:
+    """Pressure predictors on records that are not the DGen sinusoids.
+
+    NNFM(0) is trained on noisy 6000 s records of each excitation, then tested
+    on the test blocks of those records and on ``n_other`` 3000 s records of
+    each of multisine and random steps with other seeds (new multisine phases
+    and step sequences; the median over them, which vary a lot).
+    """
+    m = ModelSettings()
+    kinds = ("dgen", "multisine", "steps")
+    train, val, test = split_records(
+        fault_records(0, RecordSettings(duration_s=6000, excitations=kinds)), m.fractions
+    )
+    other = fault_records(
+        0, RecordSettings(duration_s=3000, excitations=kinds[1:] * n_other), purpose="test"
+    )
+    for taps in (m.pressure_taps, 0):
+        model = NARXModel(
+            hidden_layer_sizes=m.hidden_layer_sizes,
+            input_lags=m.input_lags,
+            output_lags=m.output_lags,
+            separate_outputs=m.separate_outputs,
+            flow_from_position=m.flow_from_position,
+            pressure_taps=taps,
+            max_fail=m.max_fail,
+            random_state=0,
+        ).fit(train, val)
+        own = ", ".join(
+            f"{r.attrs['excitation']} {f[0]:.2f} / {f[1]:.2f}"
+            for r in test
+            for f in [_residual_figures(model, r, True)]
+        )
+        print(f"noisy NNFM(0) on dgen+multisine+steps, {taps} pressure taps, test blocks: "
+              f"residual std X / F in sigma: {own}")  # fmt: skip
+        for kind in kinds[1:]:
+            f = np.array(
+                [_residual_figures(model, r, True) for r in other if r.attrs["excitation"] == kind]
+            )
+            print(f"    {kind}, {len(f)} records with other seeds: X {np.median(f[:, 0]):.2f} "
+                  f"({f[:, 0].min():.2f}-{f[:, 0].max():.2f}), F {np.median(f[:, 1]):.2f} "
+                  f"({f[:, 1].min():.2f}-{f[:, 1].max():.2f}) sigma")  # fmt: skip
 
 
 if __name__ == "__main__":
