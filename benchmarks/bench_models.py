@@ -57,17 +57,7 @@ def _fit(noise: bool, random_state=0, **changes):
     m = ModelSettings(**changes)
     train, val, _ = split_records(fault_records(0, RecordSettings(noise=noise)), m.fractions)
     t0 = time.perf_counter()
-    model = NARXModel(
-        hidden_layer_sizes=m.hidden_layer_sizes,
-        input_lags=m.input_lags,
-        output_lags=m.output_lags,
-        separate_outputs=m.separate_outputs,
-        flow_from_position=m.flow_from_position,
-        pressure_taps=m.pressure_taps,
-        n_restarts=m.n_restarts,
-        max_fail=m.max_fail,
-        random_state=random_state,
-    ).fit(train, val)
+    model = NARXModel(**m.narx_params(), random_state=random_state).fit(train, val)
     return model, time.perf_counter() - t0
 
 
@@ -179,16 +169,8 @@ def _other_excitations(n_other: int = 4) -> None:
         0, RecordSettings(duration_s=3000, excitations=kinds[1:] * n_other), purpose="test"
     )
     for taps in (m.pressure_taps, 0):
-        model = NARXModel(
-            hidden_layer_sizes=m.hidden_layer_sizes,
-            input_lags=m.input_lags,
-            output_lags=m.output_lags,
-            separate_outputs=m.separate_outputs,
-            flow_from_position=m.flow_from_position,
-            pressure_taps=taps,
-            max_fail=m.max_fail,
-            random_state=0,
-        ).fit(train, val)
+        params = {**m.narx_params(), "pressure_taps": taps}
+        model = NARXModel(**params, random_state=0).fit(train, val)
         own = ", ".join(
             f"{r.attrs['excitation']} {f[0]:.2f} / {f[1]:.2f}"
             for r in test

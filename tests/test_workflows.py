@@ -4,7 +4,14 @@ import pandas as pd
 import pytest
 
 from nnfdi.damadics import FaultSpecError, profile_for_mode, simulate
-from nnfdi.workflows import CalibrationSettings, calibration_runs, parse_faults, read_records
+from nnfdi.nn import NARXModel
+from nnfdi.workflows import (
+    CalibrationSettings,
+    ModelSettings,
+    calibration_runs,
+    parse_faults,
+    read_records,
+)
 
 
 def test_parse_faults():
@@ -48,3 +55,11 @@ def test_calibration_runs_cover_training_strength_and_modes():
     assert labels.count("f3") == 2  # training strength + incipient
     seeds = [cfg.seed for _, cfg in runs]
     assert len(set(seeds)) == len(seeds)
+
+
+def test_model_settings_give_the_narx_parameters():
+    settings = ModelSettings(pressure_taps=3, n_restarts=2, max_fail=9)
+    params = settings.narx_params()
+    model = NARXModel(**params)
+    assert {k: getattr(model, k) for k in params} == params
+    assert params["pressure_taps"] == 3 and params["n_restarts"] == 2 and params["max_fail"] == 9

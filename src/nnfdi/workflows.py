@@ -121,6 +121,21 @@ class ModelSettings:
         """Plain-data form."""
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
+    def narx_params(self) -> dict:
+        """``NARXModel`` parameters of these settings (all but ``random_state``)."""
+        names = (
+            "hidden_layer_sizes",
+            "input_lags",
+            "output_lags",
+            "separate_outputs",
+            "flow_from_position",
+            "pressure_taps",
+            "n_restarts",
+            "epochs",
+            "max_fail",
+        )
+        return {k: getattr(self, k) for k in names}
+
 
 def parse_faults(faults: str | Iterable[str | int] | None) -> list[int]:
     """Fault numbers from ``"all"``, ``"f1,f3"``, ``["f1", 3]`` or None (all)."""
@@ -306,14 +321,7 @@ def structure_selection_table(
         test,
         candidates=[tuple(s) for s in structures],
         tol=tol,
-        input_lags=model.input_lags,
-        output_lags=model.output_lags,
-        separate_outputs=model.separate_outputs,
-        flow_from_position=model.flow_from_position,
-        pressure_taps=model.pressure_taps,
-        n_restarts=model.n_restarts,
-        epochs=model.epochs,
-        max_fail=model.max_fail,
+        **{k: v for k, v in model.narx_params().items() if k != "hidden_layer_sizes"},
         random_state=random_state,
     )
 

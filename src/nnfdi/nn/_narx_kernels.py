@@ -103,6 +103,14 @@ def _tanh_block(x, n, tmp):
         x[i] = 1.0 - 2.0 / (x[i] * tmp[i] + 1.0)
 
 
+@njit(cache=True, inline="always")
+def _shift_pairs(st, base, rows):
+    """Move the ``rows`` (X, F) or (P1, P2) pairs of a history at ``st[base:]`` one row older."""
+    for j in range(rows - 1, 0, -1):
+        st[base + 2 * j] = st[base + 2 * j - 2]
+        st[base + 2 * j + 1] = st[base + 2 * j - 1]
+
+
 @njit(cache=True, error_model="numpy")
 def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
     """Estimates of every model for one sample of one stream; update its state.
@@ -140,9 +148,7 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
         # predicted P1, P2 by one row and predict them at t from u(t-1..t-taps)
         for m in range(M):
             base = ph0 + m * Lp * 2
-            for j in range(Lp - 1, 0, -1):
-                st[base + 2 * j] = st[base + 2 * j - 2]
-                st[base + 2 * j + 1] = st[base + 2 * j - 1]
+            _shift_pairs(st, base, Lp)
             c0 = ic[H_PREDICTOR] + m * 2 * (taps + 1)
             for q in range(2):
                 cq = c0 + q * (taps + 1)
@@ -234,18 +240,14 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
     if Ly > 0:
         for m in range(M):
             base = yhat0 + m * Ly * 2
-            for j in range(Ly - 1, 0, -1):
-                st[base + 2 * j] = st[base + 2 * j - 2]
-                st[base + 2 * j + 1] = st[base + 2 * j - 1]
+            _shift_pairs(st, base, Ly)
             if parallel and active:
                 st[base] = out[m, 0]
                 st[base + 1] = out[m, 1]
             else:
                 st[base] = y[0]
                 st[base + 1] = y[1]
-        for j in range(Ly - 1, 0, -1):
-            st[yh0 + 2 * j] = st[yh0 + 2 * j - 2]
-            st[yh0 + 2 * j + 1] = st[yh0 + 2 * j - 1]
+        _shift_pairs(st, yh0, Ly)
         st[yh0] = y[0]
         st[yh0 + 1] = y[1]
     for j in range(Lu - 1, 0, -1):
