@@ -1,8 +1,11 @@
 """Speed of the whole decision chain with a real 20-model bank.
 
 Times, with NNFM(0) and the 19 faulty models of a bank with the default
-structure ((10, 8) network per output, the flow network also taking X(t),
-pressure predictors of 20 taps):
+structure ((10, 8) networks per output, the flow network also taking X(t),
+pressure predictors of 60 taps, each output the mean of 5 networks, stored
+as one (50, 40) block-diagonal network); ``--model single`` trains one
+(10, 8) network per output with 20 taps instead (the CLI's and the
+reproduction's kind of bank):
 - one stream: ``Diagnoser.monitor().update(sample)`` per sample, i.e. parsing,
   the 20 models' residuals and the decision (samples/s, median latency);
 - batched: the bank's streamer over many actuators at once (model
@@ -13,7 +16,8 @@ pressure predictors of 20 taps):
 The bank is trained on short simulated records unless ``--bank`` names a
 calibrated one. Run::
 
-    python benchmarks/bench_fdi_bank.py [--bank DIR] [--samples 20000] [--streams 1000]
+    python benchmarks/bench_fdi_bank.py [--bank DIR] [--model default|single]
+        [--samples 20000] [--streams 1000]
 """
 
 from __future__ import annotations
@@ -30,15 +34,23 @@ from nnfdi.damadics import profile_for_mode, simulate
 from nnfdi.damadics.records import RecordSettings
 from nnfdi.fdi import Diagnoser
 from nnfdi.nn import ModelBank
-from nnfdi.workflows import CalibrationSettings, calibrate_damadics_bank, train_damadics_bank
+from nnfdi.workflows import (
+    CalibrationSettings,
+    ModelSettings,
+    calibrate_damadics_bank,
+    train_damadics_bank,
+)
+
+MODELS = {"default": ModelSettings(), "single": ModelSettings(pressure_taps=20, n_restarts=1)}
 
 
-def _bank(path):
+def _bank(path, model):
     if path:
         return ModelBank.load(path)
     bank = train_damadics_bank(
-        "all", records=RecordSettings(duration_s=600.0, excitations=("dgen",)), jobs=2
-    )
+        "all", MODELS[model], records=RecordSettings(duration_s=600.0, excitations=("dgen",)),
+        jobs=2,
+    )  # fmt: skip
     calibrate_damadics_bank(bank, CalibrationSettings(run_duration_s=400.0, onset_s=150.0,
                                                       modes=False))  # fmt: skip
     return bank
@@ -47,10 +59,11 @@ def _bank(path):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--bank", default=None)
+    parser.add_argument("--model", choices=sorted(MODELS), default="default")
     parser.add_argument("--samples", type=int, default=20000)
     parser.add_argument("--streams", type=int, default=1000)
     args = parser.parse_args()
-    bank = _bank(args.bank)
+    bank = _bank(args.bank, args.model)
     n_models = len(bank)
     record = simulate(
         args.samples + 20, profile_for_mode("f18", "abrupt-big", onset_s=args.samples // 2), seed=5

@@ -1,6 +1,8 @@
 """Quality and training time of the models of behaviour (the defaults of nnfdi.workflows).
 
 Prints:
+- the error of the pressure predictors (20, 60, 100 taps) against the
+  noise-free pressures on the test block, in sensor sigmas;
 - NNFM(0) one-step (series-parallel) residual RMS of X and F on noise-free
   held-out data, and the residual std on noisy held-out data against the
   sensor noise sigma. Held out means the test block of NNFM(0)'s own records
@@ -8,10 +10,13 @@ Prints:
   sinusoids are deterministic, so a noise-free DGen run over the training
   block's time range would repeat training samples exactly;
 - for the default model (flow network taking X(t), pressure predictors of
-  20 taps) with three seeds and their median; the same with 3 restarts per
-  network (noisy records only, where early stopping sometimes ends a run too
-  soon); without pressure predictors; and with the flow network taking
-  X(t-1) only;
+  60 taps, the mean of 5 restarts per output) with three seeds and their
+  median; on noisy records only, the same with one network per output, with
+  the best of the 5 restarts instead of their mean, and with 20 pressure
+  taps; without pressure predictors; and with the flow network taking X(t-1)
+  only;
+- the seed-0 default model on the test blocks of records with other noise
+  seeds (the same DGen inputs, new transducer and CV noise);
 - the same default model later in a DGen run, beyond the records' 12000 s:
   the plant drifts slowly (the mean of X - CV rises by about 2 sigma over
   30000 s), and the residuals grow with it;
@@ -36,7 +41,14 @@ import numpy as np
 
 from nnfdi.damadics import profile_for_mode, simulate
 from nnfdi.damadics.records import RecordSettings, fault_records
-from nnfdi.nn import NARXModel, regressor_names, split_records
+from nnfdi.nn import (
+    NARXModel,
+    fit_pressure_predictor,
+    record_arrays,
+    regressor_names,
+    split_records,
+)
+from nnfdi.nn._narx import _predicted_pressures
 from nnfdi.workflows import ModelSettings
 
 SIGMA = 1.4142e-3
@@ -47,7 +59,9 @@ LATER_WINDOWS_S = ((12500, 15500), (20000, 30000))
 # label: (changes to ModelSettings, seeds, noise settings)
 VARIANTS = {
     "default": ({}, SEEDS, (False, True)),
-    "3 restarts": ({"n_restarts": 3}, SEEDS, (True,)),
+    "one network per output": ({"n_restarts": 1}, SEEDS, (True,)),
+    "best of 5 restarts": ({"combine_restarts": "best"}, SEEDS, (True,)),
+    "20 pressure taps": ({"pressure_taps": 20}, SEEDS, (True,)),
     "no pressure predictors": ({"pressure_taps": 0}, SEEDS[:1], (False, True)),
     "F from X(t-1)": ({"flow_from_position": False}, SEEDS[:1], (False, True)),
 }
@@ -89,6 +103,22 @@ def _report(noise: bool, label: str, figures: np.ndarray, wall: float | None = N
               f"F {figures[1]:.2e} (target 1e-3){timing}")  # fmt: skip
 
 
+def _other_noise(model, seeds=(11, 12, 13, 14)) -> None:
+    """Residual std on the test blocks of records with other noise seeds."""
+    m = ModelSettings()
+    f = np.array(
+        [
+            _residual_figures(model, split_records(records, m.fractions)[2][0], True)
+            for s in seeds
+            for records in [fault_records(0, RecordSettings(noise=True, random_state=s))]
+        ]
+    )
+    print(f"noisy NNFM(0), seed 0, test blocks of {len(seeds)} records with other noise seeds: "
+          f"residual std X {np.median(f[:, 0]):.2f} ({f[:, 0].min():.2f}-{f[:, 0].max():.2f}), "
+          f"F {np.median(f[:, 1]):.2f} ({f[:, 1].min():.2f}-{f[:, 1].max():.2f}) sigma "
+          f"(median, range)")  # fmt: skip
+
+
 def _noise_budget(model) -> None:
     """Residual std when groups of regressors are replaced by their noise-free twin.
 
@@ -115,7 +145,21 @@ def _noise_budget(model) -> None:
         print(f"    noise-free {label:>15}: residual std X {r[0]:.2f} sigma, F {r[1]:.2f} sigma")
 
 
+def _pressure_predictor_errors(taps=(20, 60, 100)) -> None:
+    """Predicted against noise-free pressures on the test block (predictors
+    fitted on the noisy training block)."""
+    m = ModelSettings()
+    train = split_records(fault_records(0, RecordSettings(noise=True)), m.fractions)[0]
+    noisy, clean = record_arrays(_held_out(True))[0], record_arrays(_held_out(False))[0]
+    for n in taps:
+        err = (_predicted_pressures(noisy, fit_pressure_predictor(train, n)) - clean[:, 1:3])[n:]
+        e = err.std(axis=0) / SIGMA
+        print(f"pressure predictors, {n} taps: error P1 {e[0]:.2f} sigma, P2 {e[1]:.2f} sigma "
+              f"(measured P1', P2': 1 sigma)")  # fmt: skip
+
+
 def main() -> None:
+    _pressure_predictor_errors()
     for noise in (False, True):
         rec = _held_out(noise)
         for label, (changes, seeds, noises) in VARIANTS.items():
@@ -136,6 +180,7 @@ def main() -> None:
                 _report(noise, f"seed 0, later in the run, t in [{start_s}, {stop_s}) s", f)
             if not noise:
                 continue
+            _other_noise(model)
             _noise_budget(model)
             free = simulate(1500, None, seed=3)
             for mode in ("series-parallel", "parallel"):

@@ -7,7 +7,12 @@ import pytest
 from nnfdi.damadics import profile_for_mode, simulate
 from nnfdi.damadics.records import RecordSettings
 from nnfdi.fdi import read_calibration
-from nnfdi.workflows import CalibrationSettings, calibrate_damadics_bank, train_damadics_bank
+from nnfdi.workflows import (
+    CalibrationSettings,
+    ModelSettings,
+    calibrate_damadics_bank,
+    train_damadics_bank,
+)
 
 FAULTS = ("f1", "f7", "f15", "f18")
 # f14 changes nothing in X and F: its model is a second fault-free model, the
@@ -17,8 +22,13 @@ TRAINED = (*FAULTS, "f14")
 
 @pytest.fixture(scope="module")
 def bank():
+    # One network per output and 20 pressure taps: the chain is the same as
+    # with the defaults' mean of five restarts, at a fifth of the training time.
     bank = train_damadics_bank(
-        ",".join(TRAINED), records=RecordSettings(duration_s=2000.0), random_state=3
+        ",".join(TRAINED),
+        ModelSettings(pressure_taps=20, n_restarts=1),
+        records=RecordSettings(duration_s=2000.0),
+        random_state=3,
     )
     calibrate_damadics_bank(
         bank, CalibrationSettings(run_duration_s=500.0, onset_s=200.0,

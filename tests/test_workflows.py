@@ -58,8 +58,12 @@ def test_calibration_runs_cover_training_strength_and_modes():
 
 
 def test_model_settings_give_the_narx_parameters():
-    settings = ModelSettings(pressure_taps=3, n_restarts=2, max_fail=9)
+    settings = ModelSettings(pressure_taps=3, n_restarts=2, combine_restarts="best", max_fail=9)
     params = settings.narx_params()
     model = NARXModel(**params)
     assert {k: getattr(model, k) for k in params} == params
     assert params["pressure_taps"] == 3 and params["n_restarts"] == 2 and params["max_fail"] == 9
+    assert params["combine_restarts"] == "best"
+    assert ModelSettings().narx_params()["combine_restarts"] == "mean"
+    with pytest.raises(ValueError, match="combine_restarts"):
+        ModelSettings(combine_restarts="median")

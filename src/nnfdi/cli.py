@@ -285,9 +285,16 @@ def train(
         typer.Option(
             "--restarts",
             min=1,
-            help="Networks trained per output, the lowest validation MSE kept.",
+            help="Networks trained per output (see --combine-restarts).",
         ),
     ] = 1,
+    combine_restarts: Annotated[
+        str,
+        typer.Option(
+            "--combine-restarts",
+            help="best: keep the lowest validation MSE; mean: average all restarts.",
+        ),
+    ] = "best",
 ) -> None:
     """Train the model bank NNFM(0) and NNFM(i) (records simulated unless --data)."""
     from nnfdi.damadics.records import RecordSettings
@@ -300,6 +307,7 @@ def train(
         flow_from_position=flow_from_position,
         pressure_taps=pressure_taps,
         n_restarts=restarts,
+        combine_restarts=combine_restarts,
     )
     records = RecordSettings(
         duration_s=duration,
@@ -370,16 +378,21 @@ def select_structure(
     seed: SeedOpt = 0,
     duration: Annotated[float, typer.Option("--duration", help="Record length [s].")] = 2000.0,
 ) -> None:
-    """Train candidate structures of NNFM(0) and print our Table 3."""
+    """Train candidate structures of NNFM(0) and print our Table 3.
+
+    One network per output and 20 pressure taps, as `nnfdi train` trains.
+    """
     from nnfdi._io import write_table
     from nnfdi.damadics.records import RecordSettings
-    from nnfdi.workflows import structure_selection_table
+    from nnfdi.workflows import ModelSettings, structure_selection_table
 
     texts = [*(structures or []), *(extra or [])] or ["6,3", "10,8", "21,12", "26,26"]
     cands = [_structure(t) for t in texts]
     records = RecordSettings(duration_s=duration, noise=noise, random_state=seed)
+    # one network per output and 20 pressure taps, as `nnfdi train` trains
+    model = ModelSettings(pressure_taps=20, n_restarts=1)
     with progress_bar("training structures", enabled=False):
-        result = structure_selection_table(cands, records=records, random_state=seed)
+        result = structure_selection_table(cands, model, records, random_state=seed)
     table = result.table.drop(columns=["hidden_layer_sizes"], errors="ignore")
     if out_path is not None:
         write_table(table, out_path)

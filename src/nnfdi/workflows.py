@@ -61,12 +61,17 @@ ALL_FAULT_NUMBERS = tuple(range(1, 20))
 class ModelSettings:
     """Structure and training of every model of the bank.
 
+    The defaults are the most accurate settings we measured on noisy DGen
+    records (``benchmarks/bench_models.py``). ``nnfdi reproduce`` spells out
+    its own (20 pressure taps, one network per output, noise-free records),
+    and ``nnfdi train`` has its own faster defaults.
+
     Parameters
     ----------
     hidden_layer_sizes : tuple of int
         Hidden units per tanh layer (the paper's (6, 3, 2) is ``(6, 3)``). The
         default (10, 8) with one network per output is what our structure
-        selection found adequate (see the README's Table 3); (6, 3) misses the
+        selection found adequate (Table 3 of the ``nnfdi reproduce`` report); (6, 3) misses the
         1e-3 accuracy of NNFM(0) on noise-free data by a factor of 2-4.
     input_lags : tuple of int
         Lags of CV, P1, P2, T1 in the regressor (0 = the current sample).
@@ -84,12 +89,18 @@ class ModelSettings:
         Past samples of the linear one-step predictors of P1 and P2 whose
         predictions join the regressors (0: none). The transducer noise on
         the measured pressures passes into the X estimate through the plug
-        force; the predictions carry about a third of it (see the README).
+        force; on the DGen sinusoids the predictions of 60 taps carry about a
+        fifth of it, those of 20 taps a third (see the README).
     n_restarts : int
-        Networks trained per output of each model, the lowest validation MSE
-        kept; on noisy records it guards against runs that early stopping
-        ended too soon, at ``n_restarts`` times the training time (see the
-        README).
+        Networks trained per output of each model, from different
+        initialisations, at ``n_restarts`` times the training time. The
+        default 5 with ``combine_restarts="mean"`` is what brings the noisy
+        residuals of NNFM(0) below 1.5 sensor sigmas (see the README).
+    combine_restarts : {"best", "mean"}
+        ``"best"`` keeps the restart with the lowest validation MSE (it guards
+        against runs that early stopping ended too soon); ``"mean"`` keeps the
+        mean of all restarts as one wider network, which cancels much of the
+        initialisation-dependent error on noisy records (see the README).
     residual_mode : {"series-parallel", "parallel"}
         How the bank computes residuals.
     epochs, max_fail : int
@@ -103,14 +114,21 @@ class ModelSettings:
     output_lags: tuple[int, ...] = (1,)
     separate_outputs: bool = True
     flow_from_position: bool = True
-    pressure_taps: int = 20
-    n_restarts: int = 1
+    pressure_taps: int = 60
+    n_restarts: int = 5
+    combine_restarts: str = "mean"
     residual_mode: str = "series-parallel"
     epochs: int = 1000
     max_fail: int = 6
     fractions: tuple[float, float, float] = (0.7, 0.15, 0.15)
 
     def __post_init__(self):
+        from nnfdi.nn import COMBINE_RESTARTS
+
+        if self.combine_restarts not in COMBINE_RESTARTS:
+            raise ValueError(
+                f"combine_restarts must be one of {COMBINE_RESTARTS}, got {self.combine_restarts!r}"
+            )
         if self.flow_from_position and not self.separate_outputs:
             raise ValueError(
                 "flow_from_position=True needs separate_outputs=True "
@@ -131,6 +149,7 @@ class ModelSettings:
             "flow_from_position",
             "pressure_taps",
             "n_restarts",
+            "combine_restarts",
             "epochs",
             "max_fail",
         )
@@ -283,6 +302,7 @@ def train_damadics_bank(
         flow_from_position=model.flow_from_position,
         pressure_taps=model.pressure_taps,
         n_restarts=model.n_restarts,
+        combine_restarts=model.combine_restarts,
         fractions=model.fractions,
         lm_params={"epochs": model.epochs, "max_fail": model.max_fail},
         residual_mode=model.residual_mode,
@@ -327,8 +347,10 @@ def structure_selection_table(
 
 
 def bank_summary(bank) -> pd.DataFrame:
-    """One row per model: fault, strength, structure (and whether the flow
-    network takes X(t)), epochs, stop reason, MSEs."""
+    """One row per model: fault, strength, structure of each network (and
+    whether the flow network takes X(t)), pressure taps, restarts and how
+    they are combined (``"mean"``: the networks are that many of this
+    structure, averaged), epochs, stop reason, MSEs."""
     rows = []
     for m in bank.models:
         narx = m.model
@@ -340,6 +362,8 @@ def bank_summary(bank) -> pd.DataFrame:
                 "structure": str((*narx.hidden_layer_sizes, 2)),
                 "flow_from_position": bool(getattr(narx, "flow_from_position", False)),
                 "pressure_taps": narx.pressure_taps_,
+                "restarts": int(narx.n_restarts),
+                "combine_restarts": narx.combine_restarts,
                 "epochs": max(narx.n_epochs_),
                 "stop_reason": ",".join(narx.stop_reasons_),
                 "train_mse": m.data_settings.get("train_mse"),

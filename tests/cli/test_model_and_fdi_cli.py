@@ -151,12 +151,20 @@ def test_train_from_a_folder_of_records(tmp_path):
     assert [n.n_features_in_ for n in model.model.networks_] == [20, 20]
     result = runner.invoke(app, ["train", "--out", str(plain), "--faults", "none", "--data",
                                  str(folder), "--pressure-taps", "0",
-                                 "--restarts", "2"])  # fmt: skip
+                                 "--restarts", "2", "--combine-restarts", "mean"])  # fmt: skip
     assert result.exit_code == 0, result.output
     (model,) = ModelBank.load(plain).models
     assert model.model.pressure_predictor_ is None
     assert [n.n_features_in_ for n in model.model.networks_] == [14, 15]
     assert model.model.n_restarts == 2 and [len(s) for s in model.model.restart_mse_] == [2, 2]
+    # the two restarts of each output are kept as one network of twice the width
+    assert model.model.combine_restarts == "mean"
+    assert [s[1:] for s in model.model.structure_] == [(12, 6, 1), (12, 6, 1)]
+    result = runner.invoke(app, ["train", "--out", str(tmp_path / "bm"), "--faults", "none",
+                                 "--data", str(folder),
+                                 "--combine-restarts", "median"])  # fmt: skip
+    assert result.exit_code != 0 and "combine_restarts" in result.output
+    assert not (tmp_path / "bm").exists()
     result = runner.invoke(app, ["train", "--out", str(tmp_path / "b0"), "--faults", "none",
                                  "--data", str(folder), "--restarts", "0"])  # fmt: skip
     assert result.exit_code != 0 and "--restarts" in result.output

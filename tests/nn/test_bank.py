@@ -316,3 +316,15 @@ def test_train_bank_passes_restarts_to_every_model(tmp_path):
     assert [m.model.restart_mse_ for m in loaded.models] == [m.model.restart_mse_ for m in b.models]
     with pytest.raises(ValueError, match="n_restarts"):
         train_bank(records_for, [0], lm_params=LM, n_restarts=0)
+    mean = train_bank(records_for, [0, 2], lm_params=LM, n_restarts=2, combine_restarts="mean")
+    assert mean.settings["training"]["combine_restarts"] == "mean"
+    assert all(m.model.combine_restarts == "mean" for m in mean.models)
+    # the same restarts, averaged instead of chosen among
+    assert [m.model.restart_mse_ for m in mean.models] == [m.model.restart_mse_ for m in b.models]
+    mean.save(tmp_path / "mean")
+    rec = records_for(0)[0]
+    np.testing.assert_array_equal(
+        ModelBank.load(tmp_path / "mean").estimates(rec), mean.estimates(rec)
+    )
+    with pytest.raises(ValueError, match="combine_restarts"):
+        train_bank(records_for, [0], lm_params=LM, combine_restarts="median")

@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 
-from nnfdi.nn import MLPRegressorLM, NotFittedError
+from nnfdi.nn import MLPRegressorLM, NotFittedError, mean_network
 
 
 def _data(n=120, seed=0):
@@ -70,6 +70,44 @@ def test_to_dict_round_trip_is_exact_and_json_able():
     assert est2.stop_reason_ == est.stop_reason_ and est2.n_epochs_ == est.n_epochs_
     np.testing.assert_array_equal(est2.record_.vperf, est.record_.vperf)
     assert est2.get_params() == {**est.get_params(), "hidden_layer_sizes": (4, 2)}
+
+
+def test_mean_network_averages_the_members_and_round_trips():
+    X, y = _data()
+    Xt, yt, Xv, yv = X[:90], y[:90], X[90:], y[90:]
+    members = [
+        MLPRegressorLM((4, 2), epochs=15, random_state=s).fit(Xt, yt, Xv, yv) for s in (1, 2, 3)
+    ]
+    merged = mean_network(members, Xt, yt, Xv, yv, record_from=2)
+    expected = np.mean([m.predict(X) for m in members], axis=0)
+    np.testing.assert_allclose(merged.predict(X), expected, rtol=1e-12, atol=1e-12)
+    assert merged.layer_sizes_ == (3, 12, 6, 2)
+    assert merged.get_params()["hidden_layer_sizes"] == (12, 6)
+    assert merged.stop_reason_ == members[2].stop_reason_
+    assert merged.n_epochs_ == members[2].n_epochs_
+    # the merged network's own performance, in the scaled space of training
+    scaled = merged.y_scaler_.transform(yv) - merged.predict_scaled(Xv)
+    assert merged.val_mse_ == pytest.approx(np.mean(scaled**2), rel=1e-12)
+    assert merged.val_mse_ < np.mean([m.val_mse_ for m in members])
+    assert np.isnan(mean_network(members, Xt, yt).val_mse_)
+    again = MLPRegressorLM.from_dict(merged.to_dict())
+    np.testing.assert_array_equal(again.predict(X), merged.predict(X))
+
+
+def test_mean_network_refuses_networks_of_other_data_or_shapes():
+    X, y = _data()
+    a = MLPRegressorLM((3,), epochs=5, random_state=0).fit(X, y)
+    other_data = MLPRegressorLM((3,), epochs=5, random_state=1).fit(X[:60], y[:60])
+    other_shape = MLPRegressorLM((4,), epochs=5, random_state=1).fit(X, y)
+    for b in (other_data, other_shape):
+        with pytest.raises(ValueError, match="same data"):
+            mean_network([a, b], X, y)
+    with pytest.raises(ValueError, match="at least one"):
+        mean_network([], X, y)
+    with pytest.raises(ValueError, match="record_from"):
+        mean_network([a], X, y, record_from=1)
+    with pytest.raises(NotFittedError):
+        mean_network([a, MLPRegressorLM((3,))], X, y)
 
 
 def test_warm_start_from_init_weights():

@@ -9,6 +9,7 @@ from nnfdi.nn import (
     mlp_forward,
     mlp_jacobian,
     mlp_layer_slices,
+    mlp_mean_weights,
     mlp_n_weights,
     nguyen_widrow,
     unpack_weights,
@@ -37,6 +38,32 @@ def test_jacobian_without_hidden_layer_is_inputs_and_ones():
     X = np.array([[1.0, 2.0], [3.0, 4.0]])
     _, J = mlp_jacobian(np.zeros(3), X, (2, 1))
     np.testing.assert_array_equal(J, [[1.0, 2.0, 1.0], [3.0, 4.0, 1.0]])
+
+
+@pytest.mark.parametrize("sizes", [(3, 4, 2), (3, 5, 4, 1), (2, 1), (4, 3, 2, 3, 2)])
+@pytest.mark.parametrize("n_members", [1, 2, 3])
+def test_mean_weights_compute_the_mean_of_the_members(sizes, n_members):
+    rng = np.random.default_rng(len(sizes) + n_members)
+    members = [rng.normal(size=mlp_n_weights(sizes)) for _ in range(n_members)]
+    w, merged = mlp_mean_weights(members, sizes)
+    assert merged == (sizes[0], *(n_members * h for h in sizes[1:-1]), sizes[-1])
+    assert w.shape == (mlp_n_weights(merged),)
+    X = rng.uniform(-2, 2, size=(9, sizes[0]))
+    expected = np.mean([mlp_forward(m, X, sizes) for m in members], axis=0)
+    np.testing.assert_allclose(mlp_forward(w, X, merged), expected, rtol=1e-12, atol=1e-14)
+    if n_members == 1:
+        np.testing.assert_array_equal(w, members[0])
+    if len(sizes) > 3:  # members are not connected to each other
+        W2 = unpack_weights(w, merged)[1][0]
+        h1, h2 = sizes[1], sizes[2]
+        assert not W2[:h2, h1:].any() and not W2[h2:, :h1].any()
+
+
+def test_mean_weights_refuse_bad_members():
+    with pytest.raises(ValueError, match="at least one"):
+        mlp_mean_weights([], (2, 3, 1))
+    with pytest.raises(ValueError, match="shape"):
+        mlp_mean_weights([np.zeros(13), np.zeros(12)], (2, 3, 1))
 
 
 def test_weight_layout_row_major_w_then_b():

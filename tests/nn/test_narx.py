@@ -3,8 +3,10 @@ import pandas as pd
 import pytest
 
 from nnfdi.nn import (
+    MLPRegressorLM,
     NARXModel,
     build_regressors,
+    derive_seed,
     fit_pressure_predictor,
     regressor_names,
     split_records,
@@ -162,6 +164,88 @@ def test_restarts_keep_the_lowest_validation_mse_and_round_trip():
         assert net.train_mse_ == min(scores)
 
 
+def test_mean_of_restarts_averages_every_restart_and_runs_in_the_kernel():
+    rec = toy_record(300, seed=13)
+    train, val, _ = split_records(rec)
+    kw = {
+        "hidden_layer_sizes": (4, 2),
+        "separate_outputs": True,
+        "flow_from_position": True,
+        "pressure_taps": 3,
+        "epochs": 15,
+        "random_state": 6,
+    }
+    best = NARXModel(**kw, n_restarts=3).fit(train, val)
+    mean = NARXModel(**kw, n_restarts=3, combine_restarts="mean").fit(train, val)
+    assert mean.restart_mse_ == best.restart_mse_
+    assert [s[1:] for s in mean.structure_] == [(12, 6, 1), (12, 6, 1)]
+    # the members are the restarts that "best" chose among: rebuild them
+    Phi, T, _ = mean.regressors(train)
+    Pv, Tv, _ = mean.regressors(val)
+    for k, net in enumerate(mean.networks_):
+        seed = derive_seed(6, k)
+        inputs = Phi if k == 0 else np.column_stack([Phi, T[:, 0]])
+        val_inputs = Pv if k == 0 else np.column_stack([Pv, Tv[:, 0]])
+        members = [
+            MLPRegressorLM((4, 2), epochs=15, random_state=seed if r == 0 else derive_seed(seed, r))
+            .fit(inputs, T[:, k], val_inputs, Tv[:, k])
+            .predict(inputs)
+            for r in range(3)
+        ]  # fmt: skip
+        np.testing.assert_allclose(net.predict(inputs), np.mean(members, axis=0), atol=1e-12)
+        # it carries the training record of the restart that "best" keeps
+        kept = best.networks_[k]
+        assert (net.n_epochs_, net.stop_reason_) == (kept.n_epochs_, kept.stop_reason_)
+        np.testing.assert_array_equal(net.record_.vperf, kept.record_.vperf)
+    # the compiled evaluator runs the wide networks as any other
+    Phi, T, idx = mean.regressors(rec)
+    np.testing.assert_allclose(
+        mean.predict(rec)[idx[:, 1]],
+        mean.predict_regressors(Phi, position=T[:, 0]),
+        rtol=1e-12,
+        atol=1e-12,
+    )
+    loaded = NARXModel.from_dict(mean.to_dict())
+    assert loaded.combine_restarts == "mean"
+    np.testing.assert_array_equal(loaded.predict(rec), mean.predict(rec))
+    # one restart: "mean" is the single network
+    single = NARXModel(**kw, combine_restarts="mean").fit(train, val)
+    one = NARXModel(**kw).fit(train, val)
+    np.testing.assert_array_equal(single.predict(rec), one.predict(rec))
+
+
+def test_mean_of_restarts_leaves_out_a_diverged_restart(monkeypatch):
+    rec = toy_record(200, seed=15)
+    train, val, _ = split_records(rec)
+    kw = {"hidden_layer_sizes": (3,), "epochs": 5, "random_state": 2, "n_restarts": 3}
+    plain = NARXModel(**kw, combine_restarts="mean").fit(train, val)
+    build = NARXModel._network
+    diverged = derive_seed(2, 1)  # restart 1 of the joint network
+
+    def network(self, random_state):
+        net = build(self, random_state)
+        if random_state != diverged:
+            return net
+        fit = net.fit
+
+        def fit_and_diverge(*args):
+            fit(*args)
+            net.weights_ = np.full_like(net.weights_, np.nan)
+            net.val_mse_ = np.nan
+            return net
+
+        net.fit = fit_and_diverge
+        return net
+
+    monkeypatch.setattr(NARXModel, "_network", network)
+    model = NARXModel(**kw, combine_restarts="mean").fit(train, val)
+    assert np.isnan(model.restart_mse_[0][1])
+    assert model.structure_[0][1:] == (6, 2)  # restarts 0 and 2 only
+    est = model.predict(rec)
+    assert np.isfinite(est[model.max_lag_ :]).all()
+    assert not np.allclose(est, plain.predict(rec), equal_nan=True)
+
+
 def test_models_saved_before_restarts_load_and_bad_restarts_raise():
     rec = toy_record(200, seed=14)
     m = NARXModel((3,), epochs=5, n_restarts=2).fit(rec)
@@ -176,6 +260,12 @@ def test_models_saved_before_restarts_load_and_bad_restarts_raise():
     for bad in (0, 1.5, True, None):
         with pytest.raises(ValueError, match="n_restarts"):
             NARXModel((3,), n_restarts=bad).fit(rec)
+    for bad in ("average", None, 1):
+        with pytest.raises(ValueError, match="combine_restarts"):
+            NARXModel((3,), combine_restarts=bad).fit(rec)
+    d = m.to_dict()
+    del d["meta"]["params"]["combine_restarts"]
+    assert NARXModel.from_dict(d).combine_restarts == "best"
 
 
 def test_bad_lags_and_mode_raise():

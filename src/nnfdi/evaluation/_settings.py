@@ -67,6 +67,7 @@ def _model(**changes) -> ModelSettings:
         "flow_from_position": True,
         "pressure_taps": 20,
         "n_restarts": 1,
+        "combine_restarts": "best",
         "residual_mode": "series-parallel",
         "epochs": 1000,
         "max_fail": 6,

@@ -6,6 +6,8 @@ mlp_n_weights
     Number of weights and biases of an MLP with given layer sizes.
 mlp_layer_slices, unpack_weights
     Layout of the flat weight vector (per layer: W row-major, then b).
+mlp_mean_weights
+    Weights of one MLP computing the mean of several (members side by side).
 mlp_forward
     Forward pass (tanh hidden layers, linear output layer).
 mlp_jacobian
@@ -25,6 +27,8 @@ LMResult, TrainingRecord
     Result of ``train_lm`` and its per-epoch record.
 MLPRegressorLM
     Estimator: scaling + Nguyen-Widrow + ``trainlm``; ``to_dict``/``from_dict``.
+mean_network
+    One fitted network averaging several trained on the same data.
 
 NARX models of the actuator
 ---------------------------
@@ -39,6 +43,8 @@ split_records
 NARXModel
     NARX estimator (one 2-output network or one network per output),
     series-parallel or parallel (free-run) estimates.
+COMBINE_RESTARTS
+    ``("best", "mean")``: what ``NARXModel`` makes of a network's restarts.
 NARXEvaluator
     Compiled evaluation of several NARX models (used by the bank).
 derive_seed
@@ -68,17 +74,19 @@ NotFittedError
     Raised when a model is used before ``fit``.
 """
 
-from ._estimator import MLPRegressorLM, NotFittedError
+from ._estimator import MLPRegressorLM, NotFittedError, mean_network
 from ._lm import LM_DEFAULTS, STOP_MESSAGES, LMResult, TrainingRecord, train_lm
 from ._mlp import (
     mlp_forward,
     mlp_jacobian,
     mlp_layer_slices,
+    mlp_mean_weights,
     mlp_n_weights,
     nguyen_widrow,
     unpack_weights,
 )
 from ._narx import (
+    COMBINE_RESTARTS,
     INPUT_COLUMNS,
     MODES,
     OUTPUT_COLUMNS,
@@ -113,6 +121,7 @@ from .bank import (
 __all__ = [
     "BANK_FORMAT",
     "BANK_FORMAT_VERSION",
+    "COMBINE_RESTARTS",
     "DEFAULT_CANDIDATES",
     "INPUT_COLUMNS",
     "LM_DEFAULTS",
@@ -136,9 +145,11 @@ __all__ = [
     "derive_seed",
     "fit_pressure_predictor",
     "fault_label",
+    "mean_network",
     "mlp_forward",
     "mlp_jacobian",
     "mlp_layer_slices",
+    "mlp_mean_weights",
     "mlp_n_weights",
     "nguyen_widrow",
     "prune_hidden_units",

@@ -7,10 +7,10 @@ import numbers
 import numpy as np
 
 from ._lm import LM_DEFAULTS, TrainingRecord, train_lm
-from ._mlp import mlp_forward, mlp_n_weights, nguyen_widrow
+from ._mlp import mlp_forward, mlp_mean_weights, mlp_n_weights, nguyen_widrow
 from ._scaling import MapMinMax
 
-__all__ = ["MLPRegressorLM", "NotFittedError", "check_params"]
+__all__ = ["MLPRegressorLM", "NotFittedError", "check_params", "mean_network"]
 
 
 class NotFittedError(RuntimeError, AttributeError):
@@ -314,6 +314,11 @@ class MLPRegressorLM(ParamsMixin):
         Xs = self.x_scaler_.transform(X[:, self.input_mask_])
         return mlp_forward(self.weights_, Xs, self.layer_sizes_)
 
+    def _scaled_mse(self, X, y):
+        """Performance (scaled-target MSE, as ``train_mse_``) on data."""
+        X, y2, _ = _check_xy(X, y, "X", "y")
+        return float(np.mean((self.y_scaler_.transform(y2) - self.predict_scaled(X)) ** 2))
+
     def predict(self, X):
         """Predict targets in their original units.
 
@@ -425,6 +430,79 @@ class MLPRegressorLM(ParamsMixin):
         est.train_mse_ = float(meta["train_mse"])
         est.val_mse_ = np.nan if meta["val_mse"] is None else float(meta["val_mse"])
         return est
+
+
+def mean_network(networks, X, y, X_val=None, y_val=None, record_from=0) -> MLPRegressorLM:
+    """One fitted network whose estimate is the mean of several networks' estimates.
+
+    The networks must have been trained on the same data (same input columns
+    and scaling) with the same layer sizes, typically from different
+    initialisations: averaging them cancels much of the part of their error
+    that depends on the initialisation. The result is an ordinary
+    ``MLPRegressorLM`` whose hidden layers are ``K`` times wider
+    (``mlp_mean_weights``); it saves, loads and runs like any other.
+
+    Parameters
+    ----------
+    networks : sequence of MLPRegressorLM
+        The fitted members.
+    X, y : array-like
+        Training data, for the merged network's ``train_mse_``.
+    X_val, y_val : array-like or None
+        Validation data, for its ``val_mse_`` (NaN without).
+    record_from : int, default 0
+        Member whose training record, stop reason and epochs the merged
+        network carries (the members' own records are not kept).
+
+    Returns
+    -------
+    MLPRegressorLM
+        ``hidden_layer_sizes`` and ``layer_sizes_`` are the merged widths;
+        ``init_weights`` is None and ``random_state`` that of the first member.
+    """
+    nets = list(networks)
+    if not nets:
+        raise ValueError("at least one network is needed")
+    for net in nets:
+        net._check_fitted()
+    first = nets[0]
+    same = all(
+        tuple(n.layer_sizes_) == tuple(first.layer_sizes_)
+        and np.array_equal(n.input_mask_, first.input_mask_)
+        and all(
+            np.array_equal(getattr(n, s).x_min_, getattr(first, s).x_min_)
+            and np.array_equal(getattr(n, s).x_max_, getattr(first, s).x_max_)
+            for s in ("x_scaler_", "y_scaler_")
+        )
+        for n in nets
+    )
+    if not same:
+        raise ValueError(
+            "the networks must share layer sizes, input columns and scaling "
+            "(train them on the same data)"
+        )
+    if not 0 <= int(record_from) < len(nets):
+        raise ValueError(f"record_from must index one of the {len(nets)} networks")
+    w, sizes = mlp_mean_weights([n.weights_ for n in nets], first.layer_sizes_)
+    params = first.get_params()
+    params.update(hidden_layer_sizes=tuple(sizes[1:-1]), init_weights=None)
+    merged = MLPRegressorLM(**params)
+    src = nets[int(record_from)]
+    merged.n_features_in_ = first.n_features_in_
+    merged.n_outputs_ = first.n_outputs_
+    merged._y_ndim = first._y_ndim
+    merged.input_mask_ = first.input_mask_.copy()
+    merged.x_scaler_ = first.x_scaler_
+    merged.y_scaler_ = first.y_scaler_
+    merged.layer_sizes_ = sizes
+    merged.weights_ = w
+    merged.record_ = src.record_
+    merged.stop_reason_ = src.stop_reason_
+    merged.n_epochs_ = src.n_epochs_
+    merged.best_epoch_ = src.best_epoch_
+    merged.train_mse_ = merged._scaled_mse(X, y)
+    merged.val_mse_ = np.nan if X_val is None else merged._scaled_mse(X_val, y_val)
+    return merged
 
 
 def _check_xy(X, y, xname, yname):

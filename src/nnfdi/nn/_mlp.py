@@ -28,6 +28,7 @@ __all__ = [
     "mlp_forward",
     "mlp_jacobian",
     "mlp_layer_slices",
+    "mlp_mean_weights",
     "mlp_n_weights",
     "nguyen_widrow",
     "unpack_weights",
@@ -112,6 +113,58 @@ def unpack_weights(w, sizes) -> list[tuple[np.ndarray, np.ndarray]]:
     for i, (sw, sb) in enumerate(mlp_layer_slices(sizes)):
         layers.append((w[sw].reshape(sizes[i + 1], sizes[i]), w[sb]))
     return layers
+
+
+def mlp_mean_weights(weights, sizes) -> tuple[np.ndarray, tuple[int, ...]]:
+    """One MLP whose output is the mean of the outputs of several MLPs.
+
+    The members' hidden units are put side by side: the first layer stacks
+    their weight matrices, deeper hidden layers are block-diagonal (no
+    connection between members) and the output layer averages. The merged
+    network computes exactly what averaging the members does, so it trains,
+    saves and runs in the bank's kernel like any other MLP.
+
+    Parameters
+    ----------
+    weights : sequence of ndarray of shape (n_weights,)
+        Flat weight vectors of the members, all of layer widths ``sizes``.
+    sizes : sequence of int
+        Layer widths ``(n_inputs, h_1, ..., h_k, n_outputs)`` of every member.
+
+    Returns
+    -------
+    w : ndarray of shape (n_weights_merged,)
+        Flat weights of the merged network.
+    merged_sizes : tuple of int
+        ``(n_inputs, K * h_1, ..., K * h_k, n_outputs)`` for ``K`` members.
+    """
+    sizes = _check_sizes(sizes)
+    members = [unpack_weights(np.asarray(w, dtype=np.float64), sizes) for w in weights]
+    if not members:
+        raise ValueError("at least one network is needed")
+    K = len(members)
+    merged_sizes = (sizes[0], *(K * h for h in sizes[1:-1]), sizes[-1])
+    w_out = np.zeros(mlp_n_weights(merged_sizes))
+    merged = unpack_weights(w_out, merged_sizes)
+    last = len(merged) - 1
+    for k, layers in enumerate(members):
+        for i, (W, b) in enumerate(layers):
+            Wm, bm = merged[i]
+            rows = slice(k * W.shape[0], (k + 1) * W.shape[0])
+            cols = slice(k * W.shape[1], (k + 1) * W.shape[1])
+            if i == 0 and i < last:
+                Wm[rows, :] = W
+                bm[rows] = b
+            elif i < last:
+                Wm[rows, cols] = W
+                bm[rows] = b
+            elif i == 0:  # no hidden layer: the mean of affine maps
+                Wm += W / K
+                bm += b / K
+            else:
+                Wm[:, cols] = W / K
+                bm += b / K
+    return w_out, merged_sizes
 
 
 def _forward_all(w, X, sizes):

@@ -13,12 +13,14 @@ from ._estimator import (
     _check_hidden,
     _is_int,
     check_params,
+    mean_network,
 )
 from ._lm import LM_DEFAULTS
 from ._mlp import mlp_n_weights, unpack_weights
 from ._narx_kernels import _narx_run, state_length
 
 __all__ = [
+    "COMBINE_RESTARTS",
     "INPUT_COLUMNS",
     "OUTPUT_COLUMNS",
     "MODES",
@@ -38,6 +40,8 @@ INPUT_COLUMNS = ("CV", "P1", "P2", "T1")
 OUTPUT_COLUMNS = ("X", "F")
 #: Evaluation modes of a NARX model.
 MODES = ("series-parallel", "parallel")
+#: What ``NARXModel`` makes of the restarts of a network (keep the best, or average).
+COMBINE_RESTARTS = ("best", "mean")
 
 
 def derive_seed(random_state, *keys):
@@ -137,7 +141,8 @@ def fit_pressure_predictor(records, taps):
     the measured pressures of the records (never across records). The
     transducer noise is white, so the prediction from past samples is an
     unbiased estimate of the noise-free pressure at t: on the DGen sinusoids
-    20 taps bring the pressures' noise from 1 sigma to about 0.35 sigma.
+    20 taps bring the pressures' noise from 1 sigma to about 0.3 sigma, 60
+    taps to 0.2 (``benchmarks/bench_models.py``).
 
     Parameters
     ----------
@@ -565,11 +570,21 @@ class NARXModel(ParamsMixin):
         passes into the X estimate; the predictions carry much less of it,
         and the network learns how to blend them with the measured values.
     n_restarts : int >= 1, default 1
-        Networks trained per output from different initialisations; the one
-        with the lowest validation MSE is kept (training MSE without
-        validation records). On noisy records early stopping sometimes ends
-        a run long before it has converged, and the validation MSE tells such
-        runs apart (see the README). Training time grows in proportion.
+        Networks trained per output from different initialisations, combined
+        as ``combine_restarts`` says. Their MSE on the validation records
+        (training records without) ranks them: on noisy records early
+        stopping sometimes ends a run long before it has converged, and the
+        validation MSE tells such runs apart (see the README). Training time
+        grows in proportion.
+    combine_restarts : {"best", "mean"}, default "best"
+        What becomes of the ``n_restarts`` networks of an output: ``"best"``
+        keeps the one with the lowest validation MSE; ``"mean"`` keeps them
+        all (those with a finite MSE) as one network whose estimate is their
+        mean (``mean_network``: hidden layers ``n_restarts`` times wider,
+        block-diagonal). On noisy
+        records the mean cancels much of the error that depends on the
+        initialisation (see the README); evaluation costs grow with the
+        width.
     epochs, goal, max_fail, min_grad, mu, mu_dec, mu_inc, mu_max
         Levenberg-Marquardt parameters (see ``MLPRegressorLM``).
     random_state : int >= 0 or None, default 0
@@ -601,8 +616,10 @@ class NARXModel(ParamsMixin):
         Epochs of each network.
     restart_mse_ : list of list of float or None
         Per network, the scaled-space MSE that chose among the restarts
-        (validation, else training), one entry per restart; the kept network
-        is the first with the lowest. None for models assembled from networks
+        (validation, else training), one entry per restart; with
+        ``combine_restarts="best"`` the kept network is the first with the
+        lowest, with ``"mean"`` the merged network carries that restart's
+        training record, stop reason and epochs. None for models assembled from networks
         (pruning) or loaded from files written before restarts existed.
 
     Notes
@@ -626,6 +643,7 @@ class NARXModel(ParamsMixin):
         "flow_from_position",
         "pressure_taps",
         "n_restarts",
+        "combine_restarts",
         *LM_DEFAULTS,
         "random_state",
     )
@@ -639,6 +657,7 @@ class NARXModel(ParamsMixin):
         flow_from_position=False,
         pressure_taps=0,
         n_restarts=1,
+        combine_restarts="best",
         epochs=1000,
         goal=0.0,
         max_fail=6,
@@ -656,6 +675,7 @@ class NARXModel(ParamsMixin):
         self.flow_from_position = flow_from_position
         self.pressure_taps = pressure_taps
         self.n_restarts = n_restarts
+        self.combine_restarts = combine_restarts
         self.epochs = epochs
         self.goal = goal
         self.max_fail = max_fail
@@ -686,6 +706,11 @@ class NARXModel(ParamsMixin):
         _check_taps(self.pressure_taps)
         if not (_is_int(self.n_restarts) and self.n_restarts >= 1):
             raise ValueError(f"parameter 'n_restarts' must be an int >= 1, got {self.n_restarts!r}")
+        combine = self.combine_restarts
+        if not (isinstance(combine, str) and combine in COMBINE_RESTARTS):
+            raise ValueError(
+                f"parameter 'combine_restarts' must be one of {COMBINE_RESTARTS}, got {combine!r}"
+            )
         rs = self.random_state
         if not (rs is None or (_is_int(rs) and rs >= 0)):
             raise ValueError(f"parameter 'random_state' must be an int >= 0 or None, got {rs!r}")
@@ -700,16 +725,23 @@ class NARXModel(ParamsMixin):
         )
 
     def _fit_network(self, seed, X, y, Xv, yv):
-        """Train ``n_restarts`` networks; the lowest validation (else training) MSE wins."""
-        best, best_score, scores = None, np.inf, []
+        """Train ``n_restarts`` networks; keep the lowest validation (else training)
+        MSE, or their mean with ``combine_restarts="mean"``."""
+        nets, best, best_score, scores = [], 0, np.inf, []
         for r in range(int(self.n_restarts)):
             net = self._network(seed if r == 0 else derive_seed(seed, r)).fit(X, y, Xv, yv)
             score = float(net.val_mse_ if Xv is not None else net.train_mse_)
             scores.append(score)
             # a NaN score (diverged run) never beats a finite one
-            if best is None or (np.isfinite(score) and score < best_score):
-                best, best_score = net, score if np.isfinite(score) else np.inf
-        return best, scores
+            if np.isfinite(score) and score < best_score:
+                best, best_score = r, score
+            nets.append(net)
+        # a diverged run would spoil the mean: average the finite ones only
+        finite = [r for r, score in enumerate(scores) if np.isfinite(score)]
+        if self.combine_restarts == "mean" and len(finite) > 1:
+            members = [nets[r] for r in finite]
+            return mean_network(members, X, y, Xv, yv, record_from=finite.index(best)), scores
+        return nets[best], scores
 
     def fit(self, records, val_records=None):
         """Train series-parallel on the training records.
@@ -894,6 +926,7 @@ class NARXModel(ParamsMixin):
         params["flow_from_position"] = bool(params["flow_from_position"])
         params["pressure_taps"] = int(params["pressure_taps"])
         params["n_restarts"] = int(params["n_restarts"])
+        params["combine_restarts"] = str(params["combine_restarts"])
         for k in LM_DEFAULTS:
             v = params[k]
             params[k] = int(v) if _is_int(v) else float(v)

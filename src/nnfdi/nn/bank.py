@@ -676,6 +676,7 @@ def train_bank(
     flow_from_position=False,
     pressure_taps=0,
     n_restarts=1,
+    combine_restarts="best",
     fractions=(0.7, 0.15, 0.15),
     lm_params=None,
     residual_mode="series-parallel",
@@ -701,8 +702,10 @@ def train_bank(
     hidden_layer_sizes, input_lags, output_lags, separate_outputs, flow_from_position, pressure_taps
         ``NARXModel`` structure.
     n_restarts : int >= 1, default 1
-        Networks trained per output of each model; the lowest validation MSE
-        is kept (``NARXModel``).
+        Networks trained per output of each model (``NARXModel``).
+    combine_restarts : {"best", "mean"}, default "best"
+        Keep the restart with the lowest validation MSE, or the mean of all
+        restarts as one network (``NARXModel``).
     fractions : sequence of float, default (0.7, 0.15, 0.15)
         Contiguous train / validation / test split of each record.
     lm_params : dict or None
@@ -751,6 +754,7 @@ def train_bank(
         "flow_from_position": bool(flow_from_position),
         "pressure_taps": _check_taps(pressure_taps),
         "n_restarts": n_restarts,
+        "combine_restarts": combine_restarts,
         **lm,
     }
     NARXModel(**base)._validate_params()
