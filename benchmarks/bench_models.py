@@ -27,6 +27,10 @@ Prints:
   big abrupt faults over the fault-free residual std (higher separates better),
   and the fault-free residual std of each mode;
 - training time of one model;
+- the default model trained on two noisy DGen records with different noise
+  seeds (``excitations=("dgen", "dgen")``, twice the data over the same
+  time span): the test blocks of its records and of the other-noise-seed
+  records;
 - the pressure predictors on multisine and random-step records: the test
   blocks of the training records and records with other seeds.
 
@@ -103,7 +107,7 @@ def _report(noise: bool, label: str, figures: np.ndarray, wall: float | None = N
               f"F {figures[1]:.2e} (target 1e-3){timing}")  # fmt: skip
 
 
-def _other_noise(model, seeds=(11, 12, 13, 14)) -> None:
+def _other_noise(model, label="seed 0", seeds=(11, 12, 13, 14)) -> None:
     """Residual std on the test blocks of records with other noise seeds."""
     m = ModelSettings()
     f = np.array(
@@ -113,10 +117,27 @@ def _other_noise(model, seeds=(11, 12, 13, 14)) -> None:
             for records in [fault_records(0, RecordSettings(noise=True, random_state=s))]
         ]
     )
-    print(f"noisy NNFM(0), seed 0, test blocks of {len(seeds)} records with other noise seeds: "
+    print(f"noisy NNFM(0), {label}, test blocks of {len(seeds)} records with other noise seeds: "
           f"residual std X {np.median(f[:, 0]):.2f} ({f[:, 0].min():.2f}-{f[:, 0].max():.2f}), "
           f"F {np.median(f[:, 1]):.2f} ({f[:, 1].min():.2f}-{f[:, 1].max():.2f}) sigma "
           f"(median, range)")  # fmt: skip
+
+
+def _two_records(seeds=SEEDS[:2]) -> None:
+    """The default model trained on two noisy DGen records (other noise seeds)."""
+    m = ModelSettings()
+    records = fault_records(0, RecordSettings(noise=True, excitations=("dgen", "dgen")))
+    train, val, test = split_records(records, m.fractions)
+    for seed in seeds:
+        t0 = time.perf_counter()
+        model = NARXModel(**m.narx_params(), random_state=seed).fit(train, val)
+        wall = time.perf_counter() - t0
+        own = ", ".join(
+            f"{f[0]:.2f} / {f[1]:.2f}" for f in (_residual_figures(model, r, True) for r in test)
+        )
+        print(f"noisy NNFM(0) trained on two DGen records, seed {seed}: test blocks X / F "
+              f"{own} sigma; training {wall:.1f} s")  # fmt: skip
+        _other_noise(model, f"two DGen records, seed {seed}")
 
 
 def _noise_budget(model) -> None:
@@ -194,6 +215,7 @@ def main() -> None:
                     ratios.append(f"{fault} {ratio:.0f}")
                 print(f"  {mode:>15}: fault-free std X {s0[0]:.2e} F {s0[1]:.2e}; "
                       f"persistence ratios {', '.join(ratios)}")  # fmt: skip
+    _two_records()
     _other_excitations()
 
 

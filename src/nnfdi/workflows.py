@@ -71,8 +71,9 @@ class ModelSettings:
     hidden_layer_sizes : tuple of int
         Hidden units per tanh layer (the paper's (6, 3, 2) is ``(6, 3)``). The
         default (10, 8) with one network per output is what our structure
-        selection found adequate (Table 3 of the ``nnfdi reproduce`` report); (6, 3) misses the
-        1e-3 accuracy of NNFM(0) on noise-free data by a factor of 2-4.
+        selection found adequate (Table 3 of the ``nnfdi reproduce``
+        report); (6, 3) misses the 1e-3 accuracy of NNFM(0) on noise-free
+        data by a factor of 2-4.
     input_lags : tuple of int
         Lags of CV, P1, P2, T1 in the regressor (0 = the current sample).
     output_lags : tuple of int
@@ -94,8 +95,9 @@ class ModelSettings:
     n_restarts : int
         Networks trained per output of each model, from different
         initialisations, at ``n_restarts`` times the training time. The
-        default 5 with ``combine_restarts="mean"`` is what brings the noisy
-        residuals of NNFM(0) below 1.5 sensor sigmas (see the README).
+        default 5 with ``combine_restarts="mean"`` brings the flow's noisy
+        residual of NNFM(0) to about 1.5 sensor sigmas (1.71 with one
+        network and 20 taps; see the README).
     combine_restarts : {"best", "mean"}
         ``"best"`` keeps the restart with the lowest validation MSE (it guards
         against runs that early stopping ended too soon); ``"mean"`` keeps the
