@@ -142,20 +142,11 @@ class ModelSettings:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
     def narx_params(self) -> dict:
-        """``NARXModel`` parameters of these settings (all but ``random_state``)."""
-        names = (
-            "hidden_layer_sizes",
-            "input_lags",
-            "output_lags",
-            "separate_outputs",
-            "flow_from_position",
-            "pressure_taps",
-            "n_restarts",
-            "combine_restarts",
-            "epochs",
-            "max_fail",
-        )
-        return {k: getattr(self, k) for k in names}
+        """``NARXModel`` parameters of these settings (all but ``random_state``):
+        every field that is also a ``NARXModel`` parameter."""
+        from nnfdi.nn import NARXModel
+
+        return {k: getattr(self, k) for k in NARXModel().get_params() if hasattr(self, k)}
 
 
 def parse_faults(faults: str | Iterable[str | int] | None) -> list[int]:
