@@ -5,40 +5,49 @@ Prints:
   noise-free pressures on the test block, in sensor sigmas;
 - NNFM(0) one-step (series-parallel) residual RMS of X and F on noise-free
   held-out data, and the residual std on noisy held-out data against the
-  sensor noise sigma. Held out means the test block of NNFM(0)'s own records
-  (the last 15 %, never used for training or early stopping): the DGen
-  sinusoids are deterministic, so a noise-free DGen run over the training
-  block's time range would repeat training samples exactly;
-- for the default model (flow network taking X(t), pressure predictors of
-  60 taps, the mean of 5 restarts per output) with three seeds and their
-  median; on noisy records only, the same with one network per output, with
-  the best of the 5 restarts instead of their mean, and with 20 pressure
-  taps; without pressure predictors; and with the flow network taking X(t-1)
-  only;
-- the seed-0 default model on the test blocks of records with other noise
-  seeds (the same DGen inputs, new transducer and CV noise);
-- the same default model later in a DGen run, beyond the records' 12000 s:
+  sensor noise sigma. Each seed sets the model's initialisation and its
+  records' noise, as ``train_damadics_bank(random_state=...)`` does. Held out
+  means the test block of the first of the model's own records (the last
+  15 %, never used for training or early stopping): the DGen sinusoids are
+  deterministic, so a noise-free DGen run over the training block's time
+  range would repeat training samples exactly. On noisy data also the median
+  over the test blocks of 4 records with other noise seeds (the same DGen
+  inputs, new transducer and CV noise, "fresh noise"): one 1,800-sample
+  block estimates a std only to about 2 %;
+- for the default model (two noisy 12000 s DGen records, one noise-free;
+  flow network taking X(t), pressure predictors of 60 taps, the mean of 5
+  restarts per output) with three seeds and their median; on noisy records
+  only, the same trained on one DGen record, with one network per output,
+  with the best of the 5 restarts instead of their mean, and with 20
+  pressure taps; without pressure predictors; and with the flow network
+  taking X(t-1) only;
+- the seed-0 default model later in a DGen run, beyond the records' 12000 s:
   the plant drifts slowly (the mean of X - CV rises by about 2 sigma over
   30000 s), and the residuals grow with it;
 - the noise budget of the noisy residual: its std when groups of regressors
   are replaced by their noise-free twin (the same record simulated without
   noise; CV noise moves the actuator, so the twin is close, not identical);
+- the flow's noisy residual by band of the noise-free flow level (F' clips
+  at 1, where the flow passes 40 t/h, and the valve's gain is steepest just
+  below the clip);
 - series-parallel against parallel residuals: mean |r| after the onset of
   big abrupt faults over the fault-free residual std (higher separates better),
   and the fault-free residual std of each mode;
 - training time of one model;
-- the default model trained on two noisy DGen records with different noise
-  seeds (``excitations=("dgen", "dgen")``, twice the data over the same
-  time span): the test blocks of its records and of the other-noise-seed
-  records;
 - the pressure predictors on multisine and random-step records: the test
   blocks of the training records and records with other seeds.
 
-Run: ``python benchmarks/bench_models.py``.
+Run: ``python benchmarks/bench_models.py`` (about 90 minutes on one core);
+``--sections`` and ``--variants`` select parts, e.g. two processes with
+``--sections noisy --variants default "best of 5 restarts"`` and
+``--sections pressure noisy excitations --variants "one record" "one network
+per output" "20 pressure taps" "no pressure predictors" "F from X(t-1)"``.
 """
 
 from __future__ import annotations
 
+import argparse
+import functools
 import time
 
 import numpy as np
@@ -59,24 +68,32 @@ SIGMA = 1.4142e-3
 
 
 SEEDS = (0, 1, 2)
+OTHER_NOISE_SEEDS = (11, 12, 13, 14)
 LATER_WINDOWS_S = ((12500, 15500), (20000, 30000))
-# label: (changes to ModelSettings, seeds, noise settings)
+# label: (changes to ModelSettings, changes to RecordSettings, seeds, noise settings)
 VARIANTS = {
-    "default": ({}, SEEDS, (False, True)),
-    "one network per output": ({"n_restarts": 1}, SEEDS, (True,)),
-    "best of 5 restarts": ({"combine_restarts": "best"}, SEEDS, (True,)),
-    "20 pressure taps": ({"pressure_taps": 20}, SEEDS, (True,)),
-    "no pressure predictors": ({"pressure_taps": 0}, SEEDS[:1], (False, True)),
-    "F from X(t-1)": ({"flow_from_position": False}, SEEDS[:1], (False, True)),
+    "default": ({}, {}, SEEDS, (False, True)),
+    "one record": ({}, {"excitations": ("dgen",)}, SEEDS, (True,)),
+    "one network per output": ({"n_restarts": 1}, {}, SEEDS, (True,)),
+    "best of 5 restarts": ({"combine_restarts": "best"}, {}, SEEDS, (True,)),
+    "20 pressure taps": ({"pressure_taps": 20}, {}, SEEDS, (True,)),
+    "no pressure predictors": ({"pressure_taps": 0}, {}, SEEDS[:1], (False, True)),
+    "F from X(t-1)": ({"flow_from_position": False}, {}, SEEDS[:1], (False, True)),
 }
+SECTIONS = ("pressure", "noise-free", "noisy", "excitations")
 
 
-def _fit(noise: bool, random_state=0, **changes):
+def _fit(noise: bool, random_state=0, record_changes=None, **changes):
+    """NNFM(0) as ``train_damadics_bank`` trains it: the seed sets the records' noise too.
+
+    Returns the model, its training time [s] and the test blocks of its records.
+    """
     m = ModelSettings(**changes)
-    train, val, _ = split_records(fault_records(0, RecordSettings(noise=noise)), m.fractions)
+    records = RecordSettings(noise=noise, random_state=random_state, **(record_changes or {}))
+    train, val, test = split_records(fault_records(0, records), m.fractions)
     t0 = time.perf_counter()
     model = NARXModel(**m.narx_params(), random_state=random_state).fit(train, val)
-    return model, time.perf_counter() - t0
+    return model, time.perf_counter() - t0, test
 
 
 def _held_out(noise: bool):
@@ -107,37 +124,23 @@ def _report(noise: bool, label: str, figures: np.ndarray, wall: float | None = N
               f"F {figures[1]:.2e} (target 1e-3){timing}")  # fmt: skip
 
 
-def _other_noise(model, label="seed 0", seeds=(11, 12, 13, 14)) -> None:
-    """Residual std on the test blocks of records with other noise seeds."""
-    m = ModelSettings()
-    f = np.array(
-        [
-            _residual_figures(model, split_records(records, m.fractions)[2][0], True)
-            for s in seeds
-            for records in [fault_records(0, RecordSettings(noise=True, random_state=s))]
-        ]
-    )
-    print(f"noisy NNFM(0), {label}, test blocks of {len(seeds)} records with other noise seeds: "
-          f"residual std X {np.median(f[:, 0]):.2f} ({f[:, 0].min():.2f}-{f[:, 0].max():.2f}), "
-          f"F {np.median(f[:, 1]):.2f} ({f[:, 1].min():.2f}-{f[:, 1].max():.2f}) sigma "
-          f"(median, range)")  # fmt: skip
+@functools.cache
+def _fresh_noise_blocks() -> tuple:
+    """Test blocks of noisy records with other noise seeds (same DGen inputs, new noise).
+
+    No model here trains on them: the first record of each of
+    ``OTHER_NOISE_SEEDS``.
+    """
+    fractions = ModelSettings().fractions
+    records = [
+        fault_records(0, RecordSettings(noise=True, random_state=s)) for s in OTHER_NOISE_SEEDS
+    ]
+    return tuple(split_records(r, fractions)[2][0] for r in records)
 
 
-def _two_records(seeds=SEEDS[:2]) -> None:
-    """The default model trained on two noisy DGen records (other noise seeds)."""
-    m = ModelSettings()
-    records = fault_records(0, RecordSettings(noise=True, excitations=("dgen", "dgen")))
-    train, val, test = split_records(records, m.fractions)
-    for seed in seeds:
-        t0 = time.perf_counter()
-        model = NARXModel(**m.narx_params(), random_state=seed).fit(train, val)
-        wall = time.perf_counter() - t0
-        own = ", ".join(
-            f"{f[0]:.2f} / {f[1]:.2f}" for f in (_residual_figures(model, r, True) for r in test)
-        )
-        print(f"noisy NNFM(0) trained on two DGen records, seed {seed}: test blocks X / F "
-              f"{own} sigma; training {wall:.1f} s")  # fmt: skip
-        _other_noise(model, f"two DGen records, seed {seed}")
+def _fresh_noise_figures(model) -> np.ndarray:
+    """Residual std of X, F [sigma] on each fresh-noise block, shape (n_blocks, 2)."""
+    return np.array([_residual_figures(model, r, True) for r in _fresh_noise_blocks()])
 
 
 def _noise_budget(model) -> None:
@@ -166,6 +169,32 @@ def _noise_budget(model) -> None:
         print(f"    noise-free {label:>15}: residual std X {r[0]:.2f} sigma, F {r[1]:.2f} sigma")
 
 
+FLOW_BANDS = ((0.0, 0.3), (0.3, 0.6), (0.6, 0.8), (0.8, 0.9), (0.9, 0.999), (0.999, 1.01))
+
+
+def _flow_bands(model) -> None:
+    """The flow's noisy residual by level of the noise-free flow F (F' units).
+
+    F' = sat01(F / 40 t/h + noise) clips at 1 while the valve passes more than
+    40 t/h, which halves the noise there; towards the clip the valve's gain
+    dF/dX is steepest, so the position's noise weighs most.
+    """
+    Pn, Tn, _ = model.regressors(_held_out(True))
+    Pc, Tc, _ = model.regressors(_held_out(False))
+    level = Tc[:, 1]
+    for label, position in (("measured X'(t)", Tn[:, 0]), ("noise-free X(t)", Tc[:, 0])):
+        r = (Tn[:, 1] - model.predict_regressors(Pn, position=position)[:, 1]) / SIGMA
+        cells = []
+        for lo, hi in FLOW_BANDS:
+            band = (level >= lo) & (level < hi)
+            cells.append(f"[{lo:g}, {hi:g}) {band.mean():.0%} {r[band].std():.2f}")
+        print(f"    flow residual std by noise-free F, {label} (band, share, sigma): "
+              f"{'; '.join(cells)}")  # fmt: skip
+    noise = (Tn[:, 1] - Tc[:, 1]) / SIGMA
+    print(f"    F' noise itself: {noise[level < 0.999].std():.2f} sigma below F = 0.999, "
+          f"{noise[level >= 0.999].std():.2f} sigma at the clip")  # fmt: skip
+
+
 def _pressure_predictor_errors(taps=(20, 60, 100)) -> None:
     """Predicted against noise-free pressures on the test block (predictors
     fitted on the noisy training block)."""
@@ -179,44 +208,80 @@ def _pressure_predictor_errors(taps=(20, 60, 100)) -> None:
               f"(measured P1', P2': 1 sigma)")  # fmt: skip
 
 
-def main() -> None:
-    _pressure_predictor_errors()
-    for noise in (False, True):
-        rec = _held_out(noise)
-        for label, (changes, seeds, noises) in VARIANTS.items():
-            if noise not in noises:
-                continue
-            runs = [_fit(noise, random_state=seed, **changes) for seed in seeds]
-            figures = [_residual_figures(model, rec, noise) for model, _ in runs]
-            for seed, f, (_, wall) in zip(seeds, figures, runs, strict=True):
-                _report(noise, f"{label}, seed {seed}", f, wall)
-            if len(seeds) > 1:
-                median = np.median(figures, axis=0)
-                _report(noise, f"{label}, median of {len(seeds)} seeds", median)
-            if label != "default":
-                continue
-            model = runs[0][0]
-            for start_s, stop_s in LATER_WINDOWS_S:
-                f = _residual_figures(model, _later(noise, start_s, stop_s), noise)
-                _report(noise, f"seed 0, later in the run, t in [{start_s}, {stop_s}) s", f)
-            if not noise:
-                continue
-            _other_noise(model)
-            _noise_budget(model)
-            free = simulate(1500, None, seed=3)
-            for mode in ("series-parallel", "parallel"):
-                r0 = free[["X", "F"]].to_numpy() - model.predict(free, mode=mode)
-                s0 = np.nanstd(r0[300:900], axis=0)
-                ratios = []
-                for fault in ("f1", "f2", "f7", "f15", "f18", "f19"):
-                    df = simulate(1500, profile_for_mode(fault, "abrupt-big"), seed=4)
-                    rf = df[["X", "F"]].to_numpy() - model.predict(df, mode=mode)
-                    ratio = np.max(np.nanmean(np.abs(rf[905:]), axis=0) / s0)
-                    ratios.append(f"{fault} {ratio:.0f}")
-                print(f"  {mode:>15}: fault-free std X {s0[0]:.2e} F {s0[1]:.2e}; "
-                      f"persistence ratios {', '.join(ratios)}")  # fmt: skip
-    _two_records()
-    _other_excitations()
+def _noisy_report(label: str, own: np.ndarray, fresh: np.ndarray, wall=None) -> None:
+    timing = "" if wall is None else f"; training {wall:.1f} s"
+    print(f"noisy NNFM(0), {label}: residual std X / F, own test block {own[0]:.2f} / "
+          f"{own[1]:.2f} sigma; fresh noise (median of {len(fresh)}) {np.median(fresh[:, 0]):.2f}"
+          f" / {np.median(fresh[:, 1]):.2f} sigma (F {fresh[:, 1].min():.2f}-"
+          f"{fresh[:, 1].max():.2f}; target 1.5){timing}")  # fmt: skip
+
+
+def _variant(label: str, noise: bool):
+    """Train a variant for its seeds, print its figures; the seed-0 model."""
+    model_changes, record_changes, seeds, _ = VARIANTS[label]
+    runs = [_fit(noise, seed, record_changes, **model_changes) for seed in seeds]
+    if not noise:
+        figures = [_residual_figures(model, test[0], False) for model, _, test in runs]
+        for seed, f, (_, wall, _) in zip(seeds, figures, runs, strict=True):
+            _report(False, f"{label}, seed {seed}", f, wall)
+        if len(seeds) > 1:
+            _report(False, f"{label}, median of {len(seeds)} seeds", np.median(figures, axis=0))
+        return runs[0][0]
+    own = [_residual_figures(model, test[0], True) for model, _, test in runs]
+    fresh = [_fresh_noise_figures(model) for model, _, _ in runs]
+    for seed, o, f, (_, wall, _) in zip(seeds, own, fresh, runs, strict=True):
+        _noisy_report(f"{label}, seed {seed}", o, f, wall)
+    if len(seeds) > 1:
+        medians = np.median([np.median(f, axis=0) for f in fresh], axis=0)
+        print(f"noisy NNFM(0), {label}, median of {len(seeds)} seeds: own test block X / F "
+              f"{np.median([o[0] for o in own]):.2f} / {np.median([o[1] for o in own]):.2f} "
+              f"sigma; fresh noise {medians[0]:.2f} / {medians[1]:.2f} sigma")  # fmt: skip
+    return runs[0][0]
+
+
+def _default_model_studies(model, noise: bool) -> None:
+    """The seed-0 default model later in the run, its noise budget and residual modes."""
+    for start_s, stop_s in LATER_WINDOWS_S:
+        f = _residual_figures(model, _later(noise, start_s, stop_s), noise)
+        _report(noise, f"seed 0, later in the run, t in [{start_s}, {stop_s}) s", f)
+    if not noise:
+        return
+    _noise_budget(model)
+    _flow_bands(model)
+    free = simulate(1500, None, seed=3)
+    for mode in ("series-parallel", "parallel"):
+        r0 = free[["X", "F"]].to_numpy() - model.predict(free, mode=mode)
+        s0 = np.nanstd(r0[300:900], axis=0)
+        ratios = []
+        for fault in ("f1", "f2", "f7", "f15", "f18", "f19"):
+            df = simulate(1500, profile_for_mode(fault, "abrupt-big"), seed=4)
+            rf = df[["X", "F"]].to_numpy() - model.predict(df, mode=mode)
+            ratio = np.max(np.nanmean(np.abs(rf[905:]), axis=0) / s0)
+            ratios.append(f"{fault} {ratio:.0f}")
+        print(f"  {mode:>15}: fault-free std X {s0[0]:.2e} F {s0[1]:.2e}; "
+              f"persistence ratios {', '.join(ratios)}")  # fmt: skip
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--sections", nargs="+", choices=SECTIONS, default=list(SECTIONS),
+                        help="Parts to run (default: all).")  # fmt: skip
+    parser.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=list(VARIANTS),
+                        metavar="NAME", help=f"Model variants to train (default: all): "
+                        f"{', '.join(repr(v) for v in VARIANTS)}.")  # fmt: skip
+    args = parser.parse_args(argv)
+    if "pressure" in args.sections:
+        _pressure_predictor_errors()
+    for noise, section in ((False, "noise-free"), (True, "noisy")):
+        if section not in args.sections:
+            continue
+        for label in args.variants:
+            if noise in VARIANTS[label][3]:
+                model = _variant(label, noise)
+                if label == "default":
+                    _default_model_studies(model, noise)
+    if "excitations" in args.sections:
+        _other_excitations()
 
 
 def _other_excitations(n_other: int = 4) -> None:

@@ -22,17 +22,19 @@ TRAINED = (*FAULTS, "f14")
 
 @pytest.fixture(scope="module")
 def bank():
-    # One network per output and 20 pressure taps: the chain is the same as
-    # with the defaults' mean of five restarts, at a fifth of the training time.
+    # One network per output, 20 pressure taps and one record per model: the
+    # chain is the same as with the defaults' mean of five restarts on two
+    # records, at a tenth of the training time.
     bank = train_damadics_bank(
         ",".join(TRAINED),
         ModelSettings(pressure_taps=20, n_restarts=1),
-        records=RecordSettings(duration_s=2000.0),
+        records=RecordSettings(duration_s=2000.0, excitations=("dgen",)),
         random_state=3,
     )
     calibrate_damadics_bank(
         bank, CalibrationSettings(run_duration_s=500.0, onset_s=200.0,
-                                  fault_free=RecordSettings(duration_s=1200.0)),
+                                  fault_free=RecordSettings(duration_s=1200.0,
+                                                           excitations=("dgen",))),
     )  # fmt: skip
     # The single-stage ratio is learnt like a threshold, from fault-free records.
     assert bank.calibration["fdi"]["single_stage_ratio"] >= 1.0

@@ -380,7 +380,7 @@ def select_structure(
 ) -> None:
     """Train candidate structures of NNFM(0) and print our Table 3.
 
-    One network per output and 20 pressure taps, as `nnfdi train` trains.
+    One network per output, 20 pressure taps and one DGen record, as `nnfdi train` trains.
     """
     from nnfdi._io import write_table
     from nnfdi.damadics.records import RecordSettings
@@ -388,8 +388,10 @@ def select_structure(
 
     texts = [*(structures or []), *(extra or [])] or ["6,3", "10,8", "21,12", "26,26"]
     cands = [_structure(t) for t in texts]
-    records = RecordSettings(duration_s=duration, noise=noise, random_state=seed)
-    # one network per output and 20 pressure taps, as `nnfdi train` trains
+    records = RecordSettings(
+        duration_s=duration, excitations=("dgen",), noise=noise, random_state=seed
+    )
+    # one network per output, 20 pressure taps and one record, as `nnfdi train` trains
     model = ModelSettings(pressure_taps=20, n_restarts=1)
     with progress_bar("training structures", enabled=False):
         result = structure_selection_table(cands, model, records, random_state=seed)

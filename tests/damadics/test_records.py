@@ -4,7 +4,12 @@ import numpy as np
 import pytest
 
 from nnfdi.damadics.excitation import BENCHMARK_RANGES, multisine_inputs, random_step_inputs
-from nnfdi.damadics.records import RecordSettings, fault_records, record_seed
+from nnfdi.damadics.records import (
+    DEFAULT_EXCITATIONS,
+    RecordSettings,
+    fault_records,
+    record_seed,
+)
 
 
 @pytest.mark.parametrize("make", [multisine_inputs, random_step_inputs])
@@ -43,8 +48,24 @@ def test_fault_records_layout_and_fault_from_start():
     assert not np.allclose(held_out[1]["CV"], free[1]["CV"])
 
 
+def test_default_excitations_depend_on_the_noise():
+    # Noise-free DGen records would repeat each other; noisy ones differ in their noise.
+    assert RecordSettings().excitations == DEFAULT_EXCITATIONS[True] == ("dgen", "dgen")
+    assert RecordSettings(noise=False).excitations == DEFAULT_EXCITATIONS[False] == ("dgen",)
+    settings = RecordSettings(duration_s=60.0, excitations=["dgen", "steps"])
+    assert settings.excitations == ("dgen", "steps")
+    assert RecordSettings(**settings.to_dict()) == settings
+    noisy = fault_records(0, RecordSettings(duration_s=60.0))
+    assert len(noisy) == 2 and not np.allclose(noisy[0]["X"], noisy[1]["X"])
+    assert noisy[0]["t"].equals(noisy[1]["t"])
+
+
 def test_bad_record_settings():
     with pytest.raises(ValueError, match="excitations"):
         RecordSettings(excitations=("sine",))
+    with pytest.raises(ValueError, match="string"):
+        RecordSettings(excitations="dgen")
+    with pytest.raises(ValueError, match="excitations"):
+        RecordSettings(excitations=())
     with pytest.raises(ValueError, match="discard_s"):
         RecordSettings(duration_s=10.0, discard_s=20.0)

@@ -20,9 +20,18 @@ from nnfdi.damadics.faults import FaultProfile, fault_info
 from nnfdi.damadics.inputs import InputSignals, dgen_inputs
 from nnfdi.damadics.simulator import simulate
 
-__all__ = ["EXCITATIONS", "PURPOSES", "RecordSettings", "fault_records", "record_seed"]
+__all__ = [
+    "DEFAULT_EXCITATIONS",
+    "EXCITATIONS",
+    "PURPOSES",
+    "RecordSettings",
+    "fault_records",
+    "record_seed",
+]
 
 EXCITATIONS = ("dgen", "multisine", "steps")
+#: Records per model when ``RecordSettings.excitations`` is None, by noise on/off.
+DEFAULT_EXCITATIONS = {True: ("dgen", "dgen"), False: ("dgen",)}
 PURPOSES = ("train", "calibrate", "test")
 RECORD_COLUMNS = ["t", "CV", "P1", "P2", "T1", "X", "F"]
 
@@ -38,12 +47,18 @@ class RecordSettings:
         transducer noise, 12000 s brings NNFM(0)'s noisy flow residual from
         about 2.1 to 1.7 sigma against 4000 s, on held-out data (two seeds,
         the README's models section), at three times the training time.
-    excitations : tuple of str
+    excitations : tuple of str or None
         One record per entry, from ``"dgen"``, ``"multisine"``, ``"steps"``.
-        The default trains on the DGen sinusoids only, the conditions the
-        benchmark's FDI runs in: adding multisines makes the models general
-        over the operating range (tested to 7e-4 RMS on X on multisine inputs)
-        at 2-3 times the training time and a little accuracy on DGen.
+        None (the default) gives ``DEFAULT_EXCITATIONS[noise]``: two DGen
+        records with different noise seeds when the transducer noise is on,
+        one when it is off (noise-free DGen records would repeat each other).
+        The DGen sinusoids are the conditions the benchmark's FDI runs in; the
+        second noisy record brings NNFM(0)'s flow residual on fresh noise from
+        1.50-1.57 to 1.45-1.50 sigma (three seeds, the README's models
+        section) at twice the training time. Adding multisines makes the
+        models general over the operating range (tested to 7e-4 RMS on X on
+        multisine inputs) at 2-3 times the training time and a little
+        accuracy on DGen.
     noise : bool
         Transducer noise on or off.
     discard_s : float
@@ -54,12 +69,20 @@ class RecordSettings:
     """
 
     duration_s: float = 12000.0
-    excitations: tuple[str, ...] = ("dgen",)
+    excitations: tuple[str, ...] | None = None
     noise: bool = True
     discard_s: float = 20.0
     random_state: int = 0
 
     def __post_init__(self) -> None:
+        if self.excitations is None:
+            object.__setattr__(self, "excitations", DEFAULT_EXCITATIONS[bool(self.noise)])
+        elif isinstance(self.excitations, str):
+            raise ValueError(
+                f"excitations must be a sequence of names, got the string {self.excitations!r}"
+            )
+        else:
+            object.__setattr__(self, "excitations", tuple(self.excitations))
         unknown = [e for e in self.excitations if e not in EXCITATIONS]
         if unknown or not self.excitations:
             raise ValueError(
