@@ -55,9 +55,11 @@ class RecordSettings:
         The DGen sinusoids are the conditions the benchmark's FDI runs in; the
         second noisy record brings NNFM(0)'s flow residual on fresh noise from
         1.50-1.57 to 1.45-1.50 sigma (three seeds, the README's models
-        section) at twice the training time. Adding multisines makes the
-        models general over the operating range (tested to 7e-4 RMS on X on
-        multisine inputs) at 2-3 times the training time and a little
+        section) at about three times the training time (twice the samples,
+        and early stopping comes later: a median of 367 epochs against 216
+        over the 20 models of a bank). Adding multisines
+        makes the models general over the operating range (tested to 7e-4 RMS
+        on X on multisine inputs) at 2-3 times the training time and a little
         accuracy on DGen.
     noise : bool
         Transducer noise on or off.
