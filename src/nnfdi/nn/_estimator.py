@@ -268,20 +268,56 @@ class MLPRegressorLM(ParamsMixin):
         else:
             w0 = nguyen_widrow(sizes, self.random_state)
         res = train_lm(sizes, w0, Xs, Ts, Xv, Tv, **self.lm_params())
-        self.n_features_in_ = X.shape[1]
-        self.n_outputs_ = y2.shape[1]
+        return self._set_fitted(
+            n_features_in=X.shape[1],
+            n_outputs=y2.shape[1],
+            y_ndim=y_ndim,
+            input_mask=mask,
+            x_scaler=x_scaler,
+            y_scaler=y_scaler,
+            layer_sizes=sizes,
+            weights=res.weights,
+            record=res.record,
+            stop_reason=res.stop_reason,
+            n_epochs=res.n_epochs,
+            best_epoch=res.best_epoch,
+            train_mse=res.perf,
+            val_mse=res.vperf,
+        )
+
+    def _set_fitted(
+        self,
+        *,
+        n_features_in,
+        n_outputs,
+        y_ndim,
+        input_mask,
+        x_scaler,
+        y_scaler,
+        layer_sizes,
+        weights,
+        record,
+        stop_reason,
+        n_epochs,
+        best_epoch,
+        train_mse,
+        val_mse,
+    ):
+        """Set the whole fitted state (``fit``, ``from_dict`` and ``mean_network``)."""
+        self.n_features_in_ = n_features_in
+        self.n_outputs_ = n_outputs
         self._y_ndim = y_ndim
-        self.input_mask_ = mask
+        self.input_mask_ = input_mask
         self.x_scaler_ = x_scaler
         self.y_scaler_ = y_scaler
-        self.layer_sizes_ = sizes
-        self.weights_ = res.weights
-        self.record_ = res.record
-        self.stop_reason_ = res.stop_reason
-        self.n_epochs_ = res.n_epochs
-        self.best_epoch_ = res.best_epoch
-        self.train_mse_ = res.perf
-        self.val_mse_ = res.vperf
+        self.layer_sizes_ = layer_sizes
+        self.weights_ = weights
+        self.record_ = record
+        self.stop_reason_ = stop_reason
+        self.n_epochs_ = n_epochs
+        self.best_epoch_ = best_epoch
+        self.train_mse_ = train_mse
+        self.val_mse_ = val_mse
         return self
 
     def _check_fitted(self):
@@ -413,23 +449,24 @@ class MLPRegressorLM(ParamsMixin):
         mask = np.array(arrays["input_mask"], dtype=bool)
         if mask.shape != (int(meta["n_features_in"]),) or int(mask.sum()) != sizes[0]:
             raise ValueError("input_mask does not match the layer sizes")
-        est.n_features_in_ = int(meta["n_features_in"])
-        est.n_outputs_ = int(meta["n_outputs"])
-        est._y_ndim = int(meta["y_ndim"])
-        est.input_mask_ = mask
-        est.x_scaler_ = MapMinMax.from_min_max(arrays["x_min"], arrays["x_max"])
-        est.y_scaler_ = MapMinMax.from_min_max(arrays["y_min"], arrays["y_max"])
-        est.layer_sizes_ = sizes
-        est.weights_ = w
-        est.record_ = TrainingRecord.from_arrays(
-            {k[len("record/") :]: v for k, v in arrays.items() if k.startswith("record/")}
+        return est._set_fitted(
+            n_features_in=int(meta["n_features_in"]),
+            n_outputs=int(meta["n_outputs"]),
+            y_ndim=int(meta["y_ndim"]),
+            input_mask=mask,
+            x_scaler=MapMinMax.from_min_max(arrays["x_min"], arrays["x_max"]),
+            y_scaler=MapMinMax.from_min_max(arrays["y_min"], arrays["y_max"]),
+            layer_sizes=sizes,
+            weights=w,
+            record=TrainingRecord.from_arrays(
+                {k[len("record/") :]: v for k, v in arrays.items() if k.startswith("record/")}
+            ),
+            stop_reason=meta["stop_reason"],
+            n_epochs=int(meta["n_epochs"]),
+            best_epoch=int(meta["best_epoch"]),
+            train_mse=float(meta["train_mse"]),
+            val_mse=np.nan if meta["val_mse"] is None else float(meta["val_mse"]),
         )
-        est.stop_reason_ = meta["stop_reason"]
-        est.n_epochs_ = int(meta["n_epochs"])
-        est.best_epoch_ = int(meta["best_epoch"])
-        est.train_mse_ = float(meta["train_mse"])
-        est.val_mse_ = np.nan if meta["val_mse"] is None else float(meta["val_mse"])
-        return est
 
 
 def mean_network(networks, X, y, X_val=None, y_val=None, record_from=0) -> MLPRegressorLM:
@@ -486,20 +523,24 @@ def mean_network(networks, X, y, X_val=None, y_val=None, record_from=0) -> MLPRe
     w, sizes = mlp_mean_weights([n.weights_ for n in nets], first.layer_sizes_)
     params = first.get_params()
     params.update(hidden_layer_sizes=tuple(sizes[1:-1]), init_weights=None)
-    merged = MLPRegressorLM(**params)
     src = nets[int(record_from)]
-    merged.n_features_in_ = first.n_features_in_
-    merged.n_outputs_ = first.n_outputs_
-    merged._y_ndim = first._y_ndim
-    merged.input_mask_ = first.input_mask_.copy()
-    merged.x_scaler_ = first.x_scaler_
-    merged.y_scaler_ = first.y_scaler_
-    merged.layer_sizes_ = sizes
-    merged.weights_ = w
-    merged.record_ = src.record_
-    merged.stop_reason_ = src.stop_reason_
-    merged.n_epochs_ = src.n_epochs_
-    merged.best_epoch_ = src.best_epoch_
+    # The MSEs are the merged network's own, so they are computed once it is set up.
+    merged = MLPRegressorLM(**params)._set_fitted(
+        n_features_in=first.n_features_in_,
+        n_outputs=first.n_outputs_,
+        y_ndim=first._y_ndim,
+        input_mask=first.input_mask_.copy(),
+        x_scaler=first.x_scaler_,
+        y_scaler=first.y_scaler_,
+        layer_sizes=sizes,
+        weights=w,
+        record=src.record_,
+        stop_reason=src.stop_reason_,
+        n_epochs=src.n_epochs_,
+        best_epoch=src.best_epoch_,
+        train_mse=np.nan,
+        val_mse=np.nan,
+    )
     merged.train_mse_ = merged._scaled_mse(X, y)
     merged.val_mse_ = np.nan if X_val is None else merged._scaled_mse(X_val, y_val)
     return merged
