@@ -220,6 +220,15 @@ StructureOpt = Annotated[
     str, typer.Option("--structure", help="Hidden units per layer, e.g. 6,3 (the paper's 6,3,2).")
 ]
 JobsOpt = Annotated[int, typer.Option("--jobs", help="Worker processes.", min=1)]
+FaultModelsOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--fault-models",
+        help="strength: each faulty model covers its fault's whole range and the diagnosis "
+        "estimates the size; fixed: the paper's models at one strength. Default: the "
+        "library's (strength).",
+    ),
+]
 
 
 def _structure(text: str) -> tuple[int, ...]:
@@ -295,6 +304,7 @@ def train(
             help="best: keep the lowest validation MSE; mean: average all restarts.",
         ),
     ] = "best",
+    fault_models: FaultModelsOpt = None,
 ) -> None:
     """Train the model bank NNFM(0) and NNFM(i) (records simulated unless --data)."""
     from nnfdi.damadics.records import RecordSettings
@@ -308,6 +318,7 @@ def train(
         pressure_taps=pressure_taps,
         n_restarts=restarts,
         combine_restarts=combine_restarts,
+        **({} if fault_models is None else {"fault_models": fault_models}),
     )
     records = RecordSettings(
         duration_s=duration,
@@ -548,6 +559,18 @@ def diagnose(
             + (f", CF = {conf:.3f}" if conf is not None else ""),
             highlight=False,
         )
+        if d["strength"] is not None:
+            growth = d["growth_per_hour"]
+            out.print(
+                f"estimated strength: {d['strength']:.2f} "
+                f"[{d['strength_low']:.2f}, {d['strength_high']:.2f}]"
+                + (f", growing {growth:+.3f} per hour" if growth is not None else ""),
+                highlight=False,
+            )
+        if len(d["ambiguous"]) > 1:
+            out.print(
+                f"cannot be told apart: {', '.join(d['ambiguous'])} (low CF)", highlight=False
+            )
     else:
         out.print("no fault detected (most probable: fault-free)")
 

@@ -32,9 +32,23 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from nnfdi.damadics.faults import FAULTS, FaultProfile, fault_info, fault_number, profile_for_mode
+from nnfdi.damadics.faults import (
+    FAULTS,
+    STRENGTH_GRID,
+    FaultProfile,
+    fault_info,
+    fault_number,
+    profile_for_mode,
+)
 from nnfdi.damadics.inputs import read_table
-from nnfdi.damadics.records import RECORD_COLUMNS, RecordSettings, fault_records, record_seed
+from nnfdi.damadics.records import (
+    RECORD_COLUMNS,
+    STRENGTH_COLUMN,
+    RecordSettings,
+    fault_records,
+    graded_fault_records,
+    record_seed,
+)
 from nnfdi.damadics.simulator import SimulationConfig, simulate_many
 
 __all__ = [
@@ -55,6 +69,9 @@ __all__ = [
 ]
 
 ALL_FAULT_NUMBERS = tuple(range(1, 20))
+#: Kinds of faulty models: one model over each fault's whole range of strengths, or the
+#: paper's models trained at one strength.
+FAULT_MODELS = ("strength", "fixed")
 
 
 @dataclass(frozen=True)
@@ -109,6 +126,12 @@ class ModelSettings:
         trainlm's epoch limit and early-stopping patience.
     fractions : tuple of float
         Contiguous train / validation / test blocks of each record.
+    fault_models : {"strength", "fixed"}
+        ``"strength"``: each NNFM(i) takes the fault strength as an input and
+        is trained on records at every strength of ``STRENGTH_GRID`` and on
+        a ramp across the range, so the decision block can estimate the
+        size of each candidate; ``"fixed"``: the paper's models, trained at
+        one strength per fault (0.75, or 1.0 for the incipient-only faults).
     """
 
     hidden_layer_sizes: tuple[int, ...] = (10, 8)
@@ -123,10 +146,15 @@ class ModelSettings:
     epochs: int = 1000
     max_fail: int = 6
     fractions: tuple[float, float, float] = (0.7, 0.15, 0.15)
+    fault_models: str = "strength"
 
     def __post_init__(self):
         from nnfdi.nn import COMBINE_RESTARTS
 
+        if self.fault_models not in FAULT_MODELS:
+            raise ValueError(
+                f"fault_models must be one of {FAULT_MODELS}, got {self.fault_models!r}"
+            )
         if self.combine_restarts not in COMBINE_RESTARTS:
             raise ValueError(
                 f"combine_restarts must be one of {COMBINE_RESTARTS}, got {self.combine_restarts!r}"
@@ -213,19 +241,33 @@ def read_records(path: str | Path) -> dict[int, list[tuple[pd.DataFrame, float |
     return out
 
 
-def _records_from_table(fault_number: int, table: dict) -> list[pd.DataFrame]:
-    """``records_for`` over records read from disk: the faulty part of each record."""
+def _records_from_table(fault_number: int, table: dict, graded: bool = False) -> list:
+    """``records_for`` over records read from disk: the faulty part of each record.
+
+    With ``graded``, a faulty record also gets the ``strength`` column: the
+    magnitude of its fault column.
+    """
     runs = table.get(fault_number, [])
     out = []
     for record, onset in runs:
         part = record if onset is None else record[record["t"] >= onset]
-        out.append(part[RECORD_COLUMNS].reset_index(drop=True))
+        frame = part[RECORD_COLUMNS].reset_index(drop=True)
+        if graded and fault_number:
+            frame[STRENGTH_COLUMN] = np.abs(part[f"f{fault_number}"].to_numpy(dtype=float))
+        out.append(frame)
     return out
 
 
 def _simulated_records(fault_number: int, settings: RecordSettings, strengths: dict) -> list:
     """``records_for`` that simulates (a top-level function, so it pickles)."""
     return fault_records(fault_number, settings, strength=strengths.get(fault_number))
+
+
+def _simulated_graded_records(fault_number: int, settings: RecordSettings) -> list:
+    """``records_for`` of strength-aware models: every strength of the grid and a ramp."""
+    if fault_number == 0:
+        return fault_records(0, settings)
+    return graded_fault_records(fault_number, settings, STRENGTH_GRID)
 
 
 # --------------------------------------------------------------------------- training
@@ -250,7 +292,8 @@ def train_damadics_bank(
     records : RecordSettings, optional
         How the simulator generates each model's records (ignored with ``data``).
     strengths : dict, optional
-        Fault number -> training strength (default each fault's 0.75 or 1.0).
+        Fault number -> training strength (default each fault's 0.75 or 1.0)
+        of fixed-strength models (``model.fault_models == "fixed"``).
     data : path, optional
         A folder of records (see :func:`read_records`) instead of simulating.
     jobs : int
@@ -268,7 +311,10 @@ def train_damadics_bank(
 
     model = model or ModelSettings()
     numbers = [0, *parse_faults(faults)]
+    graded = model.fault_models == "strength"
     strengths = dict(strengths or {})
+    if graded and strengths:
+        raise ValueError("strengths apply to fixed-strength models (fault_models='fixed')")
     for f, s in strengths.items():
         FaultProfile(fault_info(f).label, s)  # validates the range
     if data is not None:
@@ -277,13 +323,22 @@ def train_damadics_bank(
         if absent:
             labels = ", ".join("fault-free" if f == 0 else f"f{f}" for f in absent)
             raise ValueError(f"{data}: no records for {labels}")
-        records_for = functools.partial(_records_from_table, table=table)
+        records_for = functools.partial(_records_from_table, table=table, graded=graded)
         data_settings = {"source": str(data)}
     else:
         records = records or RecordSettings(random_state=random_state)
-        records_for = functools.partial(_simulated_records, settings=records, strengths=strengths)
+        if graded:
+            records_for = functools.partial(_simulated_graded_records, settings=records)
+        else:
+            records_for = functools.partial(
+                _simulated_records, settings=records, strengths=strengths
+            )
         data_settings = {"source": "simulator", **records.to_dict()}
-    used = {f: strengths.get(f, FAULTS[f"f{f}"].training_strength) for f in numbers if f}
+    if graded:
+        data_settings["strengths"] = list(STRENGTH_GRID)
+        used = {}
+    else:
+        used = {f: strengths.get(f, FAULTS[f"f{f}"].training_strength) for f in numbers if f}
     bank = train_bank(
         records_for,
         numbers,
@@ -296,6 +351,8 @@ def train_damadics_bank(
         pressure_taps=model.pressure_taps,
         n_restarts=model.n_restarts,
         combine_restarts=model.combine_restarts,
+        strength_input=graded,
+        strength_grid=STRENGTH_GRID if graded else None,
         fractions=model.fractions,
         lm_params={"epochs": model.epochs, "max_fail": model.max_fail},
         residual_mode=model.residual_mode,
@@ -340,18 +397,24 @@ def structure_selection_table(
 
 
 def bank_summary(bank) -> pd.DataFrame:
-    """One row per model: fault, strength, structure of each network (and
+    """One row per model: fault, strength (the training strength of a
+    fixed-strength model; ``"0.1-1"``, the range of the bank's strength grid,
+    for a strength-aware one), structure of each network (and
     whether the flow network takes X(t)), pressure taps, restarts and how
     they are combined (``"mean"``: the networks are that many of this
     structure, averaged), epochs, stop reason, MSEs."""
     rows = []
+    grid = getattr(bank, "strength_grid", None)
     for m in bank.models:
         narx = m.model
+        strength = m.strength
+        if getattr(narx, "strength_input", False) and grid is not None:
+            strength = f"{grid[0]:g}-{grid[-1]:g}"
         rows.append(
             {
                 "model": f"NNFM({m.fault_number})",
                 "fault": m.fault_label,
-                "strength": m.strength,
+                "strength": strength,
                 "structure": str((*narx.hidden_layer_sizes, 2)),
                 "flow_from_position": bool(getattr(narx, "flow_from_position", False)),
                 "pressure_taps": narx.pressure_taps_,
@@ -404,6 +467,11 @@ class CalibrationSettings:
     modes : bool
         Besides the training strength, also run the fault's benchmark modes
         (abrupt small/medium/big, incipient).
+    strengths : tuple of float
+        For a bank of strength-aware models, the constant strengths of the
+        faulty runs (instead of the training strength): a fault's signature
+        is learnt over its whole range, so that threshold isolation never
+        drops it because its size differs.
     incipient_ramp_s : float
         Development time used for incipient runs: DGen's 86400 s ramps are
         compressed so that the run sees the fault grow to full strength.
@@ -423,6 +491,7 @@ class CalibrationSettings:
     run_duration_s: float = 900.0
     onset_s: float = 300.0
     modes: bool = True
+    strengths: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0)
     incipient_ramp_s: float = 500.0
     noise: bool | None = None
     min_count: int = 1
@@ -473,14 +542,22 @@ def learn_single_stage_ratio(bank, fault_free_records, window: float = 50.0,
 
 def calibration_runs(
     fault_numbers: Iterable[int], strengths: dict[int, float], settings: CalibrationSettings,
-    noise: bool,
+    noise: bool, graded: bool = False,
 ) -> list[tuple[str, SimulationConfig]]:  # fmt: skip
-    """The faulty runs of :func:`calibrate_damadics_bank`: (fault label, config) pairs."""
+    """The faulty runs of :func:`calibrate_damadics_bank`: (fault label, config) pairs.
+
+    Each fault runs at its training strength (``strengths``, default 0.75 or
+    1.0), or with ``graded`` at every strength of ``settings.strengths``;
+    then, with ``settings.modes``, in each of its benchmark modes.
+    """
     runs = []
     for number in fault_numbers:
         info = fault_info(number)
-        profiles = [FaultProfile(info.label, strengths.get(number, info.training_strength),
-                                 onset_s=settings.onset_s)]  # fmt: skip
+        if graded:
+            levels = [float(v) for v in settings.strengths]
+        else:
+            levels = [strengths.get(number) or info.training_strength]
+        profiles = [FaultProfile(info.label, v, onset_s=settings.onset_s) for v in levels]
         if settings.modes:
             for mode in info.modes:
                 ramp = settings.incipient_ramp_s if mode == "incipient" else None
@@ -544,7 +621,8 @@ def calibrate_damadics_bank(
                                           "random_state": settings.random_state})  # fmt: skip
         free = fault_records(0, free_settings, purpose="calibrate")
         strengths = {m.fault_number: m.strength for m in bank.models if m.fault_number}
-        runs = calibration_runs(faulty_numbers, strengths, settings, noise)
+        graded = getattr(bank, "strength_grid", None) is not None
+        runs = calibration_runs(faulty_numbers, strengths, settings, noise, graded)
         records = simulate_many([cfg for _, cfg in runs], n_jobs=jobs, progress=progress)
         faulty: dict[str, list] = {}
         for (label, cfg), rec in zip(runs, records, strict=True):
@@ -564,6 +642,7 @@ def calibrate_damadics_bank(
         "run_duration_s": settings.run_duration_s,
         "onset_s": settings.onset_s,
         "modes": settings.modes,
+        "strengths": list(settings.strengths),
         "incipient_ramp_s": settings.incipient_ramp_s,
         "random_state": settings.random_state,
     }
@@ -601,8 +680,11 @@ def diagnose_record(bank, record: pd.DataFrame, window: float | None = 50.0,
 
 
 def _decision_key(d) -> tuple:
-    # before detection the single stage's leaning is not a decision
-    return (d.detected, d.group, d.isolated, d.most_probable if d.detected else None)
+    # before detection the single stage's leaning is not a decision; a size estimate
+    # is worth a new line when it moves by a step of the reporting resolution
+    strength = getattr(d, "strength", math.nan)
+    size = round(strength * 10) if strength == strength else None
+    return (d.detected, d.group, d.isolated, d.most_probable if d.detected else None, size)
 
 
 def describe_decision(d) -> str:
@@ -622,6 +704,11 @@ def describe_decision(d) -> str:
     text = f"most probable {d.most_probable}"
     if p is not None and p == p:
         text += f" (P={p:.3f}, CF={d.confidence:.3f})"
+    strength = getattr(d, "strength", math.nan)
+    if strength == strength:
+        text += f", strength {strength:.2f} [{d.strength_low:.2f}, {d.strength_high:.2f}]"
+        if d.growth_per_hour == d.growth_per_hour:
+            text += f", growing {d.growth_per_hour:+.3f}/h"
     parts.append(text)
     return "; ".join(parts)
 

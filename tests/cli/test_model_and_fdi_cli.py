@@ -18,7 +18,7 @@ def bank_dir(tmp_path_factory):
     path = tmp_path_factory.mktemp("bank") / "bank"
     # short pressure predictors: the first estimate comes at t = 4 s, inside
     # the start-up transient that test_start_leaves_out_the_start_up_transient needs
-    args = ["train", "--out", str(path), "--faults", "f1,f18", "--duration", "400",
+    args = ["train", "--out", str(path), "--faults", "f1,f18", "--duration", "1200",
             "--seed", "1", "--jobs", "1", "--pressure-taps", "2"]  # fmt: skip
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
@@ -46,7 +46,7 @@ def test_bank_info_json(bank_dir):
     assert result.exit_code == 0, result.output
     info = json.loads(result.output)
     assert [m["fault"] for m in info["models"]] == ["fault-free", "f1", "f18"]
-    assert info["models"][1]["strength"] == 0.75
+    assert info["models"][1]["strength"] == "0.1-1"  # a strength-aware model (the default)
     assert all(m["structure"] == "(6, 3, 2)" and m["epochs"] >= 1 for m in info["models"])
     assert all(m["flow_from_position"] is True for m in info["models"])
     assert info["calibrated"] in (False, True)

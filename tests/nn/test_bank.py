@@ -155,7 +155,7 @@ def test_save_load_exact_round_trip(bank, tmp_path):
     b = ModelBank(bank.models, "parallel", calibration=CALIBRATION, settings={"note": "x"})
     b.save(tmp_path / "bank")
     doc = json.loads((tmp_path / "bank" / "bank.json").read_text())
-    assert doc["format"] == "nnfdi-model-bank" and doc["format_version"] == 1
+    assert doc["format"] == "nnfdi-model-bank" and doc["format_version"] == 2
     assert all(len(v["sha256"]) == 64 for v in doc["arrays"].values())
     b2 = ModelBank.load(tmp_path / "bank")
     assert b2.fault_numbers == b.fault_numbers and b2.residual_mode == "parallel"

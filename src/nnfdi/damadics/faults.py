@@ -25,6 +25,7 @@ __all__ = [
     "FAULTS",
     "MODES",
     "MODE_STRENGTH",
+    "STRENGTH_GRID",
     "FaultInfo",
     "FaultProfile",
     "FaultSpecError",
@@ -37,6 +38,12 @@ __all__ = [
 MODES = ("abrupt-small", "abrupt-medium", "abrupt-big", "incipient")
 MODE_STRENGTH = {"abrupt-small": 0.25, "abrupt-medium": 0.5, "abrupt-big": 0.75, "incipient": 1.0}
 ABRUPT_SLOPE = 1e26  # FGen's slope for FDT = 0
+#: Strengths at which the strength-aware fault models are trained (one constant-strength
+#: record segment each, plus a ramp over the whole range) and over which the decision
+#: block estimates each candidate's size. The grid starts above 0: at strength 0 every
+#: faulty model is the fault-free one, and the decision block must not take noise for
+#: a small fault.
+STRENGTH_GRID = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
 
 
 class FaultSpecError(ValueError):

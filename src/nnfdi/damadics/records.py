@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from nnfdi.damadics.excitation import multisine_inputs, random_step_inputs
-from nnfdi.damadics.faults import FaultProfile, fault_info
+from nnfdi.damadics.faults import STRENGTH_GRID, FaultProfile, fault_info
 from nnfdi.damadics.inputs import InputSignals, dgen_inputs
 from nnfdi.damadics.simulator import simulate
 
@@ -26,6 +26,7 @@ __all__ = [
     "PURPOSES",
     "RecordSettings",
     "fault_records",
+    "graded_fault_records",
     "record_seed",
 ]
 
@@ -34,6 +35,10 @@ EXCITATIONS = ("dgen", "multisine", "steps")
 DEFAULT_EXCITATIONS = {True: ("dgen", "dgen"), False: ("dgen",)}
 PURPOSES = ("train", "calibrate", "test")
 RECORD_COLUMNS = ["t", "CV", "P1", "P2", "T1", "X", "F"]
+#: Shortest kept part of a strength segment [s]: below it lags and taps leave almost no row.
+MIN_SEGMENT_S = 60.0
+#: Column of the unsigned fault strength fs(t) in the records of strength-aware models.
+STRENGTH_COLUMN = "strength"
 
 
 @dataclass(frozen=True)
@@ -164,4 +169,77 @@ def fault_records(
         df = df.loc[df["t"] >= settings.discard_s, RECORD_COLUMNS].reset_index(drop=True)
         df.attrs.update({"excitation": kind, "fault_number": fault_number, "seed": seed})
         out.append(df)
+    return out
+
+
+def graded_fault_records(
+    fault_number: int,
+    settings: RecordSettings | None = None,
+    strengths=STRENGTH_GRID,
+    ramp: bool = True,
+    purpose: str = "train",
+) -> list[pd.DataFrame]:
+    """Records for a strength-aware model of fault ``fault_number``.
+
+    For every excitation of ``settings``, the record length ``duration_s`` is
+    shared (in whole seconds) among one segment per strength of ``strengths`` (the fault acts
+    from t = 0 at that constant strength) and, with ``ramp``, one more
+    segment in which the strength rises linearly from 0 to 1 over the
+    segment. Each segment is a separate simulation with its own noise seed,
+    so no regressor row spans two strengths.
+
+    Parameters
+    ----------
+    fault_number : int >= 1
+        The fault f_i.
+    settings : RecordSettings, optional
+        Durations, excitations, noise and base seed.
+    strengths : sequence of float in (0, 1], default ``STRENGTH_GRID``
+        The constant strengths, in the DGen direction.
+    ramp : bool, default True
+        Add the ramp segment.
+    purpose : {"train", "calibrate", "test"}
+        Selects disjoint seeds.
+
+    Returns
+    -------
+    list of DataFrame
+        One per segment, columns ``t, CV, P1, P2, T1, X, F, strength`` (the
+        unsigned strength fs(t)), the start-up of each segment dropped.
+    """
+    settings = settings or RecordSettings()
+    info = fault_info(fault_number)
+    levels = [float(s) for s in strengths]
+    if not levels or any(not 0.0 < s <= 1.0 for s in levels):
+        raise ValueError(f"strengths must be a non-empty sequence in (0, 1], got {strengths!r}")
+    n_segments = len(levels) + int(bool(ramp))
+    segment_s = float(np.floor(settings.duration_s / n_segments))  # whole sampling periods
+    if segment_s < settings.discard_s + MIN_SEGMENT_S:
+        need = n_segments * (settings.discard_s + MIN_SEGMENT_S)
+        raise ValueError(
+            f"duration_s = {settings.duration_s:g} s is too short for the {n_segments} "
+            f"strength segments of a strength-aware model: each needs discard_s + "
+            f"{MIN_SEGMENT_S:g} s, so at least {need:g} s"
+        )
+    profiles = [FaultProfile(info.label, s, onset_s=0.0) for s in levels]
+    if ramp:
+        profiles.append(FaultProfile(info.label, 1.0, onset_s=0.0, ramp_s=segment_s))
+    out = []
+    for index, kind in enumerate(settings.excitations):
+        for j, profile in enumerate(profiles):
+            seed = record_seed(settings.random_state, fault_number, purpose, 1000 * (index + 1) + j)
+            df = simulate(
+                segment_s,
+                [profile],
+                _excitation(kind, segment_s, seed),
+                noise=settings.noise,
+                seed=seed,
+            )
+            df = df.loc[df["t"] >= settings.discard_s, RECORD_COLUMNS].reset_index(drop=True)
+            df[STRENGTH_COLUMN] = profile.strength_at(df["t"].to_numpy())
+            df.attrs.update(
+                {"excitation": kind, "fault_number": fault_number, "seed": seed,
+                 "strength": "ramp" if profile.ramp_s else profile.strength}
+            )  # fmt: skip
+            out.append(df)
     return out

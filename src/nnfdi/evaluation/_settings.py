@@ -72,6 +72,7 @@ def _model(**changes) -> ModelSettings:
         "epochs": 1000,
         "max_fail": 6,
         "fractions": (0.7, 0.15, 0.15),
+        "fault_models": "strength",
     }
     return ModelSettings(**{**base, **changes})
 
@@ -248,7 +249,7 @@ def smoke_settings(random_state: int = 0) -> ReproductionSettings:
         model=_model(
             hidden_layer_sizes=(6, 3), separate_outputs=False, flow_from_position=False, epochs=8
         ),
-        records=RecordSettings(duration_s=400.0, excitations=("dgen",), noise=False),
+        records=RecordSettings(duration_s=900.0, excitations=("dgen",), noise=False),
         structures=((6, 3), (10, 8)),
         structure_records=RecordSettings(duration_s=300.0, excitations=("dgen",), noise=False),
         structure_epochs=4,

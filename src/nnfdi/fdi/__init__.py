@@ -54,6 +54,14 @@ Diagnosis
 Monitor, SampleDecision
     Streaming twin of ``Diagnoser.run`` and its per-sample decision.
 
+Fault size
+----------
+StrengthEstimator
+    Online least-squares estimate of each strength-aware model's fault
+    strength over a window, its interval and growth per hour.
+StrengthTrack
+    Its per-sample output over a record.
+
 Records
 -------
 prepare_record
@@ -74,6 +82,7 @@ from ._diagnoser import SCHEMES, Diagnoser, Diagnosis, DiagnosisResult, Monitor,
 from ._probabilities import confidence_factor, fault_distances, fault_probabilities
 from ._records import PreparedRecord, compute_residuals, prepare_record
 from ._signatures import SignatureGroup, SignatureTable
+from ._strength import StrengthEstimator, StrengthTrack
 from .base import (
     CALIBRATION_KEY,
     FAULT_FREE,
@@ -117,6 +126,9 @@ __all__ = [
     "SampleDecision",
     "SCHEMES",
     "FAULT_FREE",
+    # fault size
+    "StrengthEstimator",
+    "StrengthTrack",
     # records
     "prepare_record",
     "compute_residuals",

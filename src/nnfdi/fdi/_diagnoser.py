@@ -15,6 +15,7 @@ from . import _kernels as K
 from ._calibration import read_calibration
 from ._fused import _monitor_sample_packed
 from ._records import SampleReader, compute_residuals
+from ._strength import StrengthEstimator
 from .base import FAULT_FREE, CalibrationError, MissingSampleWarning, NotCalibratedError
 
 __all__ = ["Diagnoser", "DiagnosisResult", "Diagnosis", "Monitor", "SampleDecision", "SCHEMES"]
@@ -31,6 +32,10 @@ _fused_kernel = _monitor_sample_packed
 _O_ALARM, _O_DETECTED, _O_DET_IDX, _O_TAU = K.O_ALARM, K.O_DETECTED, K.O_DET_IDX, K.O_TAU
 _O_MISSING, _O_BEST, _O_ISOLATED, _O_ISO_IDX = K.O_MISSING, K.O_BEST, K.O_ISOLATED, K.O_ISO_IDX
 _O_GROUP, _O_UNKNOWN = K.O_GROUP, K.O_UNKNOWN
+#: Estimation window of the strengths (s) when the decision window is unlimited or 0.
+DEFAULT_STRENGTH_WINDOW = 50.0
+#: Window of the growth fit of the strength estimates (s).
+DEFAULT_GROWTH_WINDOW = 1800.0
 
 
 def _probability_getter(idx):
@@ -87,6 +92,17 @@ class Diagnosis:
         Decision scheme.
     window : float or None
         Window T in s (None: unlimited, delayed diagnosis).
+    strength : float or None
+        Estimated strength of the most probable fault at the last sample
+        (a bank of strength-aware models only; None otherwise).
+    strength_low, strength_high : float or None
+        Its uncertainty interval.
+    growth_per_hour : float or None
+        Its growth in strength per hour, once significant (None before).
+    ambiguous : list of str
+        The candidates the decision cannot tell from the most probable one
+        (probability at least half of its own), the most probable first;
+        with more than one entry, name them all rather than the first.
     """
 
     detected: bool
@@ -103,6 +119,11 @@ class Diagnosis:
     isolation_time: float | None = None
     scheme: str = "combined"
     window: float | None = None
+    strength: float | None = None
+    strength_low: float | None = None
+    strength_high: float | None = None
+    growth_per_hour: float | None = None
+    ambiguous: list = field(default_factory=list)
 
     def to_dict(self):
         """JSON-able dict of the fields."""
@@ -138,6 +159,14 @@ class SampleDecision:
         Smallest-distance candidate, ``"fault-free"`` before any probability.
     unknown_signature : bool
         The observed entries are contained in no signature.
+    candidate_strengths : tuple of float
+        Estimated strength of each candidate (NaN for a model that is not
+        strength-aware), in the order of ``candidates``.
+    strength, strength_low, strength_high : float
+        Estimated strength of the most probable fault and its interval (NaN
+        when not estimated).
+    growth_per_hour : float
+        Its growth in strength per hour once significant, else NaN.
     """
 
     __slots__ = (
@@ -153,6 +182,11 @@ class SampleDecision:
         "confidence",
         "most_probable",
         "unknown_signature",
+        "candidate_strengths",
+        "strength",
+        "strength_low",
+        "strength_high",
+        "growth_per_hour",
     )
 
     def __init__(
@@ -169,6 +203,11 @@ class SampleDecision:
         confidence,
         most_probable,
         unknown_signature,
+        candidate_strengths=(),
+        strength=math.nan,
+        strength_low=math.nan,
+        strength_high=math.nan,
+        growth_per_hour=math.nan,
     ):
         self.t = t
         self.alarm = alarm
@@ -182,6 +221,11 @@ class SampleDecision:
         self.confidence = confidence
         self.most_probable = most_probable
         self.unknown_signature = unknown_signature
+        self.candidate_strengths = candidate_strengths
+        self.strength = strength
+        self.strength_low = strength_low
+        self.strength_high = strength_high
+        self.growth_per_hour = growth_per_hour
 
     @property
     def probabilities(self):
@@ -195,6 +239,9 @@ class SampleDecision:
         d["candidates"] = list(self.candidates)
         d["probabilities"] = self.probabilities
         d["confidence"] = _none_if_nan(self.confidence)
+        d["candidate_strengths"] = [_none_if_nan(v) for v in self.candidate_strengths]
+        for name in ("strength", "strength_low", "strength_high", "growth_per_hour"):
+            d[name] = _none_if_nan(d[name])
         return d
 
     def __eq__(self, other):
@@ -319,6 +366,54 @@ class _Plan:
         self.labels_or_ff_list = self.labels + [FAULT_FREE]
         self.group_or_empty_list = self.group_names + [""]
         self.isolated_or_empty_list = self.labels + [""]
+        self._strength_plan(d, bank, detector)
+
+    def _strength_plan(self, d, bank, detector):
+        """The strength estimator of a bank with strength-aware models (else None)."""
+        grid = getattr(bank, "strength_grid", None)
+        self.estimator = None
+        self.graded = np.zeros(self.n_models, dtype=bool)
+        self.strength_columns = []
+        if grid is None:
+            return
+        self.graded = np.asarray(bank.graded, dtype=bool)
+        if self.graded.shape != (self.n_models,):
+            raise CalibrationError("bank.graded must flag each model of the bank")
+        if detector is None:
+            scale = np.ones(self.n_outputs)
+        else:
+            scale = np.asarray(detector.sigma_, dtype=np.float64)
+        if d.strength_window is not None:
+            window_s = float(d.strength_window)
+        elif self.window is not None and self.window > 0:
+            window_s = self.window
+        else:
+            window_s = DEFAULT_STRENGTH_WINDOW
+        self.strength_window = window_s
+        self.growth_window = float(d.growth_window)
+        self.estimator = StrengthEstimator(
+            grid,
+            scale,
+            int(round(window_s / self.dt)) + 1,
+            self.graded,
+            growth_samples=max(2, int(round(self.growth_window / self.dt))),
+            dt=self.dt,
+        )
+        self.strength_columns = [f"strength_{self.labels[m]}" for m in np.flatnonzero(self.graded)]
+
+    def growth_on(self, detection_index, n=None):
+        """Samples the growth fit may use: a full strength window after the detection.
+
+        Before detection the estimates describe fault-free data, and while the
+        window still spans the onset a step of an abrupt fault looks like growth.
+        ``detection_index``: per sample (array) or of the previous sample
+        (scalar, with ``n`` the number of the current sample).
+        """
+        lag = self.estimator.window_samples
+        if n is None:
+            idx = np.asarray(detection_index)
+            return (idx >= 0) & (np.arange(idx.size) - idx >= lag)
+        return bool(detection_index >= 0 and n - detection_index >= lag)
 
     def constants(self):
         return (
@@ -349,6 +444,15 @@ class _Plan:
 
     def check_residuals(self, residuals):
         r = np.ascontiguousarray(residuals, dtype=np.float64)
+        if self.estimator is not None:
+            n_grid = self.estimator.grid.size
+            if r.ndim != 4 or r.shape[1:] != (self.n_models, n_grid, self.n_outputs):
+                raise ValueError(
+                    "a bank with strength-aware models needs residuals of shape (n_samples, "
+                    f"{self.n_models}, {n_grid}, {self.n_outputs}) (per strength of its grid); "
+                    f"got {r.shape}"
+                )
+            return r
         if r.ndim != 3 or r.shape[1:] != (self.n_models, self.n_outputs):
             raise ValueError(
                 f"residuals must have shape (n_samples, {self.n_models}, {self.n_outputs}); "
@@ -356,8 +460,12 @@ class _Plan:
             )
         return r
 
-    def final(self, last_p, last_cf, last_i, last_cand, time_of):
-        """Diagnosis from the outputs of the last sample."""
+    def final(self, last_p, last_cf, last_i, last_cand, time_of, last_strength=None):
+        """Diagnosis from the outputs of the last sample.
+
+        ``last_strength``: (strength, low, high, growth, significant) rows of
+        the last sample, each of shape (n_models,), for a strength-aware bank.
+        """
         det_idx = int(last_i[K.O_DET_IDX])
         tau = int(last_i[K.O_TAU])
         detected = det_idx >= 0
@@ -379,6 +487,22 @@ class _Plan:
         confidence = _none_if_nan(last_cf) if best == m_most else None
         if not detected:
             cand, rem = [], []
+        sizes = {}
+        if detected and last_strength is not None and self.graded[m_most]:
+            est, low, high, growth, significant = (v[m_most] for v in last_strength)
+            sizes = {
+                "strength": _none_if_nan(est),
+                "strength_low": _none_if_nan(low),
+                "strength_high": _none_if_nan(high),
+                "growth_per_hour": _none_if_nan(growth) if significant else None,
+            }
+        ambiguous = []
+        if detected and probability is not None:
+            ranked = sorted(
+                (m for m in np.flatnonzero(last_cand & K.C_CANDIDATE) if np.isfinite(last_p[m])),
+                key=lambda m: -last_p[m],
+            )
+            ambiguous = [self.labels[m] for m in ranked if last_p[m] >= 0.5 * probability]
         return Diagnosis(
             detected=detected,
             detection_time=time_of(det_idx) if detected else None,
@@ -394,6 +518,8 @@ class _Plan:
             isolation_time=time_of(iso_idx) if iso >= 0 else None,
             scheme=self.scheme_name,
             window=self.window,
+            ambiguous=ambiguous,
+            **sizes,
         )
 
 
@@ -443,12 +569,18 @@ class DiagnosisResult:
         Observed entries contained in no signature.
     stage : ndarray of shape (n_samples,), int8
         0 none, 1 hierarchical, 2 single stage.
+    strengths : StrengthTrack or None
+        For a bank of strength-aware models: per sample and model the
+        estimated strength, its interval and growth
+        (:class:`~nnfdi.fdi.StrengthTrack`); ``residuals`` are then the
+        residuals at the estimates. None for fixed-strength banks.
     diagnosis : Diagnosis
         Final diagnosis.
     """
 
-    def __init__(self, plan, timepts, residuals, outputs, missing_record=None):
+    def __init__(self, plan, timepts, residuals, outputs, missing_record=None, strengths=None):
         out_p, out_d, out_rho, out_cf, out_i, out_tv, out_cand = outputs
+        self.strengths = strengths
         self._plan = plan
         self.timepts = timepts
         self.fault_labels = list(plan.labels)
@@ -478,12 +610,25 @@ class DiagnosisResult:
         self.stage = out_i[:, K.O_STAGE].astype(np.int8)
         self._observed = out_i[:, K.O_OBSERVED]
         if len(timepts):
+            last = None
+            if strengths is not None:
+                last = tuple(
+                    getattr(strengths, name)[-1]
+                    for name in (
+                        "strength",
+                        "strength_low",
+                        "strength_high",
+                        "growth_per_hour",
+                        "growth_significant",
+                    )
+                )
             self.diagnosis = plan.final(
                 out_p[-1],
                 out_cf[-1],
                 out_i[-1],
                 out_cand[-1],
                 lambda i: float(timepts[i]),
+                last,
             )
         else:
             self.diagnosis = Diagnosis(False, None, None, scheme=plan.scheme_name)
@@ -514,7 +659,11 @@ class DiagnosisResult:
             Columns t, alarm, detected, tau (time of the first detection, s),
             missing, candidates (tuple of labels), group, isolated,
             unknown_signature, one column ``P_<label>`` per model of the bank
-            (NaN when not a candidate), CF, most_probable.
+            (NaN when not a candidate), CF, most_probable. With strength-aware
+            models also ``strength_<label>`` per such model (its estimate,
+            whether a candidate or not), and ``strength``, ``strength_low``,
+            ``strength_high`` and ``growth_per_hour`` (NaN until significant)
+            of the most probable fault once a fault is detected.
         """
         if self._table is None:
             data = {
@@ -532,8 +681,25 @@ class DiagnosisResult:
                 data[col] = self.probabilities[:, j]
             data["CF"] = self.confidence
             data["most_probable"] = self.most_probable
+            if self.strengths is not None:
+                data.update(self._strength_columns())
             self._table = pd.DataFrame(data)
         return self._table
+
+    def _strength_columns(self):
+        plan, track = self._plan, self.strengths
+        cols = {}
+        for m, name in zip(np.flatnonzero(plan.graded), plan.strength_columns, strict=True):
+            cols[name] = track.strength[:, m]
+        index = {lab: m for m, lab in enumerate(plan.labels)}
+        best = np.array([index.get(lab, 0) for lab in self.most_probable], dtype=np.int64)
+        shown = self.detected & plan.graded[best]
+        rows = np.arange(self.n_samples)
+        for name in ("strength", "strength_low", "strength_high"):
+            cols[name] = np.where(shown, getattr(track, name)[rows, best], np.nan)
+        growth = np.where(track.growth_significant, track.growth_per_hour, np.nan)
+        cols["growth_per_hour"] = np.where(shown, growth[rows, best], np.nan)
+        return cols
 
     @property
     def table(self):
@@ -613,6 +779,13 @@ class Diagnoser:
         Tolerance on the range [0, 1] of the normalised signals.
     mode : optional
         Passed to ``bank.residuals`` and ``bank.streamer``.
+    strength_window : float or None, default None
+        Window in s over which the strength of each strength-aware model is
+        estimated (least squares over the strengths of the bank's grid); None
+        takes ``window`` when it is finite and > 0, else 50 s.
+    growth_window : float, default 1800.0
+        Window in s of the straight-line fit that gives each estimate's growth
+        per hour.
 
     Notes
     -----
@@ -626,6 +799,13 @@ class Diagnoser:
     T/dt + 1 samples), O(1) per sample and model. NaN residuals are skipped
     and the sample is flagged missing.
 
+    With a bank of strength-aware models (``bank.strength_grid``), the
+    residuals of each such model are first computed at every strength of the
+    grid; for each model the strength that minimises the sum of its squared
+    residuals (scaled by the fault-free sigmas) over the strength window is
+    estimated (``StrengthEstimator``), and the decision (D_i, P_i, CF,
+    threshold isolation) uses the model's residuals at that estimate.
+
     References
     ----------
     Kourd, Lefebvre, Guersi (2014), "Neural networks and fault probability
@@ -638,6 +818,8 @@ class Diagnoser:
         "outlier_tolerance": ("int", 0),
         "single_stage_ratio": ("real>", 0.0),
         "range_tolerance": ("real>=", 0.0),
+        "strength_window": ("real>", 0.0),
+        "growth_window": ("real>", 0.0),
     }
 
     def __init__(
@@ -653,6 +835,8 @@ class Diagnoser:
         fill_gaps=True,
         range_tolerance=0.0,
         mode=None,
+        strength_window=None,
+        growth_window=DEFAULT_GROWTH_WINDOW,
     ):
         self.bank = bank
         self.window = window
@@ -665,6 +849,8 @@ class Diagnoser:
         self.fill_gaps = fill_gaps
         self.range_tolerance = range_tolerance
         self.mode = mode
+        self.strength_window = strength_window
+        self.growth_window = growth_window
 
     def _validate_params(self):
         if self.scheme not in SCHEMES:
@@ -673,7 +859,7 @@ class Diagnoser:
             )
         for name, (kind, low) in self._parameter_constraints.items():
             v = getattr(self, name)
-            if v is None and name == "single_stage_ratio":
+            if v is None and name in ("single_stage_ratio", "strength_window"):
                 continue
             if kind == "int":
                 ok = isinstance(v, numbers.Integral) and not isinstance(v, bool) and v >= low
@@ -713,7 +899,13 @@ class Diagnoser:
         """
         plan = _Plan(self)
         prepared, residuals = compute_residuals(
-            self.bank, record, plan.dt, self.mode, self.fill_gaps, self.range_tolerance
+            self.bank,
+            record,
+            plan.dt,
+            self.mode,
+            self.fill_gaps,
+            self.range_tolerance,
+            grid=plan.estimator is not None,
         )
         if prepared.n_nan or prepared.n_filled:
             warnings.warn(
@@ -731,7 +923,9 @@ class Diagnoser:
         Parameters
         ----------
         residuals : array_like of shape (n_samples, n_models, n_outputs)
-            Residuals on the regular grid (NaN: missing).
+            Residuals on the regular grid (NaN: missing); of shape
+            (n_samples, n_models, n_grid, n_outputs), per strength of the
+            grid, for a bank of strength-aware models.
         timepts : array_like of shape (n_samples,), optional
             Time in s; ``dt * arange(n_samples)`` by default.
 
@@ -749,9 +943,20 @@ class Diagnoser:
         return self._run(plan, r, timepts, None)
 
     def _run(self, plan, residuals, timepts, missing_record):
+        track = None
+        grid_residuals = residuals
+        if plan.estimator is not None:
+            track = plan.estimator.run(grid_residuals)
+            residuals = np.ascontiguousarray(track.residuals)
         outputs = plan.allocate(len(residuals))
         K._diagnose_record(residuals, *plan.constants(), *plan.new_state(), *outputs)
-        return DiagnosisResult(plan, timepts, residuals, outputs, missing_record)
+        if track is not None:
+            # The growth fit needs the detection time, which the decision gives; the
+            # estimates and residuals do not depend on it, so the second pass only
+            # changes the growth columns.
+            growth_on = plan.growth_on(outputs[4][:, K.O_DET_IDX])
+            track = plan.estimator.run(grid_residuals, growth_on)
+        return DiagnosisResult(plan, timepts, residuals, outputs, missing_record, track)
 
     def monitor(self):
         """A streaming twin of :meth:`run` (same results, sample by sample).
@@ -782,7 +987,14 @@ class Monitor:
         self._streamer = None
         self._reader = SampleReader(self._plan.dt, diagnoser.fill_gaps, diagnoser.range_tolerance)
         self._cand_cache = {}
-        self._nan_row = np.full((self._plan.n_models, self._plan.n_outputs), np.nan)
+        plan = self._plan
+        self._nan_row = np.full((plan.n_models, plan.n_outputs), np.nan)
+        self._strength_stream = None
+        self._streamed_shape = self._nan_row.shape
+        if plan.estimator is not None:
+            self._strength_stream = plan.estimator.stream()
+            self._streamed_shape = (plan.n_models, plan.estimator.grid.size, plan.n_outputs)
+        self._nan_streamed = np.full(self._streamed_shape, np.nan)
         self.reset()
 
     def reset(self):
@@ -813,6 +1025,9 @@ class Monitor:
         self._reader.reset()
         self._streamer = None
         self._fused = None
+        self._last_strength = None
+        if self._strength_stream is not None:
+            self._strength_stream.reset()
 
     @property
     def n_samples(self):
@@ -821,7 +1036,8 @@ class Monitor:
 
     def _start_streamer(self):
         self._streamer = self._diagnoser.bank.streamer(mode=self._diagnoser.mode)
-        if self._plan.n_outputs == 2 and hasattr(self._streamer, "one_stream_kernel"):
+        fusable = self._plan.n_outputs == 2 and self._strength_stream is None
+        if fusable and hasattr(self._streamer, "one_stream_kernel"):
             # a bank of nnfdi.nn NARX models: evaluated inside the decision kernel
             fc, ic, nst, ctl = self._streamer.one_stream_kernel()
             self._fused = (fc, ic, nst, ctl, np.empty(self._nan_row.shape))
@@ -829,10 +1045,10 @@ class Monitor:
     def _streamer_update(self, values):
         r = self._streamer.update(np.array(values[:4]), np.array(values[4:]))
         r = np.ascontiguousarray(r, dtype=np.float64)
-        if r.shape != self._nan_row.shape:
+        if r.shape != self._streamed_shape:
             raise ValueError(
                 f"bank streamer returned residuals of shape {r.shape}; expected "
-                f"{self._nan_row.shape}"
+                f"{self._streamed_shape}"
             )
         return r
 
@@ -866,10 +1082,10 @@ class Monitor:
             return self._decision(t)
         for j in range(n_absent):
             self._streamer_update(gap_values)
-            self._step(self._nan_row, last_t + (j + 1) * self._plan.dt)
+            self._step(self._nan_streamed, last_t + (j + 1) * self._plan.dt)
         r = self._streamer_update(values)
         if missing:
-            r = self._nan_row
+            r = self._nan_streamed
         return self._step(r, t)
 
     def update_residuals(self, residuals, t=None):
@@ -878,7 +1094,8 @@ class Monitor:
         Parameters
         ----------
         residuals : array_like of shape (n_models, n_outputs)
-            Residuals of the sample (NaN: missing).
+            Residuals of the sample (NaN: missing); of shape (n_models,
+            n_grid, n_outputs) for a bank of strength-aware models.
         t : float, optional
             Time in s; ``dt * sample number`` by default.
 
@@ -887,15 +1104,35 @@ class Monitor:
         SampleDecision
         """
         r = np.ascontiguousarray(residuals, dtype=np.float64)
-        if r.shape != self._nan_row.shape:
-            raise ValueError(f"residuals must have shape {self._nan_row.shape}; got {r.shape}")
+        if r.shape != self._streamed_shape:
+            raise ValueError(f"residuals must have shape {self._streamed_shape}; got {r.shape}")
         if t is None:
             t = self._n * self._plan.dt
         return self._step(r, float(t))
 
     def _step(self, r, t):
+        if self._strength_stream is not None:
+            # the detection sample is latched, so the previous sample's value is this one's
+            # whenever the growth can be on (a full window after detection)
+            on = self._n > 0 and self._plan.growth_on(int(self._row_i[_O_DET_IDX]), self._n)
+            out = self._strength_stream.update(r, on)
+            r = np.ascontiguousarray(out[0])
+            self._last_strength = out[1:]
         _packed_kernel(r, self._fbuf, self._ibuf, self._offsets)
         return self._decision(t)
+
+    def _sizes(self, labels, best):
+        """Strength fields of a SampleDecision (candidates', then the most probable's)."""
+        if self._last_strength is None:
+            return ()
+        est, low, high, _, growth, significant = self._last_strength
+        plan = self._plan
+        index = [plan.labels.index(lab) for lab in labels]
+        cand = tuple(float(est[m]) for m in index)
+        if best < 0 or not plan.graded[best]:
+            return (cand,)
+        g = float(growth[best]) if significant[best] else math.nan
+        return (cand, float(est[best]), float(low[best]), float(high[best]), g)
 
     def _decision(self, t):
         """The decision of the sample the kernel just processed, at time ``t``."""
@@ -920,6 +1157,8 @@ class Monitor:
             if len(self._cand_cache) < _CACHE_LIMIT:
                 self._cand_cache[key] = cached
         labels, getter = cached
+        best = row[_O_BEST]
+        sizes = self._sizes(labels, best if row[_O_DETECTED] == 1 else -1)
         return SampleDecision(
             t,
             row[_O_ALARM] == 1,
@@ -933,6 +1172,7 @@ class Monitor:
             self._row_cf.tolist()[0],
             plan.labels_or_ff_list[row[_O_BEST]],
             row[_O_UNKNOWN] == 1,
+            *sizes,
         )
 
     @property
@@ -942,6 +1182,15 @@ class Monitor:
             return Diagnosis(False, None, None, scheme=self._plan.scheme_name)
         v = self._views
         by_index = dict(self._times.values())
+        last = None
+        if self._last_strength is not None:
+            est, low, high, _, growth, significant = self._last_strength
+            last = (est, low, high, growth, significant)
         return self._plan.final(
-            v["out_p"][0], v["out_cf"][0], v["out_i"][0], v["out_cand"][0], by_index.__getitem__
+            v["out_p"][0],
+            v["out_cf"][0],
+            v["out_i"][0],
+            v["out_cand"][0],
+            by_index.__getitem__,
+            last,
         )

@@ -517,10 +517,15 @@ def pack(arrays):
     views : dict of str to ndarray
         Views of the buffers with the original shapes.
     """
+    return pack_fields(arrays, FLOAT_FIELDS, INT_FIELDS)
+
+
+def pack_fields(arrays, float_fields, int_fields):
+    """:func:`pack` for any lists of float and int fields (the strength stage's too)."""
     views = {}
     bufs = []
     offsets = []
-    for fields, dtype in ((FLOAT_FIELDS, np.float64), (INT_FIELDS, np.int64)):
+    for fields, dtype in ((float_fields, np.float64), (int_fields, np.int64)):
         sizes = [int(np.asarray(arrays[name]).size) for name in fields]
         starts = np.concatenate(([0], np.cumsum(sizes))).astype(np.int64)
         buf = np.zeros(max(int(starts[-1]), 1), dtype=dtype)

@@ -294,7 +294,9 @@ class SampleReader:
         return t, list(self._held), missing, n_absent, gap_values
 
 
-def compute_residuals(bank, record, dt=1.0, mode=None, fill_gaps=True, range_tolerance=0.0):
+def compute_residuals(
+    bank, record, dt=1.0, mode=None, fill_gaps=True, range_tolerance=0.0, grid=False
+):
     """Validate a record and compute the residuals of every model of a bank.
 
     Parameters
@@ -307,20 +309,26 @@ def compute_residuals(bank, record, dt=1.0, mode=None, fill_gaps=True, range_tol
         See :func:`prepare_record`.
     mode : optional
         Passed to ``bank.residuals``.
+    grid : bool, default False
+        Residuals at every strength of the bank's ``strength_grid``
+        (``bank.grid_residuals``), for a bank of strength-aware models.
 
     Returns
     -------
     prepared : PreparedRecord
     residuals : ndarray of shape (n_samples, n_models, n_outputs)
         Measured minus estimate; NaN at missing samples and during warm-up.
+        With ``grid``, of shape (n_samples, n_models, n_grid, n_outputs).
     """
     prepared = prepare_record(record, dt=dt, fill_gaps=fill_gaps, range_tolerance=range_tolerance)
-    residuals = np.array(bank.residuals(prepared.frame, mode=mode), dtype=np.float64)
+    compute = bank.grid_residuals if grid else bank.residuals
+    residuals = np.array(compute(prepared.frame, mode=mode), dtype=np.float64)
     n = len(prepared.frame)
-    if residuals.ndim != 3 or residuals.shape[0] != n or residuals.shape[1] != len(bank):
+    ndim = 4 if grid else 3
+    if residuals.ndim != ndim or residuals.shape[0] != n or residuals.shape[1] != len(bank):
         raise ValueError(
-            f"bank.residuals returned shape {residuals.shape}; expected ({n}, {len(bank)}, "
-            "n_outputs)"
+            f"bank residuals have shape {residuals.shape}; expected ({n}, {len(bank)}, "
+            f"{'n_grid, ' if grid else ''}n_outputs)"
         )
     residuals[prepared.missing] = np.nan
     return prepared, residuals

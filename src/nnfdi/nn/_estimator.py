@@ -7,10 +7,10 @@ import numbers
 import numpy as np
 
 from ._lm import LM_DEFAULTS, TrainingRecord, train_lm
-from ._mlp import mlp_forward, mlp_mean_weights, mlp_n_weights, nguyen_widrow
+from ._mlp import mlp_forward, mlp_mean_weights, mlp_n_weights, nguyen_widrow, unpack_weights
 from ._scaling import MapMinMax
 
-__all__ = ["MLPRegressorLM", "NotFittedError", "check_params", "mean_network"]
+__all__ = ["MLPRegressorLM", "NotFittedError", "check_params", "fix_input", "mean_network"]
 
 
 class NotFittedError(RuntimeError, AttributeError):
@@ -544,6 +544,82 @@ def mean_network(networks, X, y, X_val=None, y_val=None, record_from=0) -> MLPRe
     merged.train_mse_ = merged._scaled_mse(X, y)
     merged.val_mse_ = np.nan if X_val is None else merged._scaled_mse(X_val, y_val)
     return merged
+
+
+def fix_input(network, column, value) -> MLPRegressorLM:
+    """The network with one input column held at a constant value, as a smaller network.
+
+    The scaled input enters the first layer linearly, so holding column
+    ``column`` at ``value`` adds ``W1[:, j] * scaled(value)`` to the first
+    layer's biases; the result takes the other columns only and computes
+    exactly what ``network`` computes with that column at ``value``. A
+    strength-aware model uses this to give, for each strength of its grid,
+    an ordinary network the bank's compiled kernel evaluates as any other.
+
+    Parameters
+    ----------
+    network : MLPRegressorLM
+        A fitted network.
+    column : int
+        Index of the input column in the network's ``n_features_in_`` columns.
+    value : float
+        Its value (in the units of the training data).
+
+    Returns
+    -------
+    MLPRegressorLM
+        ``n_features_in_`` one less; training record, stop reason and MSEs
+        are those of ``network``.
+    """
+    network._check_fitted()
+    n_in = int(network.n_features_in_)
+    if not (_is_int(column) and 0 <= column < n_in):
+        raise ValueError(f"column must index one of the network's {n_in} inputs, got {column!r}")
+    if not (_is_real(value) and np.isfinite(value)):
+        raise ValueError(f"value must be a finite real, got {value!r}")
+    mask = np.asarray(network.input_mask_, dtype=bool)
+    sizes = tuple(int(v) for v in network.layer_sizes_)
+    w = np.array(network.weights_, dtype=np.float64)
+    x_min, x_max = network.x_scaler_.x_min_, network.x_scaler_.x_max_
+    if mask[column]:
+        j = int(mask[:column].sum())  # position among the used columns
+        if sizes[0] == 1:
+            raise ValueError("cannot hold the network's only used input constant")
+        xs = (float(value) - network.x_scaler_.x_offset_[j]) * network.x_scaler_.gain_[j] + float(
+            network.x_scaler_.ymin
+        )
+        layers = unpack_weights(w, sizes)
+        W1, b1 = layers[0]
+        b1 = b1 + W1[:, j] * xs
+        W1 = np.delete(W1, j, axis=1)
+        new_sizes = (sizes[0] - 1, *sizes[1:])
+        w_new = np.empty(mlp_n_weights(new_sizes))
+        for (Wn, bn), (Wo, bo) in zip(
+            unpack_weights(w_new, new_sizes), [(W1, b1), *layers[1:]], strict=True
+        ):
+            Wn[...] = Wo
+            bn[...] = bo
+        keep = np.delete(np.arange(x_min.size), j)
+        x_scaler = MapMinMax.from_min_max(x_min[keep], x_max[keep])
+    else:
+        new_sizes, w_new = sizes, w
+        x_scaler = MapMinMax.from_min_max(x_min, x_max)
+    return MLPRegressorLM(**network.get_params())._set_fitted(
+        n_features_in=n_in - 1,
+        n_outputs=network.n_outputs_,
+        y_ndim=network._y_ndim,
+        input_mask=np.delete(mask, column),
+        x_scaler=x_scaler,
+        y_scaler=network.y_scaler_,
+        layer_sizes=new_sizes,
+        weights=w_new,
+        record=network.record_,
+        stop_reason=network.stop_reason_,
+        n_epochs=network.n_epochs_,
+        best_epoch=network.best_epoch_,
+        train_mse=network.train_mse_,
+        val_mse=network.val_mse_,
+    )
 
 
 def _check_xy(X, y, xname, yname):

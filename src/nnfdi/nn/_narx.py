@@ -13,6 +13,7 @@ from ._estimator import (
     _check_hidden,
     _is_int,
     check_params,
+    fix_input,
     mean_network,
 )
 from ._lm import LM_DEFAULTS
@@ -24,6 +25,7 @@ __all__ = [
     "INPUT_COLUMNS",
     "OUTPUT_COLUMNS",
     "MODES",
+    "STRENGTH_COLUMN",
     "NARXEvaluator",
     "NARXModel",
     "build_regressors",
@@ -42,6 +44,8 @@ OUTPUT_COLUMNS = ("X", "F")
 MODES = ("series-parallel", "parallel")
 #: What ``NARXModel`` makes of the restarts of a network (keep the best, or average).
 COMBINE_RESTARTS = ("best", "mean")
+#: Record column of the unsigned fault strength that a strength-aware model takes.
+STRENGTH_COLUMN = "strength"
 
 
 def derive_seed(random_state, *keys):
@@ -585,6 +589,14 @@ class NARXModel(ParamsMixin):
         records the mean cancels much of the error that depends on the
         initialisation (see the README); evaluation costs grow with the
         width.
+    strength_input : bool, default False
+        A strength-aware model of a faulty behaviour: every network also
+        takes the fault strength theta(t) (the records' ``strength`` column,
+        unsigned, in [0, 1]) as its last regressor, so one model covers the
+        fault's whole range. Its estimates need a strength: ``at_strength``
+        gives the ordinary model at one strength (the strength folded into
+        the first layer's biases), which the bank evaluates at every
+        strength of its grid.
     epochs, goal, max_fail, min_grad, mu, mu_dec, mu_inc, mu_max
         Levenberg-Marquardt parameters (see ``MLPRegressorLM``).
     random_state : int >= 0 or None, default 0
@@ -603,7 +615,8 @@ class NARXModel(ParamsMixin):
         samples of a record have no estimate.
     n_regressors_ : int
         Regressor length ``4 * len(input_lags) + 2 * len(output_lags)``, plus
-        ``2 * len(input_lags)`` with pressure predictors.
+        ``2 * len(input_lags)`` with pressure predictors (without the strength
+        of a strength-aware model, which comes after them).
     pressure_taps_ : int
         Taps of the pressure predictors (0: none).
     pressure_predictor_ : ndarray of shape (2, pressure_taps_ + 1) or None
@@ -644,6 +657,7 @@ class NARXModel(ParamsMixin):
         "pressure_taps",
         "n_restarts",
         "combine_restarts",
+        "strength_input",
         *LM_DEFAULTS,
         "random_state",
     )
@@ -658,6 +672,7 @@ class NARXModel(ParamsMixin):
         pressure_taps=0,
         n_restarts=1,
         combine_restarts="best",
+        strength_input=False,
         epochs=1000,
         goal=0.0,
         max_fail=6,
@@ -676,6 +691,7 @@ class NARXModel(ParamsMixin):
         self.pressure_taps = pressure_taps
         self.n_restarts = n_restarts
         self.combine_restarts = combine_restarts
+        self.strength_input = strength_input
         self.epochs = epochs
         self.goal = goal
         self.max_fail = max_fail
@@ -703,6 +719,10 @@ class NARXModel(ParamsMixin):
             )
         if self.flow_from_position and not self.separate_outputs:
             raise ValueError("flow_from_position=True needs separate_outputs=True")
+        if not isinstance(self.strength_input, (bool, np.bool_)):
+            raise ValueError(
+                f"parameter 'strength_input' must be a bool, got {self.strength_input!r}"
+            )
         _check_taps(self.pressure_taps)
         if not (_is_int(self.n_restarts) and self.n_restarts >= 1):
             raise ValueError(f"parameter 'n_restarts' must be an int >= 1, got {self.n_restarts!r}")
@@ -749,7 +769,8 @@ class NARXModel(ParamsMixin):
         Parameters
         ----------
         records : DataFrame or list of DataFrame
-            Training records (columns ``CV, P1, P2, T1, X, F``).
+            Training records (columns ``CV, P1, P2, T1, X, F``, and
+            ``strength`` for a strength-aware model).
         val_records : DataFrame, list of DataFrame or None
             Validation records for early stopping.
 
@@ -760,12 +781,13 @@ class NARXModel(ParamsMixin):
         il, ol = self._validate_params()
         taps = int(self.pressure_taps)
         coef = fit_pressure_predictor(records, taps) if taps else None
-        Phi, T, _ = build_regressors(records, il, ol, coef)
+        graded = bool(self.strength_input)
+        Phi, T, _ = _regressors_of(records, il, ol, coef, graded)
         if Phi.shape[0] == 0:
             raise ValueError("the training records are too short for the lags")
         Pv = Tv = None
         if val_records is not None and len(_as_record_list(val_records)) > 0:
-            Pv, Tv, _ = build_regressors(val_records, il, ol, coef)
+            Pv, Tv, _ = _regressors_of(val_records, il, ol, coef, graded)
             if Pv.shape[0] == 0:
                 Pv = Tv = None
         if self.separate_outputs:
@@ -818,7 +840,8 @@ class NARXModel(ParamsMixin):
     def regressors(self, records):
         """Regressors and targets of records as this model sees them.
 
-        ``build_regressors`` with the model's lags and pressure predictors.
+        ``build_regressors`` with the model's lags and pressure predictors,
+        and the records' strength as the last column of a strength-aware model.
 
         Returns
         -------
@@ -826,13 +849,21 @@ class NARXModel(ParamsMixin):
             As ``build_regressors``.
         """
         self._check_fitted()
-        return build_regressors(
-            records, self.input_lags_, self.output_lags_, self.pressure_predictor_
+        return _regressors_of(
+            records,
+            self.input_lags_,
+            self.output_lags_,
+            self.pressure_predictor_,
+            bool(self.strength_input),
         )
 
     def evaluator(self) -> NARXEvaluator:
         """Compiled evaluator of this model (cached)."""
         self._check_fitted()
+        if self.strength_input:
+            raise ValueError(
+                "a strength-aware model has no evaluator of its own; use at_strength(theta)"
+            )
         if getattr(self, "_evaluator", None) is None:
             self._evaluator = NARXEvaluator([self])
         return self._evaluator
@@ -881,9 +912,63 @@ class NARXModel(ParamsMixin):
         -------
         ndarray of shape (n_samples, 2)
             Estimates of X and F, NaN before ``max(start, max_lag_)``.
+
+        Notes
+        -----
+        A strength-aware model takes the record's ``strength`` column: at a
+        constant strength it runs as ``at_strength(theta)``; a varying one
+        is supported series-parallel only.
         """
+        if self.strength_input:
+            return self._graded_predict(record, mode, start)
         U, Y = record_arrays(record)
         return self.evaluator().estimates(U, Y, mode, start)[:, 0, :]
+
+    def _graded_predict(self, record, mode, start):
+        self._check_fitted()
+        theta = _record_strength(record)
+        if theta.size and np.all(theta == theta[0]):
+            return self.at_strength(float(theta[0])).predict(record, mode, start)
+        if _check_mode(mode):
+            raise ValueError("a varying strength is supported series-parallel only")
+        Phi, T, idx = self.regressors(record)
+        out = np.full((len(record), 2), np.nan)
+        rows = idx[:, 1]
+        est = self.predict_regressors(Phi, position=T[:, 0])
+        keep = rows >= (0 if start is None else int(start))
+        out[rows[keep]] = est[keep]
+        return out
+
+    def at_strength(self, strength) -> NARXModel:
+        """The model of the faulty behaviour at one fault strength.
+
+        Parameters
+        ----------
+        strength : float in [0, 1]
+            Unsigned fault strength.
+
+        Returns
+        -------
+        NARXModel
+            An ordinary fitted model (``strength_input=False``) whose networks
+            compute exactly what this model's networks compute with the
+            strength input at ``strength`` (``nnfdi.nn.fix_input``).
+        """
+        self._check_fitted()
+        if not self.strength_input:
+            raise ValueError("at_strength needs a strength-aware model (strength_input=True)")
+        s = float(strength)
+        if not 0.0 <= s <= 1.0:
+            raise ValueError(f"strength must be in [0, 1], got {strength!r}")
+        params = self.get_params()
+        params["strength_input"] = False
+        column = self.n_regressors_
+        nets = [fix_input(net, column, s) for net in self.networks_]
+        model = NARXModel(**params)._set_networks(
+            nets, self.input_lags_, self.output_lags_, self.pressure_predictor_
+        )
+        model.restart_mse_ = self.restart_mse_
+        return model
 
     def mse(self, records, mode="series-parallel"):
         """Mean squared error of the estimates over records and both outputs.
@@ -904,7 +989,7 @@ class NARXModel(ParamsMixin):
             U, Y = record_arrays(rec)
             if U.shape[0] == 0:
                 continue
-            e = Y - self.evaluator().estimates(U, Y, mode)[:, 0, :]
+            e = Y - self.predict(rec, mode)
             ok = np.all(np.isfinite(e), axis=1)
             se += float(np.sum(e[ok] ** 2))
             n += int(ok.sum()) * 2
@@ -927,6 +1012,7 @@ class NARXModel(ParamsMixin):
         params["pressure_taps"] = int(params["pressure_taps"])
         params["n_restarts"] = int(params["n_restarts"])
         params["combine_restarts"] = str(params["combine_restarts"])
+        params["strength_input"] = bool(params["strength_input"])
         for k in LM_DEFAULTS:
             v = params[k]
             params[k] = int(v) if _is_int(v) else float(v)
@@ -980,10 +1066,11 @@ class NARXModel(ParamsMixin):
             if coef.shape[1] != taps + 1:
                 raise ValueError("the pressure predictor does not match pressure_taps")
         position = bool(params.get("flow_from_position", False))
+        graded = int(bool(params.get("strength_input", False)))
         if position and len(nets) != 2:
             raise ValueError("a flow_from_position model has one network per output")
         for k, net in enumerate(nets):
-            extra = 1 if position and k == 1 else 0
+            extra = (1 if position and k == 1 else 0) + graded
             if net.n_features_in_ != _n_regressors(il, ol, taps) + extra:
                 raise ValueError("network inputs do not match the lags")
         if sum(n.n_outputs_ for n in nets) != 2:
@@ -1000,6 +1087,32 @@ class NARXModel(ParamsMixin):
                 raise ValueError("restart_mse must list the restarts' MSEs of each network")
             model.restart_mse_ = [[_float_or_nan(v) for v in s] for s in restart_mse]
         return model
+
+
+def _record_strength(record):
+    cols = getattr(record, "columns", None)
+    if cols is None or STRENGTH_COLUMN not in cols:
+        raise ValueError(
+            f"a strength-aware model needs the record column {STRENGTH_COLUMN!r} "
+            "(the unsigned fault strength)"
+        )
+    theta = record[STRENGTH_COLUMN].to_numpy(dtype=np.float64)
+    if not np.all(np.isfinite(theta)) or np.any((theta < 0) | (theta > 1)):
+        raise ValueError(f"column {STRENGTH_COLUMN!r} must be finite and in [0, 1]")
+    return theta
+
+
+def _regressors_of(records, il, ol, coef, graded):
+    """``build_regressors``, with the strength appended as the last column when graded."""
+    Phi, T, idx = build_regressors(records, il, ol, coef)
+    if not graded:
+        return Phi, T, idx
+    recs = _as_record_list(records)
+    theta = np.empty(Phi.shape[0])
+    for i, rec in enumerate(recs):
+        sel = idx[:, 0] == i
+        theta[sel] = _record_strength(rec)[idx[sel, 1]]
+    return np.column_stack([Phi, theta]), T, idx
 
 
 def _json_float(v):

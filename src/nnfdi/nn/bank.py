@@ -38,6 +38,7 @@ __all__ = [
     "BankFormatError",
     "BankModel",
     "BankStreamer",
+    "GradedBankStreamer",
     "ModelBank",
     "fault_label",
     "train_bank",
@@ -45,8 +46,9 @@ __all__ = [
 
 #: Name written in ``bank.json`` to identify the format.
 BANK_FORMAT = "nnfdi-model-bank"
-#: Version of the bank format written by this code.
-BANK_FORMAT_VERSION = 1
+#: Version of the bank format written by this code (2: strength-aware models and
+#: their ``strength_grid``; version 1 files are still read).
+BANK_FORMAT_VERSION = 2
 
 _JSON_NAME = "bank.json"
 _NPZ_NAME = "arrays.npz"
@@ -84,7 +86,8 @@ class BankModel:
     model : NARXModel
         The fitted model (structure, scaling, weights, training record).
     strength : float or None
-        Fault strength of the training data (None for fault-free or unknown).
+        Fault strength of the training data (None for fault-free, for a
+        strength-aware model, or unknown).
     data_settings : dict
         JSON-able description of the training data (split, sizes, MSEs, seed).
     """
@@ -115,6 +118,10 @@ class ModelBank:
         in dicts and lists). Tuples come back as lists.
     settings : dict or None
         JSON-able bank-level settings (e.g. how the bank was trained).
+    strength_grid : sequence of float or None
+        Unsigned strengths at which the strength-aware models
+        (``NARXModel(strength_input=True)``) are evaluated; needed when the
+        bank has such a model, ignored otherwise.
 
     Attributes
     ----------
@@ -122,9 +129,28 @@ class ModelBank:
     residual_mode : str
     calibration : dict
     settings : dict
+    strength_grid : ndarray of shape (n_grid,) or None
+        The grid, None for a bank of fixed-strength models only.
+    graded : ndarray of shape (n_models,), bool
+        Which models are strength-aware.
+
+    Notes
+    -----
+    Each strength-aware model is evaluated as ``n_grid`` ordinary models,
+    one per strength of the grid (``NARXModel.at_strength``), all in the
+    same compiled kernel as the other models. ``grid_residuals`` and
+    ``streamer`` then give residuals per model and strength; the decision
+    block (``nnfdi.fdi``) estimates each model's strength from them.
     """
 
-    def __init__(self, models, residual_mode="series-parallel", calibration=None, settings=None):
+    def __init__(
+        self,
+        models,
+        residual_mode="series-parallel",
+        calibration=None,
+        settings=None,
+        strength_grid=None,
+    ):
         models = list(models)
         if not models:
             raise ValueError("a ModelBank needs at least one model")
@@ -142,7 +168,24 @@ class ModelBank:
         self.residual_mode = residual_mode
         self.calibration = {} if calibration is None else calibration
         self.settings = {} if settings is None else settings
-        self._evaluator = NARXEvaluator([m.model for m in models])
+        self.graded = np.array([bool(m.model.strength_input) for m in models])
+        self.strength_grid = _check_grid(strength_grid) if self.graded.any() else None
+        if self.graded.any() and self.strength_grid is None:
+            raise ValueError("a bank with strength-aware models needs a strength_grid")
+        if any(g and m.fault_number == 0 for m, g in zip(models, self.graded, strict=True)):
+            raise ValueError("the fault-free model NNFM(0) cannot be strength-aware")
+        virtual, columns = [], []
+        for bm, graded in zip(models, self.graded, strict=True):
+            if graded:
+                members = [bm.model.at_strength(g) for g in self.strength_grid]
+            else:
+                members = [bm.model]
+            first = len(virtual)
+            virtual.extend(members)
+            n_grid = 1 if self.strength_grid is None else self.strength_grid.size
+            columns.append([first + min(g, len(members) - 1) for g in range(n_grid)])
+        self._columns = np.array(columns, dtype=np.int64)
+        self._evaluator = NARXEvaluator(virtual)
 
     # ------------------------------------------------------------------ description
     def __len__(self):
@@ -208,11 +251,52 @@ class ModelBank:
         Returns
         -------
         ndarray of shape (n_samples, n_models, 2)
-            Estimates of X (``[..., 0]``) and F (``[..., 1]``).
+            Estimates of X (``[..., 0]``) and F (``[..., 1]``). A
+            strength-aware model gives its estimate at the strength of the
+            grid that fits the whole record best (least squares); use
+            ``grid_estimates`` for every strength.
+        """
+        return self._grid_pick(self.grid_estimates(record, mode, start), record)
+
+    def grid_estimates(self, record, mode=None, start=None):
+        """Estimates of every model at every strength of the grid.
+
+        Parameters
+        ----------
+        record, mode, start
+            As in ``estimates``.
+
+        Returns
+        -------
+        ndarray of shape (n_samples, n_models, n_grid, 2)
+            ``[:, i, g]`` is model i at ``strength_grid[g]``; a fixed-strength
+            model repeats its estimate along the grid (``n_grid`` is 1 for a
+            bank without strength-aware models).
         """
         parallel = self._mode(mode)
         U, Y = record_arrays(record)
-        return self._evaluator.estimates(U, Y, MODES[int(parallel)], start)
+        est = self._evaluator.estimates(U, Y, MODES[int(parallel)], start)
+        return est[:, self._columns, :]
+
+    def grid_residuals(self, record, mode=None, start=None):
+        """Residuals ``measured - estimate`` of every model at every strength.
+
+        Returns
+        -------
+        ndarray of shape (n_samples, n_models, n_grid, 2)
+            As ``grid_estimates``, measured minus estimate.
+        """
+        U, Y = record_arrays(record)
+        return Y[:, None, None, :] - self.grid_estimates(record, mode, start)
+
+    def _grid_pick(self, grid_values, record):
+        """Per model, the grid column of the strength that fits the whole record best."""
+        if self.strength_grid is None:
+            return grid_values[:, :, 0, :]
+        _, Y = record_arrays(record)
+        sq = np.nansum((Y[:, None, None, :] - grid_values) ** 2, axis=(0, 3))
+        best = np.argmin(sq, axis=1)
+        return grid_values[:, np.arange(len(self)), best, :]
 
     def residuals(self, record, mode=None, start=None):
         """Residuals ``measured - estimate`` of every model.
@@ -230,12 +314,12 @@ class ModelBank:
         -------
         ndarray of shape (n_samples, n_models, 2)
             ``r[t, i, 0] = X(t) - X'_i(t)``, ``r[t, i, 1] = F(t) - F'_i(t)``;
-            NaN for the first ``max_lag`` samples (and before ``start``).
+            NaN for the first ``max_lag`` samples (and before ``start``). A
+            strength-aware model at the strength that fits the record best, as
+            in ``estimates``.
         """
-        parallel = self._mode(mode)
         U, Y = record_arrays(record)
-        est = self._evaluator.estimates(U, Y, MODES[int(parallel)], start)
-        return Y[:, None, :] - est
+        return Y[:, None, :] - self.estimates(record, mode, start)
 
     def streamer(self, mode=None):
         """Sample-by-sample residual computation (see ``BankStreamer``).
@@ -247,8 +331,12 @@ class ModelBank:
 
         Returns
         -------
-        BankStreamer
+        BankStreamer or GradedBankStreamer
+            The latter for a bank with strength-aware models: residuals per
+            model and strength.
         """
+        if self.strength_grid is not None:
+            return GradedBankStreamer(self._evaluator, self._mode(mode), self._columns)
         return BankStreamer(self._evaluator, self._mode(mode))
 
     # ------------------------------------------------------------------ persistence
@@ -307,6 +395,9 @@ class ModelBank:
             "format_version": BANK_FORMAT_VERSION,
             "created_by": _creator(),
             "residual_mode": self.residual_mode,
+            "strength_grid": None
+            if self.strength_grid is None
+            else [float(g) for g in self.strength_grid],
             "settings": _check_json(self.settings, "settings"),
             "calibration": calibration,
             "models": models_meta,
@@ -380,6 +471,7 @@ class ModelBank:
                 residual_mode=doc["residual_mode"],
                 calibration=calibration,
                 settings=doc["settings"],
+                strength_grid=doc.get("strength_grid"),
             )
         except (KeyError, TypeError, ValueError, AttributeError, IndexError) as e:
             if isinstance(e, BankFormatError):
@@ -506,7 +598,58 @@ class BankStreamer:
         return res[0] if single else res
 
 
+class GradedBankStreamer:
+    """Residuals per model and strength of a bank with strength-aware models.
+
+    Obtained from ``ModelBank.streamer``; as ``BankStreamer``, but ``update``
+    returns an array of shape ``(n_models, n_grid, 2)`` (or ``(n_streams,
+    n_models, n_grid, 2)``) equal to ``ModelBank.grid_residuals`` sample by
+    sample.
+
+    Attributes
+    ----------
+    parallel : bool
+        Free-run (True) or one-step-ahead (False).
+    n_grid : int
+        Strengths of the grid.
+    """
+
+    def __init__(self, evaluator, parallel, columns):
+        self._inner = BankStreamer(evaluator, parallel)
+        self._columns = columns
+        self.parallel = self._inner.parallel
+        self.n_grid = int(columns.shape[1])
+
+    @property
+    def n_samples_seen(self) -> int:
+        """Samples processed since the last ``reset``."""
+        return self._inner.n_samples_seen
+
+    def reset(self):
+        """Forget all past samples (lags must be filled again)."""
+        self._inner.reset()
+
+    def resync(self):
+        """Restart the free run (see ``BankStreamer.resync``)."""
+        self._inner.resync()
+
+    def update(self, u, y):
+        """Process one sample; residuals of shape ``(n_models, n_grid, 2)``."""
+        return self._inner.update(u, y)[..., self._columns, :]
+
+
 # ----------------------------------------------------------------------------- helpers
+def _check_grid(grid):
+    if grid is None:
+        return None
+    g = np.asarray(grid, dtype=np.float64)
+    if g.ndim != 1 or g.size == 0 or not np.all(np.isfinite(g)):
+        raise ValueError(f"strength_grid must be a non-empty 1-D sequence of reals, got {grid!r}")
+    if np.any(g < 0) or np.any(g > 1) or np.any(np.diff(g) <= 0):
+        raise ValueError(f"strength_grid must increase strictly within [0, 1], got {grid!r}")
+    return g
+
+
 def _creator():
     try:
         from nnfdi import __version__
@@ -677,6 +820,8 @@ def train_bank(
     pressure_taps=0,
     n_restarts=1,
     combine_restarts="best",
+    strength_input=False,
+    strength_grid=None,
     fractions=(0.7, 0.15, 0.15),
     lm_params=None,
     residual_mode="series-parallel",
@@ -706,6 +851,13 @@ def train_bank(
     combine_restarts : {"best", "mean"}, default "best"
         Keep the restart with the lowest validation MSE, or the mean of all
         restarts as one network (``NARXModel``).
+    strength_input : bool, default False
+        Strength-aware faulty models (``NARXModel(strength_input=True)``):
+        ``records_for(i)`` must then give records with a ``strength``
+        column. NNFM(0) is never strength-aware.
+    strength_grid : sequence of float or None
+        Strengths at which the bank evaluates the strength-aware models
+        (needed with ``strength_input``).
     fractions : sequence of float, default (0.7, 0.15, 0.15)
         Contiguous train / validation / test split of each record.
     lm_params : dict or None
@@ -759,8 +911,21 @@ def train_bank(
     }
     NARXModel(**base)._validate_params()
     base["n_restarts"] = int(base["n_restarts"])  # numpy ints are not JSON
+    if not isinstance(strength_input, (bool, np.bool_)):
+        raise ValueError(f"parameter 'strength_input' must be a bool, got {strength_input!r}")
+    strength_grid = _check_grid(strength_grid)
+    if strength_input and strength_grid is None:
+        raise ValueError("strength_input=True needs a strength_grid")
     tasks = [
-        (f, {**base, "random_state": derive_seed(random_state, f)}, tuple(fractions))
+        (
+            f,
+            {
+                **base,
+                "strength_input": bool(strength_input and f != 0),
+                "random_state": derive_seed(random_state, f),
+            },
+            tuple(fractions),
+        )
         for f in fault_numbers
     ]
     total = len(tasks)
@@ -795,10 +960,16 @@ def train_bank(
         )
     training = {
         **{k: (list(v) if isinstance(v, tuple) else v) for k, v in base.items()},
+        "strength_input": bool(strength_input),
         "fractions": [float(x) for x in fractions],
         "random_state": int(random_state),
         "seeds": {str(f): derive_seed(random_state, f) for f in fault_numbers},
     }
     bank_settings = dict(settings or {})
     bank_settings["training"] = training
-    return ModelBank(models, residual_mode=residual_mode, settings=bank_settings)
+    return ModelBank(
+        models,
+        residual_mode=residual_mode,
+        settings=bank_settings,
+        strength_grid=strength_grid if strength_input else None,
+    )

@@ -1,0 +1,1012 @@
+"""Online estimate of each faulty model's fault strength from grid residuals.
+
+A strength-aware model NNFM(i) is evaluated at every strength theta_g of a
+grid, which gives *grid residuals* r(t, m, g, k) of shape (n_samples,
+n_models, n_grid, n_outputs). :class:`StrengthEstimator` turns them into the
+least-squares strength of each model over a sliding window, an interval, the
+residuals at that strength (what the decision block then uses) and the growth
+of the strength per hour.
+
+One kernel, :func:`_strength_sample`, processes one sample; the batch kernel
+:func:`_strength_record` loops it over a record and the streaming twin
+(:class:`StrengthStream`) calls it once per sample on packed buffers, so batch
+and streaming results are bit-identical. Kernels take arrays and scalars and
+write into caller-allocated arrays; they do not validate. Layouts of the
+state and output arrays are the constants below. No fast-math flags: results
+must not depend on how each caller's copy of the code is vectorised.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from ._kernels import pack_fields
+
+__all__ = ["StrengthEstimator", "StrengthStream", "StrengthTrack", "StrengthSample"]
+
+# ---- integer parameters (iparams) ----
+P_WINDOW = 0  # estimation window in samples; 0 = since the start (cumulative)
+P_GROWTH = 1  # window of the growth fit in samples
+P_RECOMPUTE = 2  # exact recomputation of the window sums every this many samples
+N_IPARAMS = 3
+
+# ---- float parameters (fparams) ----
+F_DT = 0  # sampling period (s)
+F_QUANTILE = 1  # chi-square quantile (1 dof) of the interval
+F_GROWTH_Z = 2  # growth significant when |slope| > z * SE
+F_VAR_FLOOR = 3  # floor of the growth fit's residual variance (strength^2)
+N_FPARAMS = 4
+
+#: Relative floor of the growth fit's residual standard deviation (times grid[-1]).
+VAR_FLOOR_RELATIVE = 1e-9
+
+# ---- integer state (istate) ----
+S_N = 0  # samples processed
+S_SINCE_RECOMPUTE = 1  # samples since the last exact recomputation of the window sums
+S_SINCE_REBASE = 2  # samples since the last rebase of the growth sums
+S_ORIGIN = 3  # sample index that is x = 0 of the growth sums
+S_GROWTH_CLEAR = 4  # 1 while the growth state is cleared (ring empty, sums zero)
+S_BASE = 5  # then n_valid (n_models), then n_defined (n_models)
+
+# ---- window sums: (2, n_models, n_grid) ----
+SUM_S = 0  # S(m, g), Neumaier-compensated: value, then its compensation
+SUM_C = 1
+
+# ---- growth sums: (N_GSUMS, n_models), x = sample - origin, y = theta - yref ----
+G_SX = 0
+G_SY = 1
+G_SXX = 2
+G_SXY = 3
+G_SYY = 4
+G_YREF = 5
+N_GSUMS = 6
+
+# ---- float outputs: (N_OUT_F, n_samples, n_models) ----
+O_STRENGTH = 0
+O_LOW = 1
+O_HIGH = 2
+O_GROWTH = 3
+N_OUT_F = 4
+
+# ---- integer outputs: (N_OUT_I, n_samples, n_models) ----
+O_GRID_INDEX = 0
+O_SIGNIFICANT = 1
+N_OUT_I = 2
+
+SECONDS_PER_HOUR = 3600.0
+
+
+def new_state(n_models, n_grid, window, growth):
+    """Fresh kernel state.
+
+    Returns
+    -------
+    istate : ndarray of shape (S_BASE + 2 n_models,), int64
+        Fresh growth state counts as cleared (``S_GROWTH_CLEAR`` = 1).
+    sums : ndarray of shape (2, n_models, n_grid), float64
+    ring : ndarray of shape (max(window, 1), n_models, n_grid), float64
+        e(u, m, g) of the last ``window`` samples (0 for an invalid sample).
+    valid : ndarray of shape (max(window, 1), n_models), int64
+        Sample u counted in model m's window sums.
+    gsums : ndarray of shape (N_GSUMS, n_models), float64
+    gring : ndarray of shape (growth, n_models), float64
+        theta_hat of the last ``growth`` samples (NaN: undefined).
+    gdef : ndarray of shape (growth, n_models), int64
+        theta_hat defined.
+    scratch : ndarray of shape (2, n_grid), float64
+        e of the current sample, then S of the current model.
+    """
+    rows = max(window, 1)
+    istate = np.zeros(S_BASE + 2 * n_models, dtype=np.int64)
+    istate[S_GROWTH_CLEAR] = 1
+    return (
+        istate,
+        np.zeros((2, n_models, n_grid)),
+        np.zeros((rows, n_models, n_grid)),
+        np.zeros((rows, n_models), dtype=np.int64),
+        np.zeros((N_GSUMS, n_models)),
+        np.full((growth, n_models), np.nan),
+        np.zeros((growth, n_models), dtype=np.int64),
+        np.zeros((2, n_grid)),
+    )
+
+
+@njit(cache=True)
+def _compensated_add(sums, m, g, x):
+    """Neumaier compensated ``sums[SUM_S, m, g] += x``."""
+    s = sums[SUM_S, m, g]
+    t = s + x
+    if abs(s) >= abs(x):
+        sums[SUM_C, m, g] += (s - t) + x
+    else:
+        sums[SUM_C, m, g] += (x - t) + s
+    sums[SUM_S, m, g] = t
+
+
+@njit(cache=True)
+def _recompute_window(ring, sums, graded):
+    """Exact window sums from the ring buffer (guard against drift of running sums)."""
+    window, n_models, n_grid = ring.shape
+    for m in range(n_models):
+        if graded[m]:
+            for g in range(n_grid):
+                sums[SUM_S, m, g] = 0.0
+                sums[SUM_C, m, g] = 0.0
+    # invalid and not yet filled rows hold 0: they add nothing
+    for j in range(window):
+        for m in range(n_models):
+            if graded[m]:
+                for g in range(n_grid):
+                    _compensated_add(sums, m, g, ring[j, m, g])
+
+
+@njit(cache=True)
+def _rebase_growth(gring, gdef, gsums, graded, n):
+    """Growth sums from the ring buffer, about x = 0 at sample ``n`` and a recent theta.
+
+    The ring holds samples n - growth .. n - 1. Both references keep x and y
+    small, so the centred sums have no catastrophic cancellation however long
+    the record; an exact recomputation also clears the running sums' drift.
+    """
+    growth, n_models = gring.shape
+    for m in range(n_models):
+        if not graded[m]:
+            continue
+        yref = 0.0
+        for j in range(1, growth + 1):
+            slot = (n - j) % growth
+            if gdef[slot, m]:
+                yref = gring[slot, m]
+                break
+        sx = 0.0
+        sy = 0.0
+        sxx = 0.0
+        sxy = 0.0
+        syy = 0.0
+        for j in range(1, growth + 1):
+            slot = (n - j) % growth
+            if gdef[slot, m]:
+                x = -float(j)
+                y = gring[slot, m] - yref
+                sx += x
+                sy += y
+                sxx += x * x
+                sxy += x * y
+                syy += y * y
+        gsums[G_SX, m] = sx
+        gsums[G_SY, m] = sy
+        gsums[G_SXX, m] = sxx
+        gsums[G_SXY, m] = sxy
+        gsums[G_SYY, m] = syy
+        gsums[G_YREF, m] = yref
+
+
+@njit(cache=True)
+def _clear_growth(gring, gdef, gsums, istate):
+    """Empty the growth ring and zero the growth sums and counts of every model."""
+    growth, n_models = gring.shape
+    for j in range(growth):
+        for m in range(n_models):
+            gring[j, m] = np.nan
+            gdef[j, m] = 0
+    for i in range(N_GSUMS):
+        for m in range(n_models):
+            gsums[i, m] = 0.0
+    i_def = S_BASE + n_models
+    for m in range(n_models):
+        istate[i_def + m] = 0
+
+
+@njit(cache=True)
+def _strength_sample(
+    r,
+    grid,
+    scale,
+    graded,
+    iparams,
+    fparams,
+    istate,
+    sums,
+    ring,
+    valid,
+    gsums,
+    gring,
+    gdef,
+    scratch,
+    out_res,
+    out_f,
+    out_i,
+    row,
+    growth_on,
+):
+    """Main body of `StrengthEstimator.run` and `StrengthStream.update`, for one sample.
+
+    ``r`` has shape (n_models, n_grid, n_outputs); outputs are written to row ``row``.
+    ``growth_on`` (bool): the sample enters the growth fit; when False the growth
+    state is cleared (once per run of False samples) and the growth outputs are
+    NaN / 0.
+    """
+    n_models, n_grid, n_out = r.shape
+    n = istate[S_N]
+    window = iparams[P_WINDOW]
+    growth = iparams[P_GROWTH]
+    q = fparams[F_QUANTILE]
+    z = fparams[F_GROWTH_Z]
+    per_hour = SECONDS_PER_HOUR / fparams[F_DT]
+    i_valid = S_BASE
+    i_def = S_BASE + n_models
+    e = scratch[0]
+    s = scratch[1]
+
+    # exact sums at the start of a sample, so both paths recompute at the same one
+    if window > 0 and istate[S_SINCE_RECOMPUTE] >= iparams[P_RECOMPUTE]:
+        _recompute_window(ring, sums, graded)
+        istate[S_SINCE_RECOMPUTE] = 0
+    if growth_on:
+        istate[S_GROWTH_CLEAR] = 0
+    elif istate[S_GROWTH_CLEAR] == 0:
+        # a later run of growth_on starts a fresh fit; clearing once per run of
+        # False samples keeps their cost O(1) in the growth window
+        _clear_growth(gring, gdef, gsums, istate)
+        istate[S_GROWTH_CLEAR] = 1
+    if istate[S_SINCE_REBASE] >= growth:
+        _rebase_growth(gring, gdef, gsums, graded, n)
+        istate[S_ORIGIN] = n
+        istate[S_SINCE_REBASE] = 0
+    origin = istate[S_ORIGIN]
+
+    pos = 0
+    leaving = -1
+    if window > 0:
+        pos = n % window
+        leaving = n - window
+    gpos = n % growth
+    g_leaving = n - growth
+    # samples spanned by the estimation window at this sample
+    span = n + 1
+    if window > 0 and window < span:
+        span = window
+
+    for m in range(n_models):
+        if not graded[m]:
+            for k in range(n_out):
+                out_res[row, m, k] = r[m, 0, k]
+            out_f[O_STRENGTH, row, m] = np.nan
+            out_f[O_LOW, row, m] = np.nan
+            out_f[O_HIGH, row, m] = np.nan
+            out_f[O_GROWTH, row, m] = np.nan
+            out_i[O_GRID_INDEX, row, m] = -1
+            out_i[O_SIGNIFICANT, row, m] = 0
+            continue
+
+        # ---- e(t, m, g); a non-finite residual (or an overflow) drops the sample ----
+        ok = True
+        for g in range(n_grid):
+            acc = 0.0
+            for k in range(n_out):
+                v = r[m, g, k] / scale[k]
+                acc += v * v
+            e[g] = acc
+            if not np.isfinite(acc):
+                ok = False
+
+        # ---- running window sums S(m, g) and n_valid(m) ----
+        if leaving >= 0 and valid[pos, m] != 0:
+            for g in range(n_grid):
+                _compensated_add(sums, m, g, -ring[pos, m, g])
+            istate[i_valid + m] -= 1
+        if ok:
+            for g in range(n_grid):
+                _compensated_add(sums, m, g, e[g])
+            istate[i_valid + m] += 1
+        if window > 0:
+            for g in range(n_grid):
+                ring[pos, m, g] = e[g] if ok else 0.0
+            valid[pos, m] = 1 if ok else 0
+        n_valid = istate[i_valid + m]
+
+        theta = np.nan
+        low = np.nan
+        high = np.nan
+        best = -1
+        if n_valid > 0:
+            # ---- g* = first argmin of S ----
+            best = 0
+            s_min = np.inf
+            for g in range(n_grid):
+                v = sums[SUM_S, m, g] + sums[SUM_C, m, g]
+                if v < 0.0:
+                    v = 0.0
+                s[g] = v
+                if v < s_min:
+                    s_min = v
+                    best = g
+            if not s_min < np.inf:
+                s_min = s[0]
+                best = 0
+            x1 = grid[best]
+            theta = x1
+            # ---- vertex of the parabola through g* and its neighbours ----
+            refined = False
+            curv = 0.0
+            if 0 < best < n_grid - 1:
+                x0 = grid[best - 1]
+                x2 = grid[best + 1]
+                d1 = (s[best] - s[best - 1]) / (x1 - x0)
+                d2 = (s[best + 1] - s[best]) / (x2 - x1)
+                # Newton form P = y0 + d1 (x - x0) + a (x - x0)(x - x1)
+                a = (d2 - d1) / (x2 - x0)
+                if a > 0.0 and a < np.inf:
+                    v = 0.5 * (x0 + x1) - d1 / (2.0 * a)
+                    if v < x0:
+                        v = x0
+                    elif v > x2:
+                        v = x2
+                    if np.isfinite(v):
+                        theta = v
+                        refined = True
+                        curv = a
+                        # P(theta) expanded about x1, where theta - x1 is small
+                        slope1 = d1 + a * (x1 - x0)
+                        p = s[best] + (theta - x1) * (slope1 + a * (theta - x1))
+                        if p < 0.0:
+                            p = 0.0
+                        if p < s_min:
+                            s_min = p
+            # ---- interval: S <= S_min + q max(s2, 1) around theta_hat ----
+            dof = n_valid * n_out - 1
+            if dof < 1:
+                dof = 1
+            s2 = s_min / dof
+            if s2 < 1.0:
+                s2 = 1.0
+            level = s_min + q * s2
+            # a side whose neighbour of g* is outside ends on the parabola, which is
+            # exact for S quadratic in theta; linear interpolation of S between grid
+            # points would put that end next to g* instead of around theta_hat
+            half = np.sqrt(q * s2 / curv) if refined else 0.0
+            if refined and s[best - 1] > level:
+                low = theta - half
+                if low < grid[best - 1]:
+                    low = grid[best - 1]
+            else:
+                j = best
+                while j > 0 and s[j - 1] <= level:
+                    j -= 1
+                if j == 0:
+                    low = grid[0]
+                else:
+                    # S crosses the level between grid[j - 1] (outside) and grid[j] (inside)
+                    low = grid[j] - (grid[j] - grid[j - 1]) * (level - s[j]) / (s[j - 1] - s[j])
+            if refined and s[best + 1] > level:
+                high = theta + half
+                if high > grid[best + 1]:
+                    high = grid[best + 1]
+            else:
+                j = best
+                while j < n_grid - 1 and s[j + 1] <= level:
+                    j += 1
+                if j == n_grid - 1:
+                    high = grid[n_grid - 1]
+                else:
+                    high = grid[j] + (grid[j + 1] - grid[j]) * (level - s[j]) / (s[j + 1] - s[j])
+            if low > theta:
+                low = theta
+            if high < theta:
+                high = theta
+
+        # ---- residuals at the estimate ----
+        if ok:
+            if theta == grid[best]:
+                for k in range(n_out):
+                    out_res[row, m, k] = r[m, best, k]
+            else:
+                lo = best - 1 if theta < grid[best] else best
+                w = (theta - grid[lo]) / (grid[lo + 1] - grid[lo])
+                for k in range(n_out):
+                    out_res[row, m, k] = (1.0 - w) * r[m, lo, k] + w * r[m, lo + 1, k]
+        else:
+            for k in range(n_out):
+                out_res[row, m, k] = np.nan
+
+        if not growth_on:
+            # outside the growth fit: the state stays cleared
+            out_f[O_STRENGTH, row, m] = theta
+            out_f[O_LOW, row, m] = low
+            out_f[O_HIGH, row, m] = high
+            out_f[O_GROWTH, row, m] = np.nan
+            out_i[O_GRID_INDEX, row, m] = best
+            out_i[O_SIGNIFICANT, row, m] = 0
+            continue
+
+        # ---- growth: running sums of the line fit theta_hat(t) ----
+        if g_leaving >= 0 and gdef[gpos, m] != 0:
+            x = float(g_leaving - origin)
+            y = gring[gpos, m] - gsums[G_YREF, m]
+            istate[i_def + m] -= 1
+            if istate[i_def + m] == 0:
+                for i in range(G_YREF):
+                    gsums[i, m] = 0.0
+            else:
+                gsums[G_SX, m] -= x
+                gsums[G_SY, m] -= y
+                gsums[G_SXX, m] -= x * x
+                gsums[G_SXY, m] -= x * y
+                gsums[G_SYY, m] -= y * y
+        if best >= 0:
+            if istate[i_def + m] == 0:
+                # an exactly constant estimate then gives exactly zero sums of y
+                gsums[G_YREF, m] = theta
+            x = float(n - origin)
+            y = theta - gsums[G_YREF, m]
+            gsums[G_SX, m] += x
+            gsums[G_SY, m] += y
+            gsums[G_SXX, m] += x * x
+            gsums[G_SXY, m] += x * y
+            gsums[G_SYY, m] += y * y
+            istate[i_def + m] += 1
+            gdef[gpos, m] = 1
+        else:
+            gdef[gpos, m] = 0
+        gring[gpos, m] = theta
+
+        slope = np.nan
+        significant = 0
+        n_def = istate[i_def + m]
+        if n_def >= 2 and n_def >= growth // 2:
+            sx = gsums[G_SX, m]
+            sy = gsums[G_SY, m]
+            # x are integers: n Sxx - Sx^2 is exact up to 2^53
+            sxx = (n_def * gsums[G_SXX, m] - sx * sx) / n_def
+            if sxx > 0.0:
+                sxy = gsums[G_SXY, m] - sx * sy / n_def
+                b = sxy / sxx
+                slope = b * per_hour
+                if n_def >= 3:
+                    syy = gsums[G_SYY, m] - sy * sy / n_def
+                    var = (syy - b * sxy) / (n_def - 2)
+                    if not var >= fparams[F_VAR_FLOOR]:
+                        var = fparams[F_VAR_FLOOR]
+                    c = span + 1.5 * span * (span - 1.0) / n_def
+                    if c > 1.5 * n_def:
+                        c = 1.5 * n_def
+                    se = np.sqrt(var * c / sxx) * per_hour
+                    if abs(slope) > z * se:
+                        significant = 1
+
+        out_f[O_STRENGTH, row, m] = theta
+        out_f[O_LOW, row, m] = low
+        out_f[O_HIGH, row, m] = high
+        out_f[O_GROWTH, row, m] = slope
+        out_i[O_GRID_INDEX, row, m] = best
+        out_i[O_SIGNIFICANT, row, m] = significant
+
+    if window > 0:
+        istate[S_SINCE_RECOMPUTE] += 1
+    istate[S_SINCE_REBASE] += 1
+    istate[S_N] = n + 1
+
+
+@njit(cache=True)
+def _strength_record(
+    residuals,
+    grid,
+    scale,
+    graded,
+    iparams,
+    fparams,
+    istate,
+    sums,
+    ring,
+    valid,
+    gsums,
+    gring,
+    gdef,
+    scratch,
+    out_res,
+    out_f,
+    out_i,
+    growth_on,
+):
+    """Main body of `StrengthEstimator.run`: `_strength_sample` over every sample.
+
+    ``growth_on`` : bool array of shape (n_samples,).
+    """
+    for row in range(residuals.shape[0]):
+        _strength_sample(
+            residuals[row],
+            grid,
+            scale,
+            graded,
+            iparams,
+            fparams,
+            istate,
+            sums,
+            ring,
+            valid,
+            gsums,
+            gring,
+            gdef,
+            scratch,
+            out_res,
+            out_f,
+            out_i,
+            row,
+            growth_on[row],
+        )
+
+
+# ---- packed state of the streaming twin: two flat buffers ----
+FLOAT_FIELDS = (
+    "grid",
+    "scale",
+    "fparams",
+    "sums",
+    "ring",
+    "gsums",
+    "gring",
+    "scratch",
+    "out_res",
+    "out_f",
+)
+INT_FIELDS = ("graded", "iparams", "istate", "valid", "gdef", "out_i")
+
+
+def pack(arrays):
+    """Pack named arrays into a float64 and an int64 buffer, with views.
+
+    Parameters
+    ----------
+    arrays : dict of str to ndarray
+        Every name of FLOAT_FIELDS and INT_FIELDS.
+
+    Returns
+    -------
+    fbuf, ibuf : ndarray
+        Flat buffers holding copies of the arrays.
+    offsets : ndarray of int64
+        Start of each field (FLOAT_FIELDS then INT_FIELDS), each list closed
+        by its end.
+    views : dict of str to ndarray
+        Views of the buffers with the original shapes.
+    """
+    return pack_fields(arrays, FLOAT_FIELDS, INT_FIELDS)
+
+
+@njit(cache=True)
+def _strength_sample_packed(r, fbuf, ibuf, offsets, growth_on):
+    """Main body of `StrengthStream.update`: `_strength_sample` on packed buffers."""
+    n_models, n_grid, n_out = r.shape
+    o = offsets
+    i = 11  # len(FLOAT_FIELDS) + 1: start of the INT_FIELDS offsets
+    rows = (o[5] - o[4]) // (n_models * n_grid)
+    growth = (o[7] - o[6]) // n_models
+    _strength_sample(
+        r,
+        fbuf[o[0] : o[1]],
+        fbuf[o[1] : o[2]],
+        ibuf[o[i + 0] : o[i + 1]],
+        ibuf[o[i + 1] : o[i + 2]],
+        fbuf[o[2] : o[3]],
+        ibuf[o[i + 2] : o[i + 3]],
+        fbuf[o[3] : o[4]].reshape((2, n_models, n_grid)),
+        fbuf[o[4] : o[5]].reshape((rows, n_models, n_grid)),
+        ibuf[o[i + 3] : o[i + 4]].reshape((rows, n_models)),
+        fbuf[o[5] : o[6]].reshape((N_GSUMS, n_models)),
+        fbuf[o[6] : o[7]].reshape((growth, n_models)),
+        ibuf[o[i + 4] : o[i + 5]].reshape((growth, n_models)),
+        fbuf[o[7] : o[8]].reshape((2, n_grid)),
+        fbuf[o[8] : o[9]].reshape((1, n_models, n_out)),
+        fbuf[o[9] : o[10]].reshape((N_OUT_F, 1, n_models)),
+        ibuf[o[i + 5] : o[i + 6]].reshape((N_OUT_I, 1, n_models)),
+        0,
+        growth_on,
+    )
+
+
+# ---- Python side ----
+
+
+def _is_int(v):
+    return isinstance(v, numbers.Integral) and not isinstance(v, bool)
+
+
+def _is_real(v):
+    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _float_vector(name, value, what):
+    try:
+        a = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"parameter {name!r} must be {what}; got {value!r}") from None
+    return a
+
+
+@dataclass
+class StrengthTrack:
+    """Per-sample strength estimates of a record (n samples, m models, k outputs).
+
+    Attributes
+    ----------
+    strength : ndarray of shape (n, m)
+        Least-squares strength theta_hat over the window; NaN for a model that
+        is not graded or has no valid sample in the window.
+    strength_low, strength_high : ndarray of shape (n, m)
+        Interval around theta_hat (NaN where theta_hat is).
+    grid_index : ndarray of shape (n, m), int64
+        Index g* of the grid strength with the smallest window sum, -1 where
+        theta_hat is NaN.
+    growth_per_hour : ndarray of shape (n, m)
+        Least-squares slope of theta_hat in strength per hour over the growth
+        window; NaN until enough estimates are in it, and where ``growth_on``
+        of :meth:`StrengthEstimator.run` is False.
+    growth_significant : ndarray of shape (n, m), bool
+        ``|growth| > growth_z * SE``; False where ``growth_on`` is False.
+    residuals : ndarray of shape (n, m, k)
+        Residuals at theta_hat (interpolated between grid columns); column 0
+        unchanged for a model that is not graded; NaN for a missing sample of
+        a graded model.
+    """
+
+    strength: np.ndarray
+    strength_low: np.ndarray
+    strength_high: np.ndarray
+    grid_index: np.ndarray
+    growth_per_hour: np.ndarray
+    growth_significant: np.ndarray
+    residuals: np.ndarray
+
+    def __len__(self):
+        return len(self.strength)
+
+
+class StrengthSample(NamedTuple):
+    """Outputs of one sample of :meth:`StrengthStream.update` (row t of a `StrengthTrack`).
+
+    Fresh arrays, not overwritten by later updates.
+    """
+
+    residuals: np.ndarray  # (m, k)
+    strength: np.ndarray  # (m,)
+    strength_low: np.ndarray  # (m,)
+    strength_high: np.ndarray  # (m,)
+    grid_index: np.ndarray  # (m,) int64
+    growth_per_hour: np.ndarray  # (m,)
+    growth_significant: np.ndarray  # (m,) bool
+
+
+class StrengthEstimator:
+    """Online least-squares estimate of each faulty model's fault strength over a sliding window.
+
+    Parameters
+    ----------
+    grid : array_like of shape (G,)
+        Strictly increasing fault strengths theta_g in [0, 1] at which the
+        graded models are evaluated (G >= 1).
+    scale : array_like of shape (k,)
+        Positive per-output scales sigma_k, the fault-free residual standard
+        deviations: a sample contributes e(t, m, g) = sum_k (r_k / sigma_k)^2.
+    window_samples : int
+        Estimation window: the last ``window_samples`` samples, the current
+        one included; 0 for every sample since the start (cumulative).
+    graded : array_like of shape (m,), bool
+        Models evaluated on the grid. The others (NNFM(0), a fixed-strength
+        model) only have grid column 0 meaningful: their residuals pass
+        through unchanged and their estimates are NaN / -1 / False.
+    growth_samples : int, default 1800
+        Window of the growth fit in samples (>= 2).
+    dt : float, default 1.0
+        Sampling period in s; the growth is reported per hour of
+        ``sample index * dt``.
+    confidence : float, default 0.95
+        Level of the interval, in (0, 1).
+    growth_z : float, default 3.0
+        The growth is significant when ``|slope| > growth_z * SE``.
+    recompute_every : int, optional
+        Running window sums (Neumaier-compensated) are recomputed exactly from
+        the ring buffer every this many samples; default ``window_samples``.
+        Unused with a cumulative window.
+
+    Attributes
+    ----------
+    quantile : float
+        chi-square quantile with 1 degree of freedom at ``confidence``.
+
+    Notes
+    -----
+    Per sample t and graded model m, over the valid samples u of the window
+    (a sample with a non-finite residual of model m, in any column, is not
+    valid for m):
+
+    - S(g) = sum_u e(u, m, g), kept as running sums over a ring buffer of e
+      (O(m G) per sample); g* = first argmin of S.
+    - theta_hat is the vertex of the parabola through S at g* and its two
+      neighbours (any spacing), clipped to [grid[g* - 1], grid[g* + 1]];
+      grid[g*] at an end of the grid or for a degenerate parabola.
+    - The residuals at theta_hat interpolate linearly between the two grid
+      columns bracketing it; NaN when the sample is missing for m.
+    - S_min is the minimum of S at theta_hat: the parabola's value at its
+      vertex when refined, else S(g*).
+    - Interval: with s2 = S_min / max(n_valid k - 1, 1), the per-term
+      variance at the best fit, the set where S <= S_min + q max(s2, 1)
+      (q = :attr:`quantile`; at least the nominal noise level, since
+      ``scale`` is the noise sigma): the contiguous run of grid points around
+      g* under that level, each end interpolating S linearly to the level
+      between the last grid point inside and the first outside (an end of the
+      grid stays the grid end). When theta_hat is refined and a neighbour of
+      g* is already above the level, that end is where the parabola crosses
+      the level instead, theta_hat -+ sqrt(q max(s2, 1) / a) (a its leading
+      coefficient): S is close to quadratic in theta, and linear
+      interpolation between grid points would put the end next to g*
+      rather than around theta_hat once the window is informative. The
+      interval always contains theta_hat.
+    - Growth: ordinary least squares of theta_hat against time in hours over
+      the last ``growth_samples`` samples where theta_hat is defined, once
+      there are at least max(growth_samples // 2, 2) of them (else NaN). The
+      sums are running sums about a recent origin in time and a recent
+      estimate, rebuilt exactly every ``growth_samples`` samples (no
+      cancellation however long the record). Only samples where ``growth_on``
+      of :meth:`run` is True enter the fit, and a False sample empties it: the
+      fit then covers the samples since the last False one (at most
+      ``growth_samples``), e.g. since the fault was detected, so that the step
+      of theta_hat at an abrupt fault's onset does not read as growth.
+
+    Standard error of the growth. The fit's residual variance is
+    s^2 = (S_yy - S_xy^2 / S_xx) / (n - 2) over the n estimates of the growth
+    window (n >= 3; with n = 2 the growth is not significant). For
+    independent errors Var(slope) = sigma^2 / S_xx, but theta_hat(t) comes
+    from a window spanning L samples (``window_samples``, or fewer while it
+    fills; t + 1 when cumulative), so its error is close to a moving average
+    of L independent terms, with autocorrelation max(0, 1 - |h| / L):
+
+    - L << n: Var(slope) = (sigma^2 / S_xx) sum_h rho(h) = L sigma^2 / S_xx,
+      i.e. the n estimates count as n_eff = n / L independent ones;
+    - L >> n: the error is a random walk over the growth window (one sample
+      enters, one leaves); its slope has variance 1.2 v / n and its detrended
+      residual variance v n / 15 (step variance v, x in samples), so
+      Var(slope) = 1.5 n s^2 / S_xx.
+
+    Between the two, s^2 itself underestimates sigma^2 (the window removes
+    part of the slowly varying error); simulations of moving averages fit
+    ``c = min(L + 1.5 L (L - 1) / n, 1.5 n)`` within about 10 % in variance
+    for all L / n, and c = 1 exactly for independent estimates (L = 1). So
+    SE = sqrt(c s^2 / S_xx) (n_eff = n / c), with s^2 floored at (1e-9 grid[-1])^2 so that
+    round-off alone never makes a constant estimate's slope significant.
+    """
+
+    def __init__(
+        self,
+        grid,
+        scale,
+        window_samples,
+        graded,
+        growth_samples=1800,
+        dt=1.0,
+        confidence=0.95,
+        growth_z=3.0,
+        recompute_every=None,
+    ):
+        what = "a strictly increasing 1-D array of G >= 1 finite strengths in [0, 1]"
+        g = _float_vector("grid", grid, what)
+        if not (
+            g.ndim == 1
+            and g.size >= 1
+            and np.isfinite(g).all()
+            and (g >= 0).all()
+            and (g <= 1).all()
+            and (np.diff(g) > 0).all()
+        ):
+            raise ValueError(f"parameter 'grid' must be {what}; got {grid!r}")
+        what = "a 1-D array of k >= 1 positive finite per-output scales"
+        sc = _float_vector("scale", scale, what)
+        if not (sc.ndim == 1 and sc.size >= 1 and np.isfinite(sc).all() and (sc > 0).all()):
+            raise ValueError(f"parameter 'scale' must be {what}; got {scale!r}")
+        if not (_is_int(window_samples) and window_samples >= 0):
+            raise ValueError(
+                "parameter 'window_samples' must be an int >= 0 (0: since the start); "
+                f"got {window_samples!r}"
+            )
+        what = "a 1-D array of m >= 1 booleans (or 0/1)"
+        gr = np.asarray(graded)
+        ok = gr.ndim == 1 and gr.size >= 1
+        if ok and gr.dtype != bool:
+            ok = np.issubdtype(gr.dtype, np.integer) and bool(np.isin(gr, (0, 1)).all())
+        if not ok:
+            raise ValueError(f"parameter 'graded' must be {what}; got {graded!r}")
+        if not (_is_int(growth_samples) and growth_samples >= 2):
+            raise ValueError(
+                f"parameter 'growth_samples' must be an int >= 2; got {growth_samples!r}"
+            )
+        if not (_is_real(dt) and dt > 0):
+            raise ValueError(f"parameter 'dt' must be a finite real > 0 (s); got {dt!r}")
+        if not (_is_real(confidence) and 0 < confidence < 1):
+            raise ValueError(f"parameter 'confidence' must be a real in (0, 1); got {confidence!r}")
+        if not (_is_real(growth_z) and growth_z > 0):
+            raise ValueError(f"parameter 'growth_z' must be a finite real > 0; got {growth_z!r}")
+        if recompute_every is not None and not (_is_int(recompute_every) and recompute_every >= 1):
+            raise ValueError(
+                f"parameter 'recompute_every' must be None or an int >= 1; got {recompute_every!r}"
+            )
+        from scipy.stats import chi2
+
+        self.grid = g
+        self.scale = sc
+        self.window_samples = int(window_samples)
+        self.graded = gr.astype(bool)
+        self.growth_samples = int(growth_samples)
+        self.dt = float(dt)
+        self.confidence = float(confidence)
+        self.growth_z = float(growth_z)
+        self.recompute_every = None if recompute_every is None else int(recompute_every)
+        self.quantile = float(chi2.ppf(self.confidence, 1))
+        self._graded_i = self.graded.astype(np.int64)
+        self._iparams = np.zeros(N_IPARAMS, dtype=np.int64)
+        self._iparams[P_WINDOW] = self.window_samples
+        self._iparams[P_GROWTH] = self.growth_samples
+        recompute = self.recompute_every
+        self._iparams[P_RECOMPUTE] = max(self.window_samples, 1) if recompute is None else recompute
+        self._fparams = np.zeros(N_FPARAMS)
+        self._fparams[F_DT] = self.dt
+        self._fparams[F_QUANTILE] = self.quantile
+        self._fparams[F_GROWTH_Z] = self.growth_z
+        self._fparams[F_VAR_FLOOR] = (VAR_FLOOR_RELATIVE * self.grid[-1]) ** 2
+
+    @property
+    def n_models(self):
+        """int: models m."""
+        return self.graded.size
+
+    @property
+    def n_grid(self):
+        """int: grid strengths G."""
+        return self.grid.size
+
+    @property
+    def n_outputs(self):
+        """int: outputs k."""
+        return self.scale.size
+
+    @property
+    def row_shape(self):
+        """tuple: shape (m, G, k) of one sample of grid residuals."""
+        return (self.n_models, self.n_grid, self.n_outputs)
+
+    def _constants(self):
+        return self.grid, self.scale, self._graded_i, self._iparams, self._fparams
+
+    def _new_state(self):
+        return new_state(self.n_models, self.n_grid, self.window_samples, self.growth_samples)
+
+    def run(self, grid_residuals, growth_on=None):
+        """Estimate the strengths over a whole record.
+
+        Parameters
+        ----------
+        grid_residuals : array_like of shape (n_samples, m, G, k)
+            Residuals of each model at each grid strength (NaN: missing).
+        growth_on : array_like of shape (n_samples,), bool, optional
+            Samples that may enter the growth fit (typically: a fault is
+            detected). At a False sample the growth fit is cleared, so the
+            next True sample starts a fresh one, and the growth outputs are
+            NaN / False. Default: every sample. The estimates, intervals and
+            residuals do not depend on it.
+
+        Returns
+        -------
+        StrengthTrack
+        """
+        r = np.ascontiguousarray(grid_residuals, dtype=np.float64)
+        if r.ndim != 4 or r.shape[1:] != self.row_shape:
+            raise ValueError(
+                f"grid_residuals must have shape (n_samples, {', '.join(map(str, self.row_shape))})"
+                f"; got {r.shape}"
+            )
+        n, m = r.shape[0], self.n_models
+        if growth_on is None:
+            on = np.ones(n, dtype=np.bool_)
+        else:
+            on = np.asarray(growth_on)
+            if on.dtype != np.bool_ or on.shape != (n,):
+                raise ValueError(
+                    f"growth_on must be None or a bool array of shape ({n},); "
+                    f"got dtype {on.dtype} and shape {on.shape}"
+                )
+            on = np.ascontiguousarray(on)
+        out_res = np.empty((n, m, self.n_outputs))
+        out_f = np.empty((N_OUT_F, n, m))
+        out_i = np.empty((N_OUT_I, n, m), dtype=np.int64)
+        _strength_record(r, *self._constants(), *self._new_state(), out_res, out_f, out_i, on)
+        return StrengthTrack(
+            strength=out_f[O_STRENGTH],
+            strength_low=out_f[O_LOW],
+            strength_high=out_f[O_HIGH],
+            grid_index=out_i[O_GRID_INDEX],
+            growth_per_hour=out_f[O_GROWTH],
+            growth_significant=out_i[O_SIGNIFICANT] != 0,
+            residuals=out_res,
+        )
+
+    def stream(self):
+        """A streaming twin of :meth:`run` (bit-identical results, sample by sample).
+
+        Returns
+        -------
+        StrengthStream
+        """
+        return StrengthStream(self)
+
+
+class StrengthStream:
+    """Streaming strength estimator; create with :meth:`StrengthEstimator.stream`.
+
+    Its state is fixed-size ring buffers of ``window_samples`` x m x G and
+    ``growth_samples`` x m values; nothing grows with the record.
+
+    Parameters
+    ----------
+    estimator : StrengthEstimator
+        Configuration.
+    """
+
+    def __init__(self, estimator):
+        self._estimator = estimator
+        self._shape = estimator.row_shape
+        self.reset()
+
+    def reset(self):
+        """Start a new record: clear the state."""
+        est = self._estimator
+        m = est.n_models
+        arrays = dict(
+            zip(("grid", "scale", "graded", "iparams", "fparams"), est._constants(), strict=True)
+        )
+        names = ("istate", "sums", "ring", "valid", "gsums", "gring", "gdef", "scratch")
+        arrays.update(zip(names, est._new_state(), strict=True))
+        arrays["out_res"] = np.zeros((1, m, est.n_outputs))
+        arrays["out_f"] = np.zeros((N_OUT_F, 1, m))
+        arrays["out_i"] = np.zeros((N_OUT_I, 1, m), dtype=np.int64)
+        self._fbuf, self._ibuf, self._offsets, views = pack(arrays)
+        self._out_res = views["out_res"][0]
+        self._out_f = views["out_f"][:, 0]
+        self._out_i = views["out_i"][:, 0]
+        self._istate = views["istate"]
+
+    @property
+    def n_samples(self):
+        """int: samples processed since the last reset."""
+        return int(self._istate[S_N])
+
+    def update(self, grid_residual_row, growth_on=True):
+        """Process one sample.
+
+        Parameters
+        ----------
+        grid_residual_row : array_like of shape (m, G, k)
+            Residuals of each model at each grid strength (NaN: missing).
+        growth_on : bool, default True
+            The sample may enter the growth fit; False clears the fit (growth
+            outputs NaN / False), as ``growth_on[t]`` of
+            :meth:`StrengthEstimator.run`.
+
+        Returns
+        -------
+        StrengthSample
+            Row t of the :class:`StrengthTrack` that :meth:`StrengthEstimator.run`
+            gives on the record so far (with the same ``growth_on`` sequence).
+        """
+        r = np.ascontiguousarray(grid_residual_row, dtype=np.float64)
+        if r.shape != self._shape:
+            raise ValueError(f"grid_residual_row must have shape {self._shape}; got {r.shape}")
+        if not isinstance(growth_on, (bool, np.bool_)):
+            raise ValueError(f"growth_on must be a bool; got {growth_on!r}")
+        _strength_sample_packed(r, self._fbuf, self._ibuf, self._offsets, bool(growth_on))
+        f = self._out_f.copy()
+        i = self._out_i.copy()
+        return StrengthSample(self._out_res.copy(), f[0], f[1], f[2], i[0], f[3], i[1] != 0)
