@@ -44,6 +44,7 @@ import pandas as pd
 from nnfdi.damadics import FaultProfile, simulate
 from nnfdi.damadics.faults import FAULTS, STRENGTH_GRID
 from nnfdi.damadics.records import RecordSettings, graded_fault_records
+from nnfdi.evaluation._figures import strength_sweep_figure
 from nnfdi.evaluation._strength_sweep import (
     SENSOR_SIGMA,
     separability_table,
@@ -143,39 +144,6 @@ def section_models(seeds: int) -> None:
           f"family of {len(STRENGTH_GRID)} {t_family:.0f} s")  # fmt: skip
 
 
-def _figure(sweeps: dict, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    df = sweeps["strength"]
-    faults = list(dict.fromkeys(df["fault"]))
-    fig, axes = plt.subplots(4, 5, figsize=(13, 10), sharex=True, sharey=True)
-    for ax, label in zip(axes.ravel(), faults, strict=False):
-        part = df[df["fault"] == label]
-        right = part["right"].to_numpy(dtype=bool)
-        est = part["strength_estimate"].astype(float)
-        ax.plot([0, 1], [0, 1], color="0.7", lw=1)
-        ax.errorbar(part["strength"][right], est[right],
-                    yerr=[est[right] - part["strength_low"][right].astype(float),
-                          part["strength_high"][right].astype(float) - est[right]],
-                    fmt="o", ms=3, color="C0", lw=0.8)  # fmt: skip
-        wrong = part["strength"][~right]
-        ax.plot(wrong, np.full(len(wrong), 0.02), "x", color="C3", ms=4)
-        ax.set_title(f"{label}: {right.mean():.0%} right", fontsize=9)
-    for ax in axes.ravel()[len(faults) :]:
-        ax.axis("off")
-    for ax in axes[-1]:
-        ax.set_xlabel("true strength")
-    for ax in axes[:, 0]:
-        ax.set_ylabel("estimated strength")
-    fig.suptitle("Strength estimate of the most probable fault at the end (x: wrong fault)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
 def section_sweep(banks: dict, out: Path, seeds: int, jobs: int) -> None:
     print("\n== strength sweep: isolation and size by strength, noise on ==")
     sep_path = out / "separability.csv"
@@ -204,7 +172,7 @@ def section_sweep(banks: dict, out: Path, seeds: int, jobs: int) -> None:
         print("strength-aware bank by strength:\n" + by.round(3).to_string())
         byf = df.groupby("fault").agg(right=("right", "mean"), size_error=("size_error", "median"))
         print("by fault:\n" + byf.round(3).to_string())
-        _figure(sweeps, out / "strength_sweep.png")
+        strength_sweep_figure(df, out / "strength_sweep.png")
     (out / "sweep_summary.json").write_text(json.dumps(summaries, indent=1))
 
 

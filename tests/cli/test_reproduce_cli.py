@@ -2,6 +2,7 @@
 
 import json
 
+import pytest
 from typer.testing import CliRunner
 
 from nnfdi.cli import app
@@ -10,6 +11,7 @@ from nnfdi.evaluation import SUMMARY_KEYS
 runner = CliRunner()
 
 
+@pytest.mark.slow  # about 2 minutes; CI runs it in its own step (.ci/run)
 def test_quick_reproduction_and_cache(tmp_path):
     out = tmp_path / "quick"
     result = runner.invoke(app, ["reproduce", "--quick", "--out", str(out), "--jobs", "2"])

@@ -174,3 +174,41 @@ def heatmap_figure(indices: pd.DataFrame, path: Path) -> Path:
     ax.set_title("Step-I scenarios: true detection / isolation rates")
     fig.tight_layout()
     return _save(fig, path)
+
+
+def strength_sweep_figure(sweep: pd.DataFrame, path: Path) -> Path:
+    """Estimated against true strength per fault, from a strength sweep.
+
+    One panel per fault: the estimate of the most probable fault at the end
+    of each run with its interval where that fault is the true one, a cross
+    at the bottom where the diagnosis named another fault.
+    """
+    plt = _plt()
+    faults = list(dict.fromkeys(sweep["fault"]))
+    cols = min(5, len(faults))
+    nrows = -(-len(faults) // cols)
+    fig, axes = plt.subplots(
+        nrows, cols, figsize=(2.6 * cols, 2.3 * nrows), sharex=True, sharey=True, squeeze=False
+    )
+    for ax, label in zip(axes.ravel(), faults, strict=False):
+        part = sweep[sweep["fault"] == label]
+        right = part["right"].to_numpy(dtype=bool)
+        true = part["strength"].to_numpy(dtype=float)
+        est = part["strength_estimate"].to_numpy(dtype=float)
+        low = part["strength_low"].to_numpy(dtype=float)
+        high = part["strength_high"].to_numpy(dtype=float)
+        ax.plot([0, 1], [0, 1], color="0.75", lw=1)
+        yerr = [est[right] - low[right], high[right] - est[right]]
+        ax.errorbar(true[right], est[right], yerr=yerr, fmt="o", ms=3, color="C0", lw=0.8)
+        ax.plot(true[~right], np.full((~right).sum(), 0.02), "x", color="C3", ms=4)
+        ax.set_title(f"{label}: {right.mean():.0%} right", fontsize=9)
+        ax.set_xlim(0, 1.05)
+        ax.set_ylim(0, 1.05)
+    for ax in axes.ravel()[len(faults) :]:
+        ax.axis("off")
+    for ax in axes[-1]:
+        ax.set_xlabel("true strength")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("estimate")
+    fig.suptitle("Strength of the most probable fault at the end (x: another fault named)")
+    return _save(fig, path)

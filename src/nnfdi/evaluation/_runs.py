@@ -648,8 +648,13 @@ def results_stage(
     noise_name: str,
     cache: StageCache,
     progress: Progress,
+    records_name: str | None = None,
 ) -> list[dict]:
-    """Diagnose every faulty run of one noise setting (cached per run)."""
+    """Diagnose every faulty run of one noise setting (cached per run).
+
+    ``records_name`` names the records' noise setting when it is not
+    ``noise_name`` (a second bank diagnosing the same records).
+    """
     folder = out / "results" / noise_name
     folder.mkdir(parents=True, exist_ok=True)
     name = f"diagnose-{noise_name}"
@@ -662,7 +667,7 @@ def results_stage(
         s.single_stage_ratio,
         s.compare_scheme,
     )
-    rec_info = cache.info(f"records-{noise_name}").get("runs", {})
+    rec_info = cache.info(f"records-{records_name or noise_name}").get("runs", {})
     old = cache.info(name).get("runs", {}) if not cache.force else {}
     faulty = [sp for sp in specs if sp.kind in ("scenario", "showcase")]
     rows, new = [], {}
@@ -713,3 +718,70 @@ def effects_of(specs: list[RunSpec], paths: dict[str, Path]) -> dict[str, dict]:
         ref = ref_frames.setdefault(sp.duration_s, read_record(refs[sp.duration_s]))
         out[sp.id] = fault_effect(read_record(paths[sp.id]), ref, sp.t_from)
     return out
+
+
+# --------------------------------------------------------------------------- strength sweep
+#: Version of the sweep tables; part of their fingerprint.
+SWEEP_VERSION = 1
+
+
+def separability_stage(out: Path, s: ReproductionSettings, jobs: int, cache: StageCache):
+    """What a perfect residual can see and tell apart (noise-free runs), cached."""
+    from ._strength_sweep import separability_table
+
+    name = "separability"
+    target = out / "cache" / f"{name}.parquet"
+    fp = fingerprint(name, SWEEP_VERSION, s.sweep_faults, s.separability_step)
+    if not cache.valid(name, fp, target):
+        n = int(round(1.0 / s.separability_step))
+        levels = [round(s.separability_step * k, 6) for k in range(1, n + 1)]
+        write_table(separability_table(levels, faults=s.sweep_faults, jobs=jobs), target)
+        cache.mark(name, fp)
+    return pd.read_parquet(target)
+
+
+def sweep_stage(
+    out: Path,
+    s: ReproductionSettings,
+    kind: str,
+    bank,
+    cal_fp: str,
+    jobs: int,
+    cache: StageCache,
+    progress: Progress,
+) -> pd.DataFrame:
+    """Isolation and size by strength with one calibrated bank (noise on), cached."""
+    from ._strength_sweep import strength_sweep
+
+    name = f"sweep-{kind}"
+    target = out / "cache" / f"{name}.parquet"
+    fp = fingerprint(
+        name,
+        SWEEP_VERSION,
+        RESULT_VERSION,
+        cal_fp,
+        list(s.sweep_strengths),
+        s.sweep_seeds,
+        s.sweep_faults,
+        s.window_s,
+        s.discard_s,
+        s.random_state,
+    )
+    if not cache.valid(name, fp, target):
+        t0 = time.perf_counter()
+        stage = f"sweep ({kind})"
+        df = strength_sweep(
+            bank,
+            strengths=s.sweep_strengths,
+            seeds=range(s.sweep_seeds),
+            faults=s.sweep_faults,
+            noise=True,
+            window_s=s.window_s,
+            start_s=s.discard_s,
+            random_state=s.random_state,
+            jobs=jobs,
+            progress=lambda done, total: progress(stage, done, total),
+        )
+        write_table(df, target)
+        cache.mark(name, fp, seconds=time.perf_counter() - t0)
+    return pd.read_parquet(target)

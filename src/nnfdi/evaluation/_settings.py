@@ -7,6 +7,7 @@ import json
 from dataclasses import asdict, dataclass, field, replace
 
 from nnfdi.damadics.records import RecordSettings
+from nnfdi.evaluation._strength_sweep import SWEEP_STRENGTHS
 from nnfdi.workflows import CalibrationSettings, ModelSettings
 
 __all__ = [
@@ -141,6 +142,21 @@ class ReproductionSettings:
         Scenario ids to run (None: all 44).
     validation_duration_s : float
         Length of the fault-free DGen record of Figure 2 [s].
+    sweep_strengths : tuple of float
+        Strengths of the "isolation and size by strength" sweep (noise on,
+        every fault abrupt from 900 s in 1500 s runs).
+    sweep_seeds : int
+        Noise seeds per (fault, strength) of the sweep; 0 skips it.
+    sweep_faults : tuple of str or None
+        Faults of the sweep (None: all 19).
+    separability_step : float
+        Step of the strength grid (from the step to 1) on which the
+        noise-free separability of the sweep's pairs is computed.
+    compare_fault_models : bool
+        With strength-aware models (``model.fault_models == "strength"``),
+        also train, calibrate and diagnose a bank of the paper's
+        fixed-strength models on the noise-on records, and report both side
+        by side (ignored when a bank is given).
     jobs : int
         Default worker count when ``reproduce`` gets ``jobs=None``.
     random_state : int
@@ -151,7 +167,7 @@ class ReproductionSettings:
     model: ModelSettings = field(default_factory=lambda: _model(epochs=200))
     records: RecordSettings = field(
         default_factory=lambda: RecordSettings(
-            duration_s=4000.0, excitations=("dgen",), noise=False, discard_s=20.0
+            duration_s=12000.0, excitations=("dgen",), noise=False, discard_s=20.0
         )
     )
     strengths: dict = field(default_factory=dict)
@@ -186,6 +202,11 @@ class ReproductionSettings:
     max_horizon_s: float | None = None
     scenarios: tuple | None = None
     validation_duration_s: float = 1000.0
+    sweep_strengths: tuple = SWEEP_STRENGTHS
+    sweep_seeds: int = 3
+    sweep_faults: tuple | None = None
+    separability_step: float = 0.05
+    compare_fault_models: bool = True
     jobs: int = 2
     random_state: int = 0
 
@@ -210,8 +231,10 @@ def full_settings(random_state: int = 0) -> ReproductionSettings:
     The project's model defaults ((10, 8) network per output, input lags
     0-2, X and F at t - 1, the flow network also taking X(t), series-parallel
     residuals) trained for up to 200
-    LM epochs on one 4000 s DGen record per model; the signature runs with
-    every benchmark mode; the 44 scenarios over their whole horizons.
+    LM epochs on one 12000 s DGen record per model (a strength-aware model
+    shares it among its ten strengths and the ramp); the signature runs with
+    every benchmark mode; the 44 scenarios over their whole horizons; the
+    fixed-strength comparison bank and the strength sweep (three seeds).
     """
     return ReproductionSettings(preset="full", random_state=random_state)
 
@@ -225,7 +248,7 @@ def quick_settings(random_state: int = 0) -> ReproductionSettings:
     return ReproductionSettings(
         preset="quick",
         model=_model(epochs=40),
-        records=RecordSettings(duration_s=1200.0, excitations=("dgen",), noise=False),
+        records=RecordSettings(duration_s=3000.0, excitations=("dgen",), noise=False),
         structure_records=RecordSettings(duration_s=600.0, excitations=("dgen",), noise=False),
         structure_epochs=15,
         calibration=CalibrationSettings(
@@ -234,6 +257,9 @@ def quick_settings(random_state: int = 0) -> ReproductionSettings:
             modes=False,
         ),
         max_horizon_s=2400.0,
+        sweep_strengths=(0.2, 0.4, 0.6, 0.8, 1.0),
+        sweep_seeds=1,
+        separability_step=0.1,
         random_state=random_state,
     )
 
@@ -261,5 +287,9 @@ def smoke_settings(random_state: int = 0) -> ReproductionSettings:
         max_horizon_s=1500.0,
         scenarios=("f1-abrupt-big", "f5-incipient", "f14-abrupt-big", "f15-abrupt-big"),
         validation_duration_s=300.0,
+        sweep_strengths=(0.3, 0.8),
+        sweep_seeds=1,
+        sweep_faults=("f1", "f15"),
+        separability_step=0.1,
         random_state=random_state,
     )

@@ -171,7 +171,9 @@ def strength_sweep(
         ``right_in_ambiguous``, ``isolation_rate`` (share of the samples from
         detection to the end whose most probable fault is the true one),
         ``strength_estimate, strength_low, strength_high, size_error``
-        (absolute) and ``in_interval``.
+        (absolute), ``in_interval`` and ``growth_reported`` (a growth of the
+        most probable fault is reported at the end; the sweep's faults are
+        abrupt, so any is false).
     """
     from nnfdi.workflows import diagnose_record
 
@@ -223,6 +225,7 @@ def _run_row(result, label, strength, seed):
         "strength_high": high,
         "size_error": None if est is None else abs(est - strength),
         "in_interval": None if est is None else bool(low <= strength <= high),
+        "growth_reported": d.growth_per_hour is not None,
     }
 
 
@@ -280,6 +283,7 @@ def sweep_summary(sweep: pd.DataFrame, separability: pd.DataFrame | None = None)
         if len(ok)
         else float("nan"),
         "mean_isolation_rate": float(df["isolation_rate"].mean()),
+        "growth_reported_runs": float(df["growth_reported"].mean()),
     }
     if separability is not None:
         flags = pairs[["visible", "separable"]].first()

@@ -496,3 +496,46 @@ def summary_records(rows: list[dict]) -> list[dict]:
         )
         out.append(obj)
     return out
+
+
+def fault_model_comparison(rows_by_kind: dict[str, list[dict]]) -> pd.DataFrame:
+    """Strength-aware against fixed-strength fault models on the same scenarios.
+
+    Parameters
+    ----------
+    rows_by_kind : dict of str to list of dict
+        Kind of faulty models (``"strength"``, ``"fixed"``) -> the result rows
+        of one noise setting diagnosed with that bank.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per kind: Table 7 counts of the three techniques, then per
+        benchmark mode the mean true isolation rate r_ti of the probability
+        and the threshold methods and the share of scenarios whose most
+        probable fault at the end is the right one, and the mean false
+        detection rate r_fd of the probability method.
+    """
+    out = []
+    for kind, rows in rows_by_kind.items():
+        noises = sorted({r["noise_setting"] for r in rows})
+        if len(noises) != 1:
+            raise ValueError(f"{kind}: rows of one noise setting expected, got {noises}")
+        c = counts(table7(rows, noises[0]))
+        n = c["n_faults"]
+        row = {"fault models": kind}
+        for key in ("detection_threshold", "isolation_threshold", "fdi_probability"):
+            row[f"Table 7 {key}"] = f"{c[key]['count']}/{n}"
+        ind = indices_table(rows)
+        scen = [r for r in rows if r["kind"] == "scenario"]
+        for mode in ("abrupt-big", "abrupt-medium", "abrupt-small", "incipient"):
+            sel = ind[(ind["mode"] == mode)]
+            for method in METHODS:
+                values = pd.to_numeric(sel.loc[sel["method"] == method, "r_ti"], errors="coerce")
+                row[f"r_ti {method[:4]} {mode}"] = float(values.fillna(0.0).mean())
+            right = [r["most_probable"] == r["fault"] for r in scen if r["mode"] == mode]
+            row[f"right at end {mode}"] = f"{sum(right)}/{len(right)}"
+        fd = pd.to_numeric(ind.loc[ind["method"] == "probability", "r_fd"], errors="coerce")
+        row["r_fd probability"] = float(fd.mean())
+        out.append(row)
+    return pd.DataFrame(out)

@@ -6,7 +6,7 @@ import json
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import pandas as pd
@@ -27,7 +27,9 @@ from ._runs import (
     records_stage,
     results_stage,
     run_specs,
+    separability_stage,
     structure_stage,
+    sweep_stage,
     write_json,
 )
 from ._settings import (
@@ -43,6 +45,8 @@ __all__ = ["ReproductionResult", "reproduce"]
 #: Part of the figures' fingerprint; bumped when the figures change.
 _FIGURES_VERSION = 2
 
+#: Name of the fixed-strength comparison bank's stages (noise-on records).
+FIXED = "noise-on-fixed"
 _COUNT_KEYS = (
     "detection_threshold",
     "isolation_threshold",
@@ -224,6 +228,41 @@ def reproduce(
                 cache,
                 progress,
             )
+    rows_fixed, fixed_bank, fixed_cal_fp = [], None, None
+    if s.compare_fault_models and bank is None and s.model.fault_models == "strength":
+        s_fixed = s.replace(model=replace(s.model, fault_models="fixed"))
+        with stage("training the fixed-strength bank (noise-on)"):
+            f_trained, f_fp = bank_stage(out, s_fixed, None, FIXED, True, jobs, cache, progress)
+        with stage("calibration (fixed-strength, noise-on)"):
+            fixed_bank, fixed_cal_fp, _ = calibration_stage(
+                out, s_fixed, f_trained, f_fp, FIXED, True, jobs, cache, progress
+            )
+        with stage("diagnosis (fixed-strength, noise-on)"):
+            rows_fixed = results_stage(
+                out,
+                s_fixed,
+                fixed_bank,
+                fixed_cal_fp,
+                specs,
+                paths["noise-on"],
+                effects,
+                FIXED,
+                cache,
+                progress,
+                records_name="noise-on",
+            )
+    sweeps, separability = {}, None
+    if s.sweep_seeds:
+        with stage("isolation and size by strength (noise-on)"):
+            separability = separability_stage(out, s, jobs, cache)
+            sweeps[s.model.fault_models] = sweep_stage(
+                out, s, s.model.fault_models, banks["noise-on"], cal_fps["noise-on"], jobs,
+                cache, progress,
+            )  # fmt: skip
+            if fixed_bank is not None:
+                sweeps["fixed"] = sweep_stage(
+                    out, s, "fixed", fixed_bank, fixed_cal_fp, jobs, cache, progress
+                )
     with stage("observability of f14 (Ps')"):
         progress("observability", 0, 2)
         ps = {}
@@ -249,6 +288,7 @@ def reproduce(
     with stage("tables"):
         progress("tables", 0, 1)
         tables, counts, extra = _build_tables(out, s, structure, banks, cal_summaries, rows, ps)
+        _strength_tables(tables, out, s, rows, rows_fixed, sweeps, separability)
         progress("tables", 1, 1)
     with stage("figures"):
         fig_fp = fingerprint(
@@ -269,6 +309,11 @@ def reproduce(
                 out, s, trained["noise-off"], banks, rows, paths, tables, progress
             )
             cache.mark("figures", fig_fp, files=[_rel(f, out) for f in figures])
+        if sweeps:
+            path = out / "figures" / "strength_sweep.png"
+            path.parent.mkdir(parents=True, exist_ok=True)
+            F.strength_sweep_figure(next(iter(sweeps.values())), path)
+            figures = [*figures, path]
     summary = T.summary_records(rows)
     summary_json = out / "summary.json"
     write_json(summary, summary_json)
@@ -418,6 +463,37 @@ def _build_tables(out, s, structure, banks, cal_summaries, rows, ps):
     return tables, counts, extra
 
 
+def _strength_tables(tables, out, s, rows, rows_fixed, sweeps, separability):
+    """Tables of the strength sweep and of the fixed-strength comparison (in place)."""
+    from ._strength_sweep import sweep_confusion, sweep_summary
+
+    if rows_fixed:
+        main = [r for r in rows if r["noise_setting"] == "noise-on"]
+        comp = T.fault_model_comparison({s.model.fault_models: main, "fixed": rows_fixed})
+        _write(tables, out, "fault_models_compared", comp)
+    if not sweeps:
+        return
+    summary, by_strength = [], []
+    for kind, df in sweeps.items():
+        summary.append({"fault models": kind, **sweep_summary(df, separability)})
+        grouped = df.groupby("strength")
+        part = pd.DataFrame(
+            {
+                "right": grouped["right"].mean(),
+                "median_size_error": grouped["size_error"].median(),
+                "interval_coverage": grouped["in_interval"].mean(),
+            }
+        ).reset_index()
+        part.insert(0, "fault models", kind)
+        by_strength.append(part)
+    _write(tables, out, "strength_sweep_summary", pd.DataFrame(summary))
+    _write(tables, out, "strength_sweep_by_strength", pd.concat(by_strength, ignore_index=True))
+    main = next(iter(sweeps))
+    _write(tables, out, "strength_sweep_confusion", sweep_confusion(sweeps[main]).reset_index())
+    runs = pd.concat([df.assign(fault_models=kind) for kind, df in sweeps.items()])
+    _write(tables, out, "strength_sweep_runs", runs.reset_index(drop=True))
+
+
 # --------------------------------------------------------------------------- figures
 def _build_figures(out, s, bank0, banks, rows, paths, tables, progress):
     from nnfdi.workflows import residual_table
@@ -500,6 +576,56 @@ def _flatten(d: dict, prefix: str = "") -> list[str]:
 
 def _rel(path: Path, out: Path) -> str:
     return Path(path).relative_to(out).as_posix()
+
+
+def _strength_blocks(b: list, result, tables: dict, out: Path) -> None:
+    """Report sections: fixed-strength models compared, isolation and size by strength."""
+    s = result.settings
+    if "fault_models_compared" in tables:
+        b.append(("h2", "Strength-aware against fixed-strength fault models (noise on)"))
+        b.append(
+            (
+                "p",
+                "The same noise-on scenario records diagnosed with the default bank, whose "
+                "faulty models take the fault strength as an input (trained at every strength "
+                "of the grid and on a ramp) and whose decision estimates each candidate's "
+                "strength over the window, and with the paper's models trained at one strength "
+                "per fault (0.75, or 1.0 for the incipient-only faults). r_ti: mean true "
+                "isolation rate over the scenarios of a mode (undefined counted as 0).",
+            )
+        )
+        b.append(("table", tables["fault_models_compared"], "Fault models compared"))
+    if "strength_sweep_summary" not in tables:
+        return
+    b.append(("h2", "Isolation and size by strength"))
+    b.append(
+        (
+            "p",
+            f"Every fault abrupt from 900 s in 1500 s DGen runs, noise on, at strengths "
+            f"{', '.join(f'{v:g}' for v in s.sweep_strengths)}, {s.sweep_seeds} noise seed(s) "
+            "each, diagnosed at the end of the run (T = window). A pair (fault, strength) is "
+            "right when the most probable fault is the true one in most of its seeds. "
+            "Visible pairs change X' or F' by more than 10 sensor sigmas; separable ones also "
+            "differ from every other fault at any strength by more than 2 sigmas RMS "
+            "(noise-free runs, the analysis of shared/spec/observability-dgen.md rerun with "
+            "this simulator). in_ambiguous_runs: the true fault is among the faults the "
+            "diagnosis names as ambiguous (probability at least half the largest). The size "
+            "error and the interval's coverage are over the runs with the right fault.",
+        )
+    )
+    b.append(("table", tables["strength_sweep_summary"], "Sweep summary"))
+    b.append(("table", tables["strength_sweep_by_strength"], "By strength"))
+    b.append(
+        (
+            "table",
+            tables["strength_sweep_confusion"],
+            "Confusion matrix of the default bank: true fault (rows) by most probable fault "
+            "at the end (columns), runs",
+        )
+    )
+    fig = next((p for p in result.figures if Path(p).name == "strength_sweep.png"), None)
+    if fig is not None:
+        b.append(("img", _rel(fig, out), "Estimated against true strength"))
 
 
 def _report_blocks(result: ReproductionResult, cache: StageCache, rows, extra, ps) -> list:
@@ -679,6 +805,7 @@ def _report_blocks(result: ReproductionResult, cache: StageCache, rows, extra, p
     hm = next((p for p in result.figures if Path(p).name == "scenarios_heatmap.png"), None)
     if hm is not None:
         b.append(("img", _rel(hm, out), "Heat map of the scenario results"))
+    _strength_blocks(b, result, tables, out)
     # misses
     b.append(("h2", "Misses and confusions, with the reason found"))
     for noise_name, _ in NOISE_SETTINGS:

@@ -342,9 +342,13 @@ def _flatten_networks(models, d):
     of zero weight. The flow network of a ``flow_from_position`` model
     takes X(t) as regressor column ``d`` and is put in a second stage, after
     the X networks. With pressure predictors, the predicted pressures of
-    model ``m`` are read from its own columns ``width + 1 + m * K`` of the
-    kernel's regressor rows (each model has its own predictor), where ``K``
-    is the number of predicted regressors of a model.
+    model ``m`` are read from the columns ``width + 1 + o * K`` of the
+    kernel's regressor rows, where ``o`` is the first model with the same
+    predictor as ``m`` (each model of a bank has its own predictor; the
+    strengths of a strength-aware model share one) and ``K`` is the number of
+    predicted regressors of a model. Networks that share their first layer's
+    weighted sum come after the others in their pack
+    (``_shared_first_layers``).
     """
     position = any(getattr(m, "flow_from_position", False) for m in models)
     width = d + 1 if position else d
@@ -369,11 +373,13 @@ def _flatten_networks(models, d):
             q0 += k
         if q0 != 2:
             raise ValueError("the networks of a NARX model must have 2 outputs in total")
+    owner = _predictor_owners(models) if taps else list(range(len(models)))
     table_at = NK.HEADER + len(il) + len(ol)
     int_at = table_at + NK.PACK_FIELDS * len(packs)
     floats, ints, table = [], [], []
     float_at, buffer = 0, 1
     for (stage, tail), nets in sorted(packs.items(), key=lambda kv: kv[0]):
+        nets, lead, n_leaders = _shared_first_layers(nets, models, base, K)
         P = len(nets)
         nin = max(int(net.input_mask_.sum()) for _, _, net in nets)
         sizes = (nin, *tail)
@@ -388,7 +394,9 @@ def _flatten_networks(models, d):
         for n, (mi, _, net) in enumerate(nets):
             used = np.flatnonzero(net.input_mask_)
             predicted = (used >= base) & (used < base + K)
-            cols[: used.size, n] = np.where(predicted, used + width + 1 + mi * K - base, used)
+            cols[: used.size, n] = np.where(
+                predicted, used + width + 1 + owner[mi] * K - base, used
+            )
             xoff[: used.size, n] = net.x_scaler_.x_offset_
             xgain[: used.size, n] = net.x_scaler_.gain_
             for (W, b), (Wp, bp) in zip(
@@ -398,7 +406,9 @@ def _flatten_networks(models, d):
                 bp[:, n] = b
         row = np.zeros(NK.PACK_FIELDS, dtype=np.int64)
         row[NK.P_NETS], row[NK.P_LAYERS], row[NK.P_STAGE] = P, len(sizes) - 1, stage
+        row[NK.P_LEADERS] = n_leaders
         for field, arr in (
+            (NK.P_LEAD, np.asarray(lead, dtype=np.int64)),
             (NK.P_SIZES, np.array(sizes, dtype=np.int64)),
             (NK.P_COLS, cols.ravel()),
             (NK.P_MODEL, np.array([mi for mi, _, _ in nets], dtype=np.int64)),
@@ -429,11 +439,65 @@ def _flatten_networks(models, d):
     header[NK.H_PREDICTOR] = float_at + yoff.size + ygain.size
     header[NK.H_ROW] = width + 1 + len(models) * K
     header[NK.H_PRED_ROWS] = max(il) + 1 if taps else 0
+    header[NK.H_PRED_OWNER] = int_at
+    ints.append(np.asarray(owner, dtype=np.int64))
     lags = np.array([*il, *ol], dtype=np.int64)
     ic = np.concatenate([header, lags, *table, *ints]).astype(np.int64)
     coefs = [m.pressure_predictor_.ravel() for m in models if taps]
     fc = np.concatenate([*floats, yoff.ravel(), ygain.ravel(), *coefs])
     return np.ascontiguousarray(fc), np.ascontiguousarray(ic)
+
+
+def _predictor_owners(models):
+    """Per model, the first model with the same pressure predictor (which computes it)."""
+    first, owner = {}, []
+    for mi, model in enumerate(models):
+        key = np.ascontiguousarray(model.pressure_predictor_).tobytes()
+        owner.append(first.setdefault(key, mi))
+    return owner
+
+
+def _shared_first_layers(nets, models, base, K):
+    """Order a pack's networks leaders first; each follower's leader computes its sum.
+
+    Two networks share the weighted sum of their first layer when they read the
+    same regressors with the same scaling and first-layer weights; predicted
+    pressures are the same regressors when their models' predictors are equal.
+    A strength-aware model held at each strength of a grid gives such networks
+    (``fix_input`` changes the first layer's biases only).
+
+    Returns
+    -------
+    nets : list
+        Leaders first, in their original order, then the followers.
+    lead : list of int
+        Per network of ``nets``, the position of its leader (its own for a leader).
+    n_leaders : int
+    """
+    keys = []
+    for mi, _, net in nets:
+        used = np.flatnonzero(net.input_mask_)
+        predicted = bool(((used >= base) & (used < base + K)).any())
+        coef = models[mi].pressure_predictor_ if predicted else None
+        W1, _ = unpack_weights(net.weights_, net.layer_sizes_)[0]
+        keys.append(
+            (
+                used.tobytes(),
+                None if coef is None else np.ascontiguousarray(coef).tobytes(),
+                net.x_scaler_.x_offset_.tobytes(),
+                net.x_scaler_.gain_.tobytes(),
+                np.ascontiguousarray(W1).tobytes(),
+            )
+        )
+    first = {}
+    for n, key in enumerate(keys):
+        first.setdefault(key, n)
+    leaders = [n for n in range(len(nets)) if first[keys[n]] == n]
+    followers = [n for n in range(len(nets)) if first[keys[n]] != n]
+    order = leaders + followers
+    position = {n: k for k, n in enumerate(order)}
+    lead = [position[first[keys[n]]] for n in order]
+    return [nets[n] for n in order], lead, len(leaders)
 
 
 class NARXEvaluator:

@@ -12,7 +12,11 @@ Networks of the same shape form a pack whose weights are interleaved network
 by network, so that the innermost loops run over the networks of the pack and
 vectorise, and tanh is applied to a whole layer of a pack at once
 (``_tanh_block``). Each network reads only the regressor columns it uses;
-there are no zero blocks.
+there are no zero blocks. Networks whose first layer differs only in its
+biases (a strength-aware model at the strengths of the bank's grid) share
+it: the first ``L`` networks of a pack (the leaders) compute the weighted
+sum of their inputs, and every other network takes its leader's sum and adds
+its own biases.
 
 Batch (``_narx_run``) and streaming (``bank_step``, called by the monitor's
 fused kernel) run the same per-sample code, ``_bank_sample``, so their
@@ -52,7 +56,9 @@ H_TAPS = 11  # taps N of the pressure predictors (0: none)
 H_PREDICTOR = 12  # offset in fc of their coefficients (M, 2, N + 1)
 H_ROW = 13  # length of a regressor row: D + 1, then M blocks of 2 * n_in_lags
 H_PRED_ROWS = 14  # rows of each model's predicted P1, P2 (lags 0..largest input lag); 0: none
-HEADER = 15
+H_PRED_OWNER = 15  # offset in ic of each model's predictor owner (M): the first model with
+#                    the same predictor, which alone computes the predictions all of them read
+HEADER = 16
 # ---- one row per pack in the table after the lags ----
 P_NETS = 0  # networks in the pack (P)
 P_LAYERS = 1  # weight layers
@@ -63,7 +69,9 @@ P_Q0 = 5  # offset in ic of each network's first output, 0 = X, 1 = F (P)
 P_X = 6  # offset in fc of the input offsets (n_in, P), then the input gains
 P_W = 7  # offset in fc of the layers: W (n_in, n_out, P), then b (n_out, P)
 P_STAGE = 8  # 0, or 1 for flow networks that take X(t) (evaluated after stage 0)
-PACK_FIELDS = 9
+P_LEADERS = 9  # networks 0..L-1 compute their first layer; the others share a leader's
+P_LEAD = 10  # offset in ic of each network's leader (P); a leader is its own
+PACK_FIELDS = 11
 
 
 @njit(cache=True, error_model="numpy")
@@ -123,7 +131,7 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
     st : (state_size,) the stream's state, updated.
     active : bool, estimate this sample (lags filled and free run started).
     parallel : bool, feed back the models' own estimates.
-    V : (M, H_ROW), a, b, work : (H_BUFFER,) scratch.
+    V : (M, H_ROW) in a free run, (1, H_ROW) one step ahead; a, b, work : (H_BUFFER,) scratch.
     """
     M = ic[H_MODELS]
     n_packs = ic[H_PACKS]
@@ -143,10 +151,13 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
     taps = ic[H_TAPS]
     Lp = ic[H_PRED_ROWS]
     ph0 = yhat0 + M * Ly * 2
+    owner0 = ic[H_PRED_OWNER]
     if taps > 0:
         # every sample, also before the lags are filled: shift each model's
         # predicted P1, P2 by one row and predict them at t from u(t-1..t-taps)
         for m in range(M):
+            if ic[owner0 + m] != m:
+                continue
             base = ph0 + m * Lp * 2
             _shift_pairs(st, base, Lp)
             c0 = ic[H_PREDICTOR] + m * 2 * (taps + 1)
@@ -178,12 +189,15 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
         if taps > 0:
             K = 2 * n_il
             for m in range(M):
+                pm = ic[owner0 + m]
+                if pm != m and not parallel:
+                    continue  # the shared row already holds the owner's columns
                 r = m if parallel else 0
-                base = ph0 + m * Lp * 2
+                base = ph0 + pm * Lp * 2
                 for i in range(n_il):
                     lag = ic[il0 + i]
-                    V[r, D + 1 + m * K + 2 * i] = st[base + 2 * lag]
-                    V[r, D + 1 + m * K + 2 * i + 1] = st[base + 2 * lag + 1]
+                    V[r, D + 1 + pm * K + 2 * i] = st[base + 2 * lag]
+                    V[r, D + 1 + pm * K + 2 * i + 1] = st[base + 2 * lag + 1]
         staged = False
         for p in range(n_packs):
             row = pt0 + p * PACK_FIELDS
@@ -202,8 +216,11 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
                 staged = True
             nin = ic[so]
             g = xo + nin * P
+            # in a free run every network sees its own model's regressors: no sharing
+            L = P if parallel else ic[row + P_LEADERS]
+            lo = ic[row + P_LEAD]
             for j in range(nin):
-                for n in range(P):
+                for n in range(L):
                     m = ic[mo + n] if parallel else 0
                     c = j * P + n
                     a[c] = (V[m, ic[co + c]] - fc[xo + c]) * fc[g + c] + _YMIN
@@ -213,15 +230,27 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
                 ni = ic[so + l]
                 no = ic[so + l + 1]
                 bo = off + ni * no * P
-                for c in range(no * P):
-                    dst[c] = fc[bo + c]
+                width = L if l == 0 else P
+                if width == P:
+                    for c in range(no * P):
+                        dst[c] = fc[bo + c]
+                else:
+                    for c in range(no * P):
+                        dst[c] = 0.0
                 for j in range(ni):
                     for i in range(no):
                         w0 = off + (j * no + i) * P
                         d0 = i * P
                         s0 = j * P
-                        for n in range(P):
+                        for n in range(width):
                             dst[d0 + n] += fc[w0 + n] * src[s0 + n]
+                if width < P:
+                    for i in range(no):
+                        d0 = i * P
+                        for n in range(L, P):
+                            dst[d0 + n] = dst[d0 + ic[lo + n]]
+                        for n in range(P):
+                            dst[d0 + n] += fc[bo + d0 + n]
                 if l < n_layers - 1:
                     _tanh_block(dst, no * P, work)
                 off = bo + no * P
@@ -273,7 +302,8 @@ def _narx_run(U, Y, out, fc, ic, state, count, parallel, free_from):
     """
     T = U.shape[0]
     S = U.shape[1]
-    V = np.zeros((ic[H_MODELS], ic[H_ROW]))
+    # one regressor row serves every model one step ahead; a free run needs one per model
+    V = np.zeros((ic[H_MODELS] if parallel else 1, ic[H_ROW]))
     a = np.empty(max(ic[H_BUFFER], 1))
     b = np.empty(max(ic[H_BUFFER], 1))
     work = np.empty(max(ic[H_BUFFER], 1))
