@@ -156,6 +156,11 @@ def test_diagnosis_estimates_the_size_batch_equals_streaming(bank):
         warnings.simplefilter("ignore")
         result = diagnoser.run(rec)
     d = result.diagnosis
+    # learnt on the calibration runs, so that the intervals cover the models' errors
+    assert bank.calibration["fdi"]["strength_interval_scale"] >= 1.0
+    tolerance = bank.calibration["fdi"]["outlier_tolerance"]
+    assert isinstance(tolerance, int) and tolerance >= 0
+    assert result.to_dict()["settings"]["outlier_tolerance"] == tolerance
     assert d.detected and d.detection_time >= 300
     assert d.most_probable == "f7"
     assert d.strength_low <= d.strength <= d.strength_high

@@ -568,9 +568,11 @@ def diagnose(
                 highlight=False,
             )
         if len(d["ambiguous"]) > 1:
-            out.print(
-                f"cannot be told apart: {', '.join(d['ambiguous'])} (low CF)", highlight=False
+            named = ", ".join(
+                f"{f} (P = {q:.3f})"
+                for f, q in zip(d["ambiguous"], d["ambiguous_probabilities"], strict=True)
             )
+            out.print(f"cannot be told apart: {named}; CF below 0.5", highlight=False)
     else:
         out.print("no fault detected (most probable: fault-free)")
 

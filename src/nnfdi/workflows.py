@@ -59,6 +59,8 @@ __all__ = [
     "calibration_runs",
     "describe_decision",
     "diagnose_record",
+    "learn_interval_scale",
+    "learn_outlier_tolerance",
     "learn_single_stage_ratio",
     "monitor_stream",
     "parse_faults",
@@ -540,6 +542,111 @@ def learn_single_stage_ratio(bank, fault_free_records, window: float = 50.0,
     return max(1.0, margin * worst)
 
 
+def learn_outlier_tolerance(bank, runs, window: float = 50.0, quantile: float = 0.9,
+                            start_s: float = 20.0) -> int:  # fmt: skip
+    """Outlaw points a fault's own model may show before threshold isolation drops it.
+
+    On each faulty calibration run that the thresholds detect, the samples
+    after the detection time where the true fault's model (at its estimated
+    strength, for a strength-aware bank) exceeds a threshold S_k0 are
+    counted; the tolerance is the ``quantile`` of these counts, rounded up.
+    Only calibration records are used, never the scenarios scored.
+
+    Parameters
+    ----------
+    bank : ModelBank
+        Bank with thresholds and signatures.
+    runs : list of (str, DataFrame, float)
+        Fault label, record and fault onset [s].
+    window, quantile, start_s
+        Window T of the diagnosis [s], share of the runs whose own model is
+        never eliminated, samples left out at the start [s].
+
+    Returns
+    -------
+    int
+    """
+    import warnings
+
+    from nnfdi.fdi import Diagnoser, read_calibration
+
+    detector = read_calibration(bank)[0]
+    diagnoser = Diagnoser(bank, window=window, scheme="hierarchical", outlier_tolerance=0)
+    counts = []
+    for label, record, _ in runs:
+        if label not in bank.fault_labels:
+            continue
+        m = bank.fault_labels.index(label)
+        part = record[record["t"].to_numpy(dtype=float) >= start_s]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            result = diagnoser.run(part)
+        after = np.isfinite(result.tau) & (result.timepts >= result.tau)
+        if not after.any():
+            continue
+        r = np.abs(result.residuals[after, m, :])
+        counts.append(int(np.sum(np.any(r > detector.thresholds_, axis=1))))
+    if not counts:
+        return 0
+    return int(math.ceil(np.quantile(counts, quantile)))
+
+
+def learn_interval_scale(bank, runs, window: float = 50.0, quantile: float = 0.9,
+                         start_s: float = 20.0) -> float:  # fmt: skip
+    """Factor that widens the strength intervals to cover the models' own errors.
+
+    The estimator's interval reflects the sensor noise alone; a faulty model's
+    error at a strength adds to it. On calibration runs of a known constant
+    strength, the factor is the ``quantile`` of |true - estimate| over the
+    half-width on that side, taken for the true fault's model at the end of
+    each run (at least 1).
+
+    Parameters
+    ----------
+    bank : ModelBank
+        Calibrated bank with strength-aware models.
+    runs : list of (str, DataFrame, float)
+        Fault label, record and its constant strength.
+    window : float
+        Window T of the diagnosis [s].
+    quantile : float
+        Share of the calibration runs the widened intervals cover.
+    start_s : float
+        Samples before this time are left out.
+
+    Returns
+    -------
+    float
+    """
+    import warnings
+
+    from nnfdi.fdi import Diagnoser
+
+    diagnoser = Diagnoser(bank, window=window)
+    ratios = []
+    for label, record, strength in runs:
+        if label not in bank.fault_labels:
+            continue
+        m = bank.fault_labels.index(label)
+        part = record[record["t"].to_numpy(dtype=float) >= start_s]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            track = diagnoser.run(part).strengths
+        if track is None or len(track) == 0:
+            continue
+        est, low, high = (float(v[-1, m]) for v in (track.strength, track.strength_low,
+                                                     track.strength_high))  # fmt: skip
+        if not math.isfinite(est):
+            continue
+        error = strength - est
+        half = (high - est) if error > 0 else (est - low)
+        if abs(error) > 0:
+            ratios.append(abs(error) / max(half, 1e-9))
+    if not ratios:
+        return 1.0
+    return float(max(1.0, np.quantile(ratios, quantile)))
+
+
 def calibration_runs(
     fault_numbers: Iterable[int], strengths: dict[int, float], settings: CalibrationSettings,
     noise: bool, graded: bool = False,
@@ -625,8 +732,11 @@ def calibrate_damadics_bank(
         runs = calibration_runs(faulty_numbers, strengths, settings, noise, graded)
         records = simulate_many([cfg for _, cfg in runs], n_jobs=jobs, progress=progress)
         faulty: dict[str, list] = {}
+        constant = []  # runs at one known strength, for the size intervals
         for (label, cfg), rec in zip(runs, records, strict=True):
             faulty.setdefault(label, []).append((rec[RECORD_COLUMNS], cfg.faults[0].onset_s))
+            if cfg.faults[0].ramp_s == 0:
+                constant.append((label, rec[RECORD_COLUMNS], cfg.faults[0].strength))
     summary = calibrate(
         bank, free, faulty, kappa=settings.kappa, min_count=settings.min_count, write=True
     )
@@ -636,6 +746,15 @@ def calibrate_damadics_bank(
     if ratio is not None:
         bank.calibration["fdi"]["single_stage_ratio"] = ratio
         bank.calibration["fdi"]["single_stage_window_s"] = settings.single_stage_window_s
+    if data is None and getattr(bank, "strength_grid", None) is not None:
+        bank.calibration["fdi"]["strength_interval_scale"] = learn_interval_scale(
+            bank, constant, window=settings.single_stage_window_s
+        )
+    bank.calibration["fdi"]["outlier_tolerance"] = learn_outlier_tolerance(
+        bank,
+        [(label, rec, onset) for label, runs_ in faulty.items() for rec, onset in runs_],
+        window=settings.single_stage_window_s,
+    )
     bank.calibration["settings"] = {
         "kappa": settings.kappa,
         "source": str(data) if data is not None else "simulator",
@@ -704,6 +823,10 @@ def describe_decision(d) -> str:
     text = f"most probable {d.most_probable}"
     if p is not None and p == p:
         text += f" (P={p:.3f}, CF={d.confidence:.3f})"
+        close = [f"{c} (P={q:.3f})" for c, q in probs.items() if c != d.most_probable
+                 and q == q and q >= 0.5 * p]  # fmt: skip
+        if close:
+            text += f", cannot be told from {', '.join(close)}"
     strength = getattr(d, "strength", math.nan)
     if strength == strength:
         text += f", strength {strength:.2f} [{d.strength_low:.2f}, {d.strength_high:.2f}]"

@@ -31,6 +31,15 @@ structure_comparison, signature_comparison, delayed_table, table7, counts
 indices_table, false_detection_table, miss_reasons, summary_records
     Scenario indices, false detection rate, misses with reasons, summary.json.
 
+Isolation and size by strength
+------------------------------
+separability_table
+    Which (fault, strength) pairs a perfect residual sees and tells apart.
+strength_sweep, sweep_summary, sweep_confusion
+    Every fault over a grid of strengths and seeds with a bank; its rates.
+fault_model_comparison
+    Strength-aware against fixed-strength models on the same scenarios.
+
 Report
 ------
 render_markdown, render_html, write_report
@@ -50,11 +59,13 @@ from ._settings import (
     quick_settings,
     smoke_settings,
 )
+from ._strength_sweep import separability_table, strength_sweep, sweep_confusion, sweep_summary
 from ._tables import (
     SUMMARY_KEYS,
     counts,
     delayed_table,
     false_detection_table,
+    fault_model_comparison,
     indices_table,
     miss_reasons,
     signature_comparison,
@@ -86,6 +97,11 @@ __all__ = [
     "miss_reasons",
     "summary_records",
     "SUMMARY_KEYS",
+    "fault_model_comparison",
+    "separability_table",
+    "strength_sweep",
+    "sweep_summary",
+    "sweep_confusion",
     "render_markdown",
     "render_html",
     "write_report",

@@ -37,8 +37,9 @@ __all__ = ["RunSpec", "StageCache", "evaluate_run", "run_specs"]
 
 #: Version of the run summaries; part of their fingerprint, bumped when their content changes.
 RESULT_VERSION = 3
-# Bumped when calibration code changes what it stores (2: the learnt single-stage ratio).
-CALIBRATION_VERSION = 2
+# Bumped when calibration code changes what it stores (2: the learnt single-stage ratio;
+# 3: signatures over strengths and the strength interval scale of strength-aware banks).
+CALIBRATION_VERSION = 3
 
 Progress = Callable[[str, int, int], None]
 
@@ -250,7 +251,8 @@ def calibration_stage(
     )
     bank.save(target)
     summary_dict = summary.to_dict()
-    summary_dict["single_stage_ratio"] = bank.calibration["fdi"].get("single_stage_ratio")
+    for key in ("single_stage_ratio", "outlier_tolerance", "strength_interval_scale"):
+        summary_dict[key] = bank.calibration["fdi"].get(key)
     write_json(summary_dict, summary_path)
     cache.mark(name, fp, seconds=time.perf_counter() - t0)
     return ModelBank.load(target), fp, json.loads(summary_path.read_text())

@@ -124,7 +124,8 @@ class ReproductionSettings:
         single-stage test for the undetectable group, the paper's way to
         find f5); reported beside the first.
     confirmation, outlier_tolerance : int
-        Diagnoser options.
+        Diagnoser options (outlier_tolerance None: the tolerance learnt on the
+        calibration runs).
     single_stage_ratio : float or None
         Single-stage detection when max_j P_j > ratio * P_0 (the undetectable
         group holds f14, whose model equals NNFM(0) on X and F, so a ratio of
@@ -195,7 +196,7 @@ class ReproductionSettings:
     scheme: str = "hierarchical"
     compare_scheme: str | None = "combined"
     confirmation: int = 1
-    outlier_tolerance: int = 0
+    outlier_tolerance: int | None = None
     single_stage_ratio: float | None = None
     discard_s: float = 20.0
     showcase: tuple = field(default_factory=_default_showcase)

@@ -457,6 +457,8 @@ def _build_tables(out, s, structure, banks, cal_summaries, rows, ps):
                 "fault_free_alarms": summ["fault_free_alarms"],
                 "fault_free_samples": summ["fault_free_samples"],
                 "single_stage_ratio": summ.get("single_stage_ratio"),
+                "outlier_tolerance": summ.get("outlier_tolerance"),
+                "strength_interval_scale": summ.get("strength_interval_scale"),
             }
         )
     _write(tables, out, "thresholds", pd.DataFrame(cal))

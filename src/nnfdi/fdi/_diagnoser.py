@@ -103,6 +103,8 @@ class Diagnosis:
         The candidates the decision cannot tell from the most probable one
         (probability at least half of its own), the most probable first;
         with more than one entry, name them all rather than the first.
+    ambiguous_probabilities : list of float
+        Their probabilities, in the same order.
     """
 
     detected: bool
@@ -124,6 +126,7 @@ class Diagnosis:
     strength_high: float | None = None
     growth_per_hour: float | None = None
     ambiguous: list = field(default_factory=list)
+    ambiguous_probabilities: list = field(default_factory=list)
 
     def to_dict(self):
         """JSON-able dict of the fields."""
@@ -345,7 +348,11 @@ class _Plan:
         self.iparams = np.zeros(K.N_IPARAMS, dtype=np.int64)
         self.iparams[K.P_WINDOW] = window_samples
         self.iparams[K.P_CONFIRM] = d.confirmation
-        self.iparams[K.P_TOLERANCE] = d.outlier_tolerance
+        tolerance = d.outlier_tolerance
+        if tolerance is None:
+            section = (getattr(bank, "calibration", None) or {}).get("fdi", {})
+            tolerance = int(section.get("outlier_tolerance", 0))
+        self.iparams[K.P_TOLERANCE] = tolerance
         self.iparams[K.P_MIN_COUNT] = min_count
         self.iparams[K.P_SCHEME] = scheme
         self.iparams[K.P_SS_GROUP] = ss_group
@@ -391,6 +398,8 @@ class _Plan:
             window_s = DEFAULT_STRENGTH_WINDOW
         self.strength_window = window_s
         self.growth_window = float(d.growth_window)
+        section = (getattr(bank, "calibration", None) or {}).get("fdi", {})
+        self.interval_scale = float(section.get("strength_interval_scale", 1.0))
         self.estimator = StrengthEstimator(
             grid,
             scale,
@@ -400,6 +409,22 @@ class _Plan:
             dt=self.dt,
         )
         self.strength_columns = [f"strength_{self.labels[m]}" for m in np.flatnonzero(self.graded)]
+
+    def widen(self, strength, low, high):
+        """The intervals scaled by the calibrated ``strength_interval_scale``.
+
+        The estimator's interval accounts for the sensor noise; the models'
+        own errors widen it by a factor learnt on the calibration runs
+        (:func:`nnfdi.workflows.calibrate_damadics_bank`), kept within the grid.
+        """
+        k = self.interval_scale
+        if k == 1.0:
+            return low, high
+        grid = self.estimator.grid
+        return (
+            np.maximum(grid[0], strength - k * (strength - low)),
+            np.minimum(grid[-1], strength + k * (high - strength)),
+        )
 
     def growth_on(self, detection_index, n=None):
         """Samples the growth fit may use: a full strength window after the detection.
@@ -502,7 +527,7 @@ class _Plan:
                 (m for m in np.flatnonzero(last_cand & K.C_CANDIDATE) if np.isfinite(last_p[m])),
                 key=lambda m: -last_p[m],
             )
-            ambiguous = [self.labels[m] for m in ranked if last_p[m] >= 0.5 * probability]
+            ambiguous = [m for m in ranked if last_p[m] >= 0.5 * probability]
         return Diagnosis(
             detected=detected,
             detection_time=time_of(det_idx) if detected else None,
@@ -518,7 +543,8 @@ class _Plan:
             isolation_time=time_of(iso_idx) if iso >= 0 else None,
             scheme=self.scheme_name,
             window=self.window,
-            ambiguous=ambiguous,
+            ambiguous=[self.labels[m] for m in ambiguous],
+            ambiguous_probabilities=[float(last_p[m]) for m in ambiguous],
             **sizes,
         )
 
@@ -757,9 +783,12 @@ class Diagnoser:
     confirmation : int, default 1
         Consecutive samples needed to detect (thresholds: per output; single
         stage: of the probability test).
-    outlier_tolerance : int, default 0
-        Exceeding samples of a faulty model tolerated after tau before it is
-        eliminated by threshold isolation.
+    outlier_tolerance : int or None, default None
+        Exceeding samples ("outlaw" points) of a faulty model tolerated after
+        tau before it is eliminated by threshold isolation. None takes the
+        tolerance learnt on the calibration runs by
+        ``nnfdi.workflows.calibrate_damadics_bank`` (stored as
+        ``bank.calibration["fdi"]["outlier_tolerance"]``), else 0.
     single_stage_faults : list of str, optional
         Faults of the single stage; default the undetectable group (all-zero
         signature), or every faulty model when the bank has no signature table.
@@ -828,7 +857,7 @@ class Diagnoser:
         window=50.0,
         scheme="combined",
         confirmation=1,
-        outlier_tolerance=0,
+        outlier_tolerance=None,
         single_stage_faults=None,
         single_stage_ratio=None,
         dt=None,
@@ -859,7 +888,7 @@ class Diagnoser:
             )
         for name, (kind, low) in self._parameter_constraints.items():
             v = getattr(self, name)
-            if v is None and name in ("single_stage_ratio", "strength_window"):
+            if v is None and name in ("single_stage_ratio", "strength_window", "outlier_tolerance"):
                 continue
             if kind == "int":
                 ok = isinstance(v, numbers.Integral) and not isinstance(v, bool) and v >= low
@@ -956,6 +985,9 @@ class Diagnoser:
             # changes the growth columns.
             growth_on = plan.growth_on(outputs[4][:, K.O_DET_IDX])
             track = plan.estimator.run(grid_residuals, growth_on)
+            track.strength_low, track.strength_high = plan.widen(
+                track.strength, track.strength_low, track.strength_high
+            )
         return DiagnosisResult(plan, timepts, residuals, outputs, missing_record, track)
 
     def monitor(self):
@@ -1117,7 +1149,8 @@ class Monitor:
             on = self._n > 0 and self._plan.growth_on(int(self._row_i[_O_DET_IDX]), self._n)
             out = self._strength_stream.update(r, on)
             r = np.ascontiguousarray(out[0])
-            self._last_strength = out[1:]
+            low, high = self._plan.widen(out.strength, out.strength_low, out.strength_high)
+            self._last_strength = (out.strength, low, high, *out[4:])
         _packed_kernel(r, self._fbuf, self._ibuf, self._offsets)
         return self._decision(t)
 
