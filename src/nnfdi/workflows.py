@@ -746,15 +746,18 @@ def calibrate_damadics_bank(
     if ratio is not None:
         bank.calibration["fdi"]["single_stage_ratio"] = ratio
         bank.calibration["fdi"]["single_stage_window_s"] = settings.single_stage_window_s
-    if data is None and getattr(bank, "strength_grid", None) is not None:
-        bank.calibration["fdi"]["strength_interval_scale"] = learn_interval_scale(
-            bank, constant, window=settings.single_stage_window_s
+    if getattr(bank, "strength_grid", None) is not None:
+        # the paper's fixed-strength models keep its rule (no outlaw point tolerated):
+        # their calibration runs at other strengths are not theirs to fit
+        bank.calibration["fdi"]["outlier_tolerance"] = learn_outlier_tolerance(
+            bank,
+            [(label, rec, onset) for label, runs_ in faulty.items() for rec, onset in runs_],
+            window=settings.single_stage_window_s,
         )
-    bank.calibration["fdi"]["outlier_tolerance"] = learn_outlier_tolerance(
-        bank,
-        [(label, rec, onset) for label, runs_ in faulty.items() for rec, onset in runs_],
-        window=settings.single_stage_window_s,
-    )
+        if data is None:
+            bank.calibration["fdi"]["strength_interval_scale"] = learn_interval_scale(
+                bank, constant, window=settings.single_stage_window_s
+            )
     bank.calibration["settings"] = {
         "kappa": settings.kappa,
         "source": str(data) if data is not None else "simulator",

@@ -97,6 +97,17 @@ class ResidualBank(Protocol):
     calibration : dict
         JSON-able dictionary saved with the bank; the decision engine keeps
         its thresholds and signature table under ``calibration["fdi"]``.
+
+    Notes
+    -----
+    A bank of strength-aware models also has ``strength_grid`` (the
+    strengths its faulty models are evaluated at, an array of shape
+    (n_grid,); None or absent for a fixed-strength bank), ``graded`` (bool
+    array of shape (n_models,): which models are strength-aware),
+    ``grid_residuals(record, mode=None)`` of shape (n_samples, n_models,
+    n_grid, n_outputs), and a ``streamer`` whose ``update`` returns
+    (n_models, n_grid, n_outputs); the decision block then estimates each
+    model's strength (:class:`~nnfdi.fdi.StrengthEstimator`).
     """
 
     fault_numbers: list
