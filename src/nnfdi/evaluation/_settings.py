@@ -249,11 +249,13 @@ def quick_settings(random_state: int = 0) -> ReproductionSettings:
     return ReproductionSettings(
         preset="quick",
         model=_model(epochs=40),
-        records=RecordSettings(duration_s=3000.0, excitations=("dgen",), noise=False),
+        records=RecordSettings(duration_s=1200.0, excitations=("dgen",), noise=False),
         structure_records=RecordSettings(duration_s=600.0, excitations=("dgen",), noise=False),
         structure_epochs=15,
         calibration=CalibrationSettings(
-            fault_free=RecordSettings(duration_s=1000.0, excitations=("dgen",)),
+            # as long as the longest scored record, so that the thresholds see the
+            # slow drift of the simulated plant over it
+            fault_free=RecordSettings(duration_s=2400.0, excitations=("dgen",)),
             run_duration_s=800.0,
             modes=False,
         ),
