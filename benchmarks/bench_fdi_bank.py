@@ -1,6 +1,6 @@
 """Speed of the whole decision chain with a real 20-model bank.
 
-Times, with NNFM(0) and the 19 faulty models of a bank with the default
+Times, with NNFM(0) and the 19 fixed-strength faulty models of a bank with the default
 structure ((10, 8) networks per output, the flow network also taking X(t),
 pressure predictors of 60 taps, each output the mean of 5 networks, stored
 as one (50, 40) block-diagonal network); ``--model single`` trains one
@@ -41,7 +41,12 @@ from nnfdi.workflows import (
     train_damadics_bank,
 )
 
-MODELS = {"default": ModelSettings(), "single": ModelSettings(pressure_taps=20, n_restarts=1)}
+# fixed-strength faulty models, the fused kernel's path; bench_strength.py times the
+# strength-aware ones (size estimation included)
+MODELS = {
+    "default": ModelSettings(fault_models="fixed"),
+    "single": ModelSettings(pressure_taps=20, n_restarts=1, fault_models="fixed"),
+}
 
 
 def _bank(path, model):
