@@ -78,6 +78,12 @@ def test_calibrate_signatures_and_diagnose(calibrated, faulty_record, tmp_path):
         assert key in d
     assert d["detected"] and d["detection_time"] >= 400
     assert d["most_probable"] == "f18"
+    # the default bank's faulty models are strength-aware: the size comes with the diagnosis
+    assert d["strength_low"] <= d["strength"] <= d["strength_high"]
+    assert "growth_per_hour" in d and d["ambiguous"][0] == "f18"
+    text = runner.invoke(app, ["diagnose", "--bank", str(calibrated), "--data",
+                               str(faulty_record)])  # fmt: skip
+    assert "estimated strength:" in text.output
 
 
 def test_start_leaves_out_the_start_up_transient(calibrated, tmp_path):
