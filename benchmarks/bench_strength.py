@@ -107,8 +107,7 @@ def section_models(seeds: int) -> None:
         t1 = time.perf_counter()
         family = {}
         for s in STRENGTH_GRID:
-            seg = [(i, r) for i, r in enumerate(records) if r.attrs.get("strength") == s]
-            tr, va, _ = split_records([r for _, r in seg])
+            tr, va, _ = split_records([r for r in records if r.attrs.get("strength") == s])
             family[s] = NARXModel(**params).fit(tr, va)
         t2 = time.perf_counter()
         t_graded += t1 - t0

@@ -216,4 +216,3 @@ def test_bank_summary_names_the_range(bank):
 
     df = bank_summary(bank)
     assert pd.isna(df["strength"][0]) and list(df["strength"][1:]) == ["0.1-1", "0.1-1"]
-    assert isinstance(df, pd.DataFrame)

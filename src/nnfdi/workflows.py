@@ -542,6 +542,24 @@ def learn_single_stage_ratio(bank, fault_free_records, window: float = 50.0,
     return max(1.0, margin * worst)
 
 
+def _own_model_runs(diagnoser, runs, start_s):
+    """Diagnose calibration runs: ``(index of the run's fault model, third item, result)``.
+
+    ``runs`` holds ``(fault label, record, x)``; faults without a model are
+    skipped and samples before ``start_s`` left out.
+    """
+    import warnings
+
+    labels = list(diagnoser.bank.fault_labels)
+    for label, record, x in runs:
+        if label not in labels:
+            continue
+        part = record[record["t"].to_numpy(dtype=float) >= start_s]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            yield labels.index(label), x, diagnoser.run(part)
+
+
 def learn_outlier_tolerance(bank, runs, window: float = 50.0, quantile: float = 0.9,
                             start_s: float = 20.0) -> int:  # fmt: skip
     """Outlaw points a fault's own model may show before threshold isolation drops it.
@@ -566,21 +584,12 @@ def learn_outlier_tolerance(bank, runs, window: float = 50.0, quantile: float = 
     -------
     int
     """
-    import warnings
-
     from nnfdi.fdi import Diagnoser, read_calibration
 
     detector = read_calibration(bank)[0]
     diagnoser = Diagnoser(bank, window=window, scheme="hierarchical", outlier_tolerance=0)
     counts = []
-    for label, record, _ in runs:
-        if label not in bank.fault_labels:
-            continue
-        m = bank.fault_labels.index(label)
-        part = record[record["t"].to_numpy(dtype=float) >= start_s]
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            result = diagnoser.run(part)
+    for m, _, result in _own_model_runs(diagnoser, runs, start_s):
         after = np.isfinite(result.tau) & (result.timepts >= result.tau)
         if not after.any():
             continue
@@ -618,20 +627,11 @@ def learn_interval_scale(bank, runs, window: float = 50.0, quantile: float = 0.9
     -------
     float
     """
-    import warnings
-
     from nnfdi.fdi import Diagnoser
 
-    diagnoser = Diagnoser(bank, window=window)
     ratios = []
-    for label, record, strength in runs:
-        if label not in bank.fault_labels:
-            continue
-        m = bank.fault_labels.index(label)
-        part = record[record["t"].to_numpy(dtype=float) >= start_s]
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            track = diagnoser.run(part).strengths
+    for m, strength, result in _own_model_runs(Diagnoser(bank, window=window), runs, start_s):
+        track = result.strengths
         if track is None or len(track) == 0:
             continue
         est, low, high = (float(v[-1, m]) for v in (track.strength, track.strength_low,

@@ -159,17 +159,18 @@ def fault_records(
     out = []
     for index, kind in enumerate(settings.excitations):
         seed = record_seed(settings.random_state, fault_number, purpose, index)
-        df = simulate(
-            settings.duration_s,
-            profiles,
-            _excitation(kind, settings.duration_s, seed),
-            noise=settings.noise,
-            seed=seed,
-        )
-        df = df.loc[df["t"] >= settings.discard_s, RECORD_COLUMNS].reset_index(drop=True)
+        df = _record(settings, kind, settings.duration_s, profiles, seed)
         df.attrs.update({"excitation": kind, "fault_number": fault_number, "seed": seed})
         out.append(df)
     return out
+
+
+def _record(settings, kind, duration_s, profiles, seed):
+    """One simulated record of ``settings``' noise, the start-up dropped."""
+    df = simulate(
+        duration_s, profiles, _excitation(kind, duration_s, seed), noise=settings.noise, seed=seed
+    )
+    return df.loc[df["t"] >= settings.discard_s, RECORD_COLUMNS].reset_index(drop=True)
 
 
 def graded_fault_records(
@@ -228,14 +229,7 @@ def graded_fault_records(
     for index, kind in enumerate(settings.excitations):
         for j, profile in enumerate(profiles):
             seed = record_seed(settings.random_state, fault_number, purpose, 1000 * (index + 1) + j)
-            df = simulate(
-                segment_s,
-                [profile],
-                _excitation(kind, segment_s, seed),
-                noise=settings.noise,
-                seed=seed,
-            )
-            df = df.loc[df["t"] >= settings.discard_s, RECORD_COLUMNS].reset_index(drop=True)
+            df = _record(settings, kind, segment_s, [profile], seed)
             df[STRENGTH_COLUMN] = profile.strength_at(df["t"].to_numpy())
             df.attrs.update(
                 {"excitation": kind, "fault_number": fault_number, "seed": seed,

@@ -1154,14 +1154,16 @@ class Monitor:
         _packed_kernel(r, self._fbuf, self._ibuf, self._offsets)
         return self._decision(t)
 
-    def _sizes(self, labels, best):
-        """Strength fields of a SampleDecision (candidates', then the most probable's)."""
+    def _sizes(self, getter, best):
+        """Strength fields of a SampleDecision (candidates', then the most probable's).
+
+        ``getter`` picks the candidates' entries, as it does their probabilities.
+        """
         if self._last_strength is None:
             return ()
         est, low, high, _, growth, significant = self._last_strength
         plan = self._plan
-        index = [plan.labels.index(lab) for lab in labels]
-        cand = tuple(float(est[m]) for m in index)
+        cand = getter(est.tolist())
         if best < 0 or not plan.graded[best]:
             return (cand,)
         g = float(growth[best]) if significant[best] else math.nan
@@ -1191,7 +1193,7 @@ class Monitor:
                 self._cand_cache[key] = cached
         labels, getter = cached
         best = row[_O_BEST]
-        sizes = self._sizes(labels, best if row[_O_DETECTED] == 1 else -1)
+        sizes = self._sizes(getter, best if row[_O_DETECTED] == 1 else -1)
         return SampleDecision(
             t,
             row[_O_ALARM] == 1,

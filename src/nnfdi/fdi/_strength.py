@@ -558,27 +558,6 @@ FLOAT_FIELDS = (
 INT_FIELDS = ("graded", "iparams", "istate", "valid", "gdef", "out_i")
 
 
-def pack(arrays):
-    """Pack named arrays into a float64 and an int64 buffer, with views.
-
-    Parameters
-    ----------
-    arrays : dict of str to ndarray
-        Every name of FLOAT_FIELDS and INT_FIELDS.
-
-    Returns
-    -------
-    fbuf, ibuf : ndarray
-        Flat buffers holding copies of the arrays.
-    offsets : ndarray of int64
-        Start of each field (FLOAT_FIELDS then INT_FIELDS), each list closed
-        by its end.
-    views : dict of str to ndarray
-        Views of the buffers with the original shapes.
-    """
-    return pack_fields(arrays, FLOAT_FIELDS, INT_FIELDS)
-
-
 @njit(cache=True)
 def _strength_sample_packed(r, fbuf, ibuf, offsets, growth_on):
     """Main body of `StrengthStream.update`: `_strength_sample` on packed buffers."""
@@ -972,7 +951,7 @@ class StrengthStream:
         arrays["out_res"] = np.zeros((1, m, est.n_outputs))
         arrays["out_f"] = np.zeros((N_OUT_F, 1, m))
         arrays["out_i"] = np.zeros((N_OUT_I, 1, m), dtype=np.int64)
-        self._fbuf, self._ibuf, self._offsets, views = pack(arrays)
+        self._fbuf, self._ibuf, self._offsets, views = pack_fields(arrays, FLOAT_FIELDS, INT_FIELDS)
         self._out_res = views["out_res"][0]
         self._out_f = views["out_f"][:, 0]
         self._out_i = views["out_i"][:, 0]
