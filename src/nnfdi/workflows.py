@@ -104,24 +104,24 @@ class ModelSettings:
         ``separate_outputs``). The valve's flow is a static function of the
         plug position and the pressures: given X(t), NNFM(0) estimates F to
         about 1e-5 on noise-free data instead of inheriting the 1e-3 error of
-        the one-step X estimate (see the README).
+        the one-step X estimate (see docs/models.md).
     pressure_taps : int
         Past samples of the linear one-step predictors of P1 and P2 whose
         predictions join the regressors (0: none). The transducer noise on
         the measured pressures passes into the X estimate through the plug
         force; on the DGen sinusoids the predictions of 60 taps carry about a
-        fifth of it, those of 20 taps a third (see the README).
+        fifth of it, those of 20 taps a third (see docs/models.md).
     n_restarts : int
         Networks trained per output of each model, from different
         initialisations, at ``n_restarts`` times the training time. The
         default 5 with ``combine_restarts="mean"`` brings the flow's noisy
         residual of NNFM(0) to about 1.5 sensor sigmas (1.71 with one
-        network and 20 taps; see the README).
+        network and 20 taps; see docs/models.md).
     combine_restarts : {"best", "mean"}
         ``"best"`` keeps the restart with the lowest validation MSE (it guards
         against runs that early stopping ended too soon); ``"mean"`` keeps the
         mean of all restarts as one wider network, which cancels much of the
-        initialisation-dependent error on noisy records (see the README).
+        initialisation-dependent error on noisy records (see docs/models.md).
     residual_mode : {"series-parallel", "parallel"}
         How the bank computes residuals.
     epochs, max_fail : int

@@ -51,7 +51,7 @@ class RecordSettings:
         Length of each record [s] before the start-up is discarded. With
         transducer noise, 12000 s brings NNFM(0)'s noisy flow residual from
         about 2.1 to 1.7 sigma against 4000 s, on held-out data (two seeds,
-        the README's models section), at three times the training time.
+        docs/models.md), at three times the training time.
     excitations : tuple of str or None
         One record per entry, from ``"dgen"``, ``"multisine"``, ``"steps"``.
         None (the default) gives ``DEFAULT_EXCITATIONS[noise]``: two DGen
@@ -59,8 +59,8 @@ class RecordSettings:
         one when it is off (noise-free DGen records would repeat each other).
         The DGen sinusoids are the conditions the benchmark's FDI runs in; the
         second noisy record brings NNFM(0)'s flow residual on fresh noise from
-        1.50-1.57 to 1.45-1.50 sigma (three seeds, the README's models
-        section) at about three times the training time (twice the samples,
+        1.50-1.57 to 1.45-1.50 sigma (three seeds,
+        docs/models.md) at about three times the training time (twice the samples,
         and early stopping comes later: a median of 367 epochs against 216
         over the 20 models of a bank). Adding multisines
         makes the models general over the operating range (tested to 7e-4 RMS

@@ -58,7 +58,7 @@ class ShowcaseScenario:
 
 
 def _model(**changes) -> ModelSettings:
-    """The project's model defaults (README study), spelt out so that the
+    """The project's model defaults (docs/models.md), spelt out so that the
     fingerprint and the report do not depend on library defaults."""
     base = {
         "hidden_layer_sizes": (10, 8),

@@ -6,7 +6,7 @@ fault at any strength (the analysis of ``shared/spec/observability-dgen.md``,
 rerun with the project's simulator). :func:`strength_sweep` diagnoses
 simulated runs of every fault over a grid of strengths and seeds with a
 calibrated bank and tabulates, per run, the decision and the size estimate;
-:func:`sweep_summary` reduces that table to the rates the README and the
+:func:`sweep_summary` reduces that table to the rates docs/strength.md and the
 report quote.
 """
 

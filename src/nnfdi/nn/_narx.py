@@ -642,7 +642,7 @@ class NARXModel(ParamsMixin):
         as ``combine_restarts`` says. Their MSE on the validation records
         (training records without) ranks them: on noisy records early
         stopping sometimes ends a run long before it has converged, and the
-        validation MSE tells such runs apart (see the README). Training time
+        validation MSE tells such runs apart (see docs/models.md). Training time
         grows in proportion.
     combine_restarts : {"best", "mean"}, default "best"
         What becomes of the ``n_restarts`` networks of an output: ``"best"``
@@ -651,7 +651,7 @@ class NARXModel(ParamsMixin):
         mean (``mean_network``: hidden layers ``n_restarts`` times wider,
         block-diagonal). On noisy
         records the mean cancels much of the error that depends on the
-        initialisation (see the README); evaluation costs grow with the
+        initialisation (see docs/models.md); evaluation costs grow with the
         width.
     strength_input : bool, default False
         A strength-aware model of a faulty behaviour: every network also
