@@ -133,10 +133,22 @@ def simulate(
     out_path: Annotated[
         Path | None, typer.Option("--out", help="Write the record to a .csv or .parquet file.")
     ] = None,
+    outputs: Annotated[
+        str,
+        typer.Option(
+            "--outputs",
+            help="Measured outputs in the record: X,F or X,F,Ps (adds the chamber-pressure "
+            "column Ps, for banks trained with --outputs X,F,Ps).",
+        ),
+    ] = "X,F",
 ) -> None:
     """Simulate the DAMADICS actuator and print a summary (or write the record)."""
     from nnfdi._io import TABLE_SUFFIXES, write_table
+    from nnfdi.damadics.records import with_pressure
     from nnfdi.damadics.simulator import plan_simulation, run_config
+    from nnfdi.workflows import parse_outputs
+
+    pressure = "Ps" in parse_outputs(outputs)
 
     if out_path is not None and out_path.suffix.lower() not in TABLE_SUFFIXES:
         raise ValueError(f"--out must end in .csv or .parquet, got {out_path.name}")
@@ -152,10 +164,12 @@ def simulate(
         inputs=_parse_inputs(inputs),
         noise=noise,
         seed=seed,
-        extended=extended,
+        extended=extended or pressure,
     )
     with progress_bar(f"simulating {config.name}", enabled=config.duration_s > 20000) as update:
         df = run_config(config, progress=update)
+    if pressure:
+        df = with_pressure(df, extended)
     if out_path is not None:
         write_table(df, out_path)
         err.print(f"wrote {len(df)} samples x {df.shape[1]} columns to {out_path}")
@@ -305,13 +319,28 @@ def train(
         ),
     ] = "best",
     fault_models: FaultModelsOpt = None,
+    outputs: Annotated[
+        str,
+        typer.Option(
+            "--outputs",
+            help="Outputs the models estimate: X,F (the benchmark's) or X,F,Ps "
+            "(adds the chamber-pressure transducer Ps', which f14 acts on).",
+        ),
+    ] = "X,F",
 ) -> None:
     """Train the model bank NNFM(0) and NNFM(i) (records simulated unless --data)."""
     from nnfdi.damadics.records import RecordSettings
-    from nnfdi.workflows import ModelSettings, bank_summary, parse_faults, train_damadics_bank
+    from nnfdi.workflows import (
+        ModelSettings,
+        bank_summary,
+        parse_faults,
+        parse_outputs,
+        train_damadics_bank,
+    )
 
     n_models = 1 + len(parse_faults(faults))
     model = ModelSettings(
+        outputs=parse_outputs(outputs),
         hidden_layer_sizes=_structure(structure),
         residual_mode=mode,
         flow_from_position=flow_from_position,
@@ -425,13 +454,14 @@ def residuals(
     """Estimates X_hat_i, F_hat_i and residuals rX_i, rF_i of every model over a record."""
     from nnfdi._io import write_table
     from nnfdi.damadics.inputs import read_table
+    from nnfdi.damadics.records import record_columns
     from nnfdi.workflows import residual_table
 
     if mode is not None and mode not in ("series-parallel", "parallel"):
         raise ValueError(f"--mode must be series-parallel or parallel, got {mode!r}")
     b = _load_bank(bank)
     record = read_table(data)
-    missing = [c for c in ("t", "CV", "P1", "P2", "T1", "X", "F") if c not in record.columns]
+    missing = [c for c in record_columns(b.outputs) if c not in record.columns]
     if missing:
         raise ValueError(f"{data}: missing column(s) {', '.join(missing)}")
     table = residual_table(b, record, mode)

@@ -42,14 +42,17 @@ from nnfdi.damadics.faults import (
 )
 from nnfdi.damadics.inputs import read_table
 from nnfdi.damadics.records import (
-    RECORD_COLUMNS,
+    OUTPUTS,
     STRENGTH_COLUMN,
     RecordSettings,
     fault_records,
     graded_fault_records,
+    record_columns,
+    record_frame,
     record_seed,
 )
 from nnfdi.damadics.simulator import SimulationConfig, simulate_many
+from nnfdi.fdi.base import bank_outputs
 
 __all__ = [
     "CalibrationSettings",
@@ -64,6 +67,7 @@ __all__ = [
     "learn_single_stage_ratio",
     "monitor_stream",
     "parse_faults",
+    "parse_outputs",
     "read_records",
     "residual_table",
     "structure_selection_table",
@@ -74,6 +78,10 @@ ALL_FAULT_NUMBERS = tuple(range(1, 20))
 #: Kinds of faulty models: one model over each fault's whole range of strengths, or the
 #: paper's models trained at one strength.
 FAULT_MODELS = ("strength", "fixed")
+#: Outputs whose past values the models take. Ps' is estimated from the inputs and the
+#: position, never from its own past: a model that fed back the faulty measurement would
+#: follow f14 (a gain on Ps') instead of seeing it.
+FED_BACK_OUTPUTS = ("X", "F")
 
 
 @dataclass(frozen=True)
@@ -134,6 +142,11 @@ class ModelSettings:
         a ramp across the range, so the decision block can estimate the
         size of each candidate; ``"fixed"``: the paper's models, trained at
         one strength per fault (0.75, or 1.0 for the incipient-only faults).
+    outputs : tuple of str
+        The measured outputs the models estimate, from ``("X", "F", "Ps")``,
+        X first: the benchmark's X and F by default; ``("X", "F", "Ps")`` adds
+        DABLib's chamber-pressure transducer Ps', the only output f14 acts on.
+        X and F are fed back (``FED_BACK_OUTPUTS``), Ps' never.
     """
 
     hidden_layer_sizes: tuple[int, ...] = (10, 8)
@@ -149,9 +162,15 @@ class ModelSettings:
     max_fail: int = 6
     fractions: tuple[float, float, float] = (0.7, 0.15, 0.15)
     fault_models: str = "strength"
+    outputs: tuple[str, ...] = ("X", "F")
 
     def __post_init__(self):
         from nnfdi.nn import COMBINE_RESTARTS
+        from nnfdi.nn._narx import check_outputs
+
+        outputs = parse_outputs(self.outputs)
+        object.__setattr__(self, "outputs", outputs)
+        check_outputs(outputs, self.feedback_outputs)
 
         if self.fault_models not in FAULT_MODELS:
             raise ValueError(
@@ -171,12 +190,33 @@ class ModelSettings:
         """Plain-data form."""
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
+    @property
+    def feedback_outputs(self) -> tuple[str, ...]:
+        """The outputs fed back: those of ``FED_BACK_OUTPUTS`` among ``outputs``."""
+        return tuple(o for o in self.outputs if o in FED_BACK_OUTPUTS)
+
     def narx_params(self) -> dict:
         """``NARXModel`` parameters of these settings (all but ``random_state``):
         every field that is also a ``NARXModel`` parameter."""
         from nnfdi.nn import NARXModel
 
         return {k: getattr(self, k) for k in NARXModel().get_params() if hasattr(self, k)}
+
+
+def parse_outputs(outputs: str | Iterable[str]) -> tuple[str, ...]:
+    """Outputs from ``"X,F,Ps"`` or a sequence of names; X and F must be among them."""
+    items = outputs.replace(" ", "").split(",") if isinstance(outputs, str) else list(outputs)
+    items = [str(x) for x in items if str(x)]
+    unknown = [x for x in items if x not in OUTPUTS]
+    if unknown:
+        raise ValueError(f"unknown output(s) {', '.join(unknown)}; expected some of X, F, Ps")
+    if len(set(items)) != len(items):
+        raise ValueError(f"an output is listed twice in {','.join(items)}")
+    if items[:2] != ["X", "F"]:
+        raise ValueError(
+            f"outputs must start with X,F (the benchmark's measured signals); got {','.join(items)}"
+        )
+    return tuple(items)
 
 
 def parse_faults(faults: str | Iterable[str | int] | None) -> list[int]:
@@ -198,11 +238,14 @@ def parse_faults(faults: str | Iterable[str | int] | None) -> list[int]:
 
 
 # --------------------------------------------------------------------------- records on disk
-def read_records(path: str | Path) -> dict[int, list[tuple[pd.DataFrame, float | None]]]:
+def read_records(
+    path: str | Path, outputs: Iterable[str] = ("X", "F")
+) -> dict[int, list[tuple[pd.DataFrame, float | None]]]:
     """Read a folder (or one file) of records and sort them by fault.
 
     Every ``.csv`` / ``.parquet`` file holds one record with the columns
-    ``t, CV, P1, P2, T1, X, F`` (normalised, 1 s) and at most one fault column
+    ``t, CV, P1, P2, T1`` and the ``outputs`` (normalised, 1 s; by default
+    ``X, F``, with ``Ps`` for models of Ps') and at most one fault column
     ``f1`` .. ``f19`` (as written by ``nnfdi simulate``); a record without a
     fault column, or whose fault column is zero throughout, is fault-free.
 
@@ -222,10 +265,11 @@ def read_records(path: str | Path) -> dict[int, list[tuple[pd.DataFrame, float |
         raise FileNotFoundError(f"records not found: {path}")
     if not files:
         raise FileNotFoundError(f"no .csv or .parquet records in {path}")
+    columns = record_columns(tuple(outputs))
     out: dict[int, list[tuple[pd.DataFrame, float | None]]] = {}
     for file in files:
         df = read_table(file)
-        missing = [c for c in RECORD_COLUMNS if c not in df.columns]
+        missing = [c for c in columns if c not in df.columns]
         if missing:
             raise ValueError(f"{file.name}: missing column(s) {', '.join(missing)}")
         fault_cols = [c for c in df.columns if c in FAULTS]
@@ -237,13 +281,15 @@ def read_records(path: str | Path) -> dict[int, list[tuple[pd.DataFrame, float |
             if active.any():
                 number = fault_number(fault_cols[0])
                 onset = float(df["t"].to_numpy()[np.argmax(active)])
-        record = df[RECORD_COLUMNS + fault_cols].reset_index(drop=True)
+        record = df[columns + fault_cols].reset_index(drop=True)
         record.attrs["source"] = file.name
         out.setdefault(number, []).append((record, onset))
     return out
 
 
-def _records_from_table(fault_number: int, table: dict, graded: bool = False) -> list:
+def _records_from_table(
+    fault_number: int, table: dict, graded: bool = False, outputs=("X", "F")
+) -> list:
     """``records_for`` over records read from disk: the faulty part of each record.
 
     With ``graded``, a faulty record also gets the ``strength`` column: the
@@ -253,7 +299,7 @@ def _records_from_table(fault_number: int, table: dict, graded: bool = False) ->
     out = []
     for record, onset in runs:
         part = record if onset is None else record[record["t"] >= onset]
-        frame = part[RECORD_COLUMNS].reset_index(drop=True)
+        frame = part[record_columns(outputs)].reset_index(drop=True)
         if graded and fault_number:
             frame[STRENGTH_COLUMN] = np.abs(part[f"f{fault_number}"].to_numpy(dtype=float))
         out.append(frame)
@@ -320,12 +366,14 @@ def train_damadics_bank(
     for f, s in strengths.items():
         FaultProfile(fault_info(f).label, s)  # validates the range
     if data is not None:
-        table = read_records(data)
+        table = read_records(data, model.outputs)
         absent = [f for f in numbers if f not in table]
         if absent:
             labels = ", ".join("fault-free" if f == 0 else f"f{f}" for f in absent)
             raise ValueError(f"{data}: no records for {labels}")
-        records_for = functools.partial(_records_from_table, table=table, graded=graded)
+        records_for = functools.partial(
+            _records_from_table, table=table, graded=graded, outputs=model.outputs
+        )
         data_settings = {"source": str(data)}
     else:
         records = records or RecordSettings(random_state=random_state)
@@ -346,6 +394,8 @@ def train_damadics_bank(
         numbers,
         strengths=[used.get(f) for f in numbers],
         hidden_layer_sizes=model.hidden_layer_sizes,
+        outputs=model.outputs,
+        feedback_outputs=model.feedback_outputs,
         input_lags=model.input_lags,
         output_lags=model.output_lags,
         separate_outputs=model.separate_outputs,
@@ -401,7 +451,7 @@ def structure_selection_table(
 def bank_summary(bank) -> pd.DataFrame:
     """One row per model: fault, strength (the training strength of a
     fixed-strength model; ``"0.1-1"``, the range of the bank's strength grid,
-    for a strength-aware one), structure of each network (and
+    for a strength-aware one), its outputs, structure of each network (and
     whether the flow network takes X(t)), pressure taps, restarts and how
     they are combined (``"mean"``: the networks are that many of this
     structure, averaged), epochs, stop reason, MSEs."""
@@ -417,7 +467,8 @@ def bank_summary(bank) -> pd.DataFrame:
                 "model": f"NNFM({m.fault_number})",
                 "fault": m.fault_label,
                 "strength": strength,
-                "structure": str((*narx.hidden_layer_sizes, 2)),
+                "outputs": ",".join(narx.outputs_),
+                "structure": str((*narx.hidden_layer_sizes, len(narx.outputs_))),
                 "flow_from_position": bool(getattr(narx, "flow_from_position", False)),
                 "pressure_taps": narx.pressure_taps_,
                 "restarts": int(narx.n_restarts),
@@ -438,18 +489,20 @@ def residual_table(bank, record: pd.DataFrame, mode: str | None = None) -> pd.Da
     Returns
     -------
     DataFrame
-        ``t``, then for each model i (its fault number): ``X_hat_i``,
-        ``F_hat_i``, ``rX_i``, ``rF_i`` (residual = measured - estimate).
+        ``t``, then for each model i (its fault number) and output Y of the
+        bank (X, F, Ps): ``Y_hat_i``, then ``rY_i`` (residual = measured -
+        estimate).
     """
     est = bank.estimates(record, mode=mode)
-    y = record[["X", "F"]].to_numpy(dtype=float)
+    outputs = bank_outputs(bank)
+    y = record[list(outputs)].to_numpy(dtype=float)
     cols: dict[str, np.ndarray] = {"t": record["t"].to_numpy(dtype=float)}
     for j, number in enumerate(bank.fault_numbers):
-        cols[f"X_hat_{number}"] = est[:, j, 0]
-        cols[f"F_hat_{number}"] = est[:, j, 1]
+        for k, name in enumerate(outputs):
+            cols[f"{name}_hat_{number}"] = est[:, j, k]
     for j, number in enumerate(bank.fault_numbers):
-        cols[f"rX_{number}"] = y[:, 0] - est[:, j, 0]
-        cols[f"rF_{number}"] = y[:, 1] - est[:, j, 1]
+        for k, name in enumerate(outputs):
+            cols[f"r{name}_{number}"] = y[:, k] - est[:, j, k]
     return pd.DataFrame(cols)
 
 
@@ -673,7 +726,7 @@ def calibration_runs(
             seed = record_seed(settings.random_state, number, "calibrate", 10 + index)
             runs.append(
                 (info.label, SimulationConfig(settings.run_duration_s, (profile,), None, noise,
-                                              seed, name=f"{info.label}-run{index}"))
+                                              seed, extended=True, name=f"{info.label}-run{index}"))
             )  # fmt: skip
     return runs
 
@@ -710,13 +763,14 @@ def calibrate_damadics_bank(
 
     settings = settings or CalibrationSettings()
     faulty_numbers = [f for f in bank.fault_numbers if f != 0]
+    columns = record_columns(bank_outputs(bank))
     if data is not None:
-        table = read_records(data)
-        free = [r[RECORD_COLUMNS] for r, _ in table.get(0, [])]
+        table = read_records(data, bank_outputs(bank))
+        free = [r[columns] for r, _ in table.get(0, [])]
         if not free:
             raise ValueError(f"{data}: no fault-free record for the thresholds")
         faulty = {
-            f"f{f}": [(r[RECORD_COLUMNS], onset) for r, onset in table[f]]
+            f"f{f}": [(r[columns], onset) for r, onset in table[f]]
             for f in faulty_numbers
             if f in table
         }
@@ -734,9 +788,10 @@ def calibrate_damadics_bank(
         faulty: dict[str, list] = {}
         constant = []  # runs at one known strength, for the size intervals
         for (label, cfg), rec in zip(runs, records, strict=True):
-            faulty.setdefault(label, []).append((rec[RECORD_COLUMNS], cfg.faults[0].onset_s))
+            rec = record_frame(rec, bank_outputs(bank))
+            faulty.setdefault(label, []).append((rec, cfg.faults[0].onset_s))
             if cfg.faults[0].ramp_s == 0:
-                constant.append((label, rec[RECORD_COLUMNS], cfg.faults[0].strength))
+                constant.append((label, rec, cfg.faults[0].strength))
     summary = calibrate(
         bank, free, faulty, kappa=settings.kappa, min_count=settings.min_count, write=True
     )
@@ -879,10 +934,11 @@ def monitor_stream(bank, lines: Iterable[str], window: float | None = 50.0,
             break
     if header is None:
         raise ValueError("no CSV header on the input")
-    missing = [c for c in RECORD_COLUMNS if c not in header]
+    columns = record_columns(bank_outputs(bank))
+    missing = [c for c in columns if c not in header]
     if missing:
         raise ValueError(f"CSV header lacks column(s) {', '.join(missing)}: {','.join(header)}")
-    index = [header.index(c) for c in RECORD_COLUMNS]
+    index = [header.index(c) for c in columns]
     last = None
     for line in iterator:
         number += 1
@@ -897,7 +953,7 @@ def monitor_stream(bank, lines: Iterable[str], window: float | None = 50.0,
             raise ValueError(f"line {number}: not a number in {line.strip()!r}") from None
         if values[0] < start:
             continue
-        decision = monitor.update(dict(zip(RECORD_COLUMNS, values, strict=True)))
+        decision = monitor.update(dict(zip(columns, values, strict=True)))
         key = _decision_key(decision)
         if key != last:
             last = key

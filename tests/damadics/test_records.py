@@ -39,11 +39,15 @@ def test_fault_records_layout_and_fault_from_start():
     settings = RecordSettings(duration_s=120.0, excitations=("dgen", "steps"), noise=False)
     free = fault_records(0, settings)
     faulty = fault_records(18, settings)  # bypass opened: more flow
-    assert len(free) == 2 and list(free[0].columns) == ["t", "CV", "P1", "P2", "T1", "X", "F"]
+    assert len(free) == 2
+    assert list(free[0].columns) == ["t", "CV", "P1", "P2", "T1", "X", "F", "Ps"]
     assert free[0]["t"].iloc[0] == settings.discard_s
     assert faulty[0]["F"].mean() > free[0]["F"].mean() + 0.05
     again = fault_records(18, settings)
     assert all(x.equals(y) for x, y in zip(faulty, again, strict=True))
+    # f14 scales the chamber-pressure measurement Ps' only (DGen direction: gain 1 + 0.5)
+    f14 = fault_records(14, settings, strength=0.5)
+    assert np.allclose(f14[0]["Ps"], 1.5 * free[0]["Ps"]) and f14[0]["X"].equals(free[0]["X"])
     held_out = fault_records(0, settings, purpose="test")
     assert not np.allclose(held_out[1]["CV"], free[1]["CV"])
 

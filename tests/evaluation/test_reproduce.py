@@ -67,6 +67,18 @@ def test_summary_json(first_run):
     assert f14 and not any(o["detected_threshold"] for o in f14)
 
 
+def test_table7_with_ps_detects_f14(first_run):
+    # the bank with Ps' diagnoses the same noise-on records; f14 is visible in Ps' only
+    out, result, _ = first_run
+    with_ps = result.tables["table7_noise-on-ps"]
+    f14 = with_ps[with_ps["fault"] == "f14"].iloc[0]
+    assert f14["detection_threshold"]
+    counts = result.tables["table7_with_and_without_ps"]
+    assert list(counts["outputs"]) == ["X, F", "X, F, Ps'"]
+    assert (out / "bank-noise-on-ps-calibrated" / "bank.json").is_file()
+    assert "Table 7 with Ps' as a third output" in (out / "report.md").read_text()
+
+
 def test_report_is_offline_with_existing_figures(first_run):
     out, _, _ = first_run
     page = (out / "report.html").read_text()

@@ -9,7 +9,8 @@ import pandas as pd
 def toy_record(n=400, seed=0, fault=0, linear=False):
     """A first-order dynamic system with the column layout of the simulator.
 
-    X(t) = a X(t-1) + (1 - a) g CV(t); F(t) = c F(t-1) + (1 - c) h(X(t), P1, P2).
+    X(t) = a X(t-1) + (1 - a) g CV(t); F(t) = c F(t-1) + (1 - c) h(X(t), P1, P2);
+    Ps(t) a static function of X(t) and CV(t) (a chamber pressure).
     ``fault`` changes the gain g; ``linear`` makes h linear.
     """
     rng = np.random.default_rng(seed)
@@ -25,7 +26,8 @@ def toy_record(n=400, seed=0, fault=0, linear=False):
         x[k] = 0.7 * x[k - 1] + 0.3 * g * cv[k]
         h = 0.8 * x[k] + 0.2 * (p1[k] - p2[k]) if linear else x[k] * np.sqrt(p1[k] - p2[k])
         f[k] = 0.5 * f[k - 1] + 0.5 * h
-    return pd.DataFrame({"t": t, "CV": cv, "P1": p1, "P2": p2, "T1": t1, "X": x, "F": f})
+    ps = 0.2 + 0.5 * x + 0.1 * cv**2
+    return pd.DataFrame({"t": t, "CV": cv, "P1": p1, "P2": p2, "T1": t1, "X": x, "F": f, "Ps": ps})
 
 
 def toy_records_for(fault_number, n=300, n_records=2):

@@ -74,10 +74,11 @@ def predicted_pressures_reference(coef, U):
 
 def narx_parallel_reference(model, record, start=None):
     """Free-run simulation of a NARXModel, one numpy predict per step."""
-    from nnfdi.nn import INPUT_COLUMNS, OUTPUT_COLUMNS
+    from nnfdi.nn import INPUT_COLUMNS
 
     U = record[list(INPUT_COLUMNS)].to_numpy(float)
-    Y = record[list(OUTPUT_COLUMNS)].to_numpy(float)
+    Y = record[list(model.outputs_)].to_numpy(float)
+    nb = model.n_feedback_
     L = model.max_lag_
     start = L if start is None else max(start, L)
     seen = Y.copy()  # outputs the model sees: measured before start, own estimates after
@@ -85,11 +86,12 @@ def narx_parallel_reference(model, record, start=None):
     predicted = predicted_pressures_reference(model.pressure_predictor_, U)
     for t in range(start, len(record)):
         phi = [U[t - lag] for lag in model.input_lags_] + [
-            seen[t - lag] for lag in model.output_lags_
+            seen[t - lag, :nb] for lag in model.output_lags_
         ]
         if predicted is not None:
             phi += [predicted[t - lag] for lag in model.input_lags_]
         est[t] = model.predict_regressors(np.concatenate(phi)[None, :])[0]
+        # the later networks see the model's own X(t) (predict_regressors' default)
         seen[t] = est[t]
     return est
 

@@ -328,3 +328,30 @@ def test_train_bank_passes_restarts_to_every_model(tmp_path):
     )
     with pytest.raises(ValueError, match="combine_restarts"):
         train_bank(records_for, [0], lm_params=LM, combine_restarts="median")
+
+
+def test_bank_of_three_outputs_streams_saves_and_refuses_mixed_outputs(tmp_path):
+    records_for = functools.partial(toy_records_for, n=200)
+    outputs = ("X", "F", "Ps")
+    b = train_bank(
+        records_for, [0, 1], lm_params=LM, outputs=outputs, feedback_outputs=("X", "F"),
+        separate_outputs=True,
+    )  # fmt: skip
+    assert b.outputs == outputs and b.settings["training"]["outputs"] == list(outputs)
+    rec = toy_record(90, seed=92)
+    res = b.residuals(rec)
+    assert res.shape == (90, 2, 3)
+    U, Y = rec[list(INPUT_COLUMNS)].to_numpy(), rec[list(outputs)].to_numpy()
+    streamer = b.streamer()
+    np.testing.assert_array_equal(
+        np.array([streamer.update(u, y) for u, y in zip(U, Y, strict=True)]), res
+    )
+    with pytest.raises(ValueError, match=r"y \(3,\)"):
+        b.streamer().update(U[:2], Y[:2, :2])
+    b.save(tmp_path / "bank")
+    np.testing.assert_array_equal(ModelBank.load(tmp_path / "bank").residuals(rec), res)
+    two = NARXModel((3,), epochs=3).fit(records_for(0))
+    with pytest.raises(ValueError, match="outputs"):
+        ModelBank([b.models[0], BankModel(2, two)])
+    with pytest.raises(ValueError, match="missing columns"):
+        b.residuals(rec.drop(columns="Ps"))

@@ -436,3 +436,87 @@ def test_pressure_predictor_refuses_short_or_nan_records():
 def test_bad_pressure_taps_raise(bad):
     with pytest.raises(ValueError, match="pressure_taps"):
         NARXModel(pressure_taps=bad).fit(toy_record(50, seed=0))
+
+
+# ----------------------------------------------------------------------------- more outputs
+def test_third_output_not_fed_back_regressors_and_targets():
+    rec = toy_record(12, seed=3)
+    Phi, T, idx = build_regressors(
+        rec, (0,), (1,), outputs=("X", "F", "Ps"), feedback_outputs=("X", "F")
+    )
+    assert regressor_names((0,), (1,), feedback_outputs=("X", "F")) == [
+        "CV(t-0)", "P1(t-0)", "P2(t-0)", "T1(t-0)", "X(t-1)", "F(t-1)",
+    ]  # fmt: skip
+    assert Phi.shape == (11, 6) and T.shape == (11, 3)
+    np.testing.assert_array_equal(T[:, 2], rec["Ps"].to_numpy()[1:])
+    fed_back, _, _ = build_regressors(rec, (0,), (1,), outputs=("X", "F", "Ps"))
+    assert fed_back.shape == (11, 7)  # Ps(t-1) fed back too when asked
+
+
+@pytest.mark.parametrize("position", [False, True])
+def test_a_third_output_leaves_the_x_and_f_networks_unchanged(position):
+    # separate networks with seeds derive_seed(random_state, k): adding Ps' (k = 2) trains
+    # the same X and F networks, so a bank with Ps' holds the bank without it
+    rec = toy_record(300, seed=4)
+    train, val, _ = split_records(rec)
+    kw = dict(separate_outputs=True, flow_from_position=position, epochs=15, random_state=3)
+    two = NARXModel((4,), **kw).fit(train, val)
+    three = NARXModel((4,), outputs=("X", "F", "Ps"), feedback_outputs=("X", "F"), **kw).fit(
+        train, val
+    )
+    assert three.outputs_ == ("X", "F", "Ps") and three.n_feedback_ == 2
+    assert len(three.networks_) == 3
+    test = toy_record(120, seed=5)
+    est2, est3 = two.predict(test), three.predict(test)
+    assert est3.shape == (120, 3)
+    np.testing.assert_array_equal(est3[:, :2], est2)
+    # the static Ps is learnt from the inputs and X, F
+    ok = np.isfinite(est3[:, 2])
+    assert np.sqrt(np.mean((est3[ok, 2] - test["Ps"].to_numpy()[ok]) ** 2)) < 0.02
+    for mode in ("series-parallel", "parallel"):
+        back = NARXModel.from_dict(three.to_dict())
+        np.testing.assert_array_equal(back.predict(test, mode), three.predict(test, mode))
+        assert back.outputs_ == ("X", "F", "Ps") and back.n_feedback_ == 2
+
+
+def test_joint_network_with_three_outputs_and_strength_input():
+    rec = toy_record(300, seed=6)
+    rec["strength"] = np.linspace(0, 1, len(rec))
+    train, val, _ = split_records(rec)
+    model = NARXModel(
+        (5,), outputs=("X", "F", "Ps"), feedback_outputs=("X",), strength_input=True, epochs=10
+    ).fit(train, val)
+    assert model.structure_ == [(model.networks_[0].n_features_in_, 5, 3)]
+    assert model.n_regressors_ == 4 + 1
+    fixed = model.at_strength(0.3)
+    test = toy_record(60, seed=7)
+    test["strength"] = 0.3
+    np.testing.assert_allclose(fixed.predict(test), model.predict(test), rtol=0, atol=1e-12)
+    assert fixed.outputs_ == ("X", "F", "Ps")
+
+
+@pytest.mark.parametrize(
+    ("outputs", "feedback", "match"),
+    [
+        ("XF", None, "sequence"),
+        (("F", "X"), None, "first output"),
+        (("X", "X"), None, "distinct"),
+        (("X", "Pz"), None, "unknown outputs"),
+        (("X", "F", "Ps"), ("X", "Ps"), "first outputs"),
+        ((), None, "distinct"),
+    ],
+)
+def test_bad_outputs_raise(outputs, feedback, match):
+    with pytest.raises(ValueError, match=match):
+        NARXModel(outputs=outputs, feedback_outputs=feedback).fit(toy_record(50))
+
+
+def test_models_saved_before_outputs_existed_load_with_x_and_f():
+    rec = toy_record(200, seed=8)
+    train, val, _ = split_records(rec)
+    model = NARXModel((3,), epochs=5).fit(train, val)
+    data = model.to_dict()
+    del data["meta"]["params"]["outputs"], data["meta"]["params"]["feedback_outputs"]
+    old = NARXModel.from_dict(data)
+    assert old.outputs_ == ("X", "F") and old.n_feedback_ == 2
+    np.testing.assert_array_equal(old.predict(rec), model.predict(rec))

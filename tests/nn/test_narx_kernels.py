@@ -30,17 +30,25 @@ def test_tanh_block_edges_and_partial_length():
     assert y[8] == 3.0  # beyond n: untouched
 
 
-@pytest.fixture(scope="module", params=[0, 3], ids=["no-predictors", "pressure-taps-3"])
+@pytest.fixture(
+    scope="module",
+    params=[(0, False), (3, False), (3, True)],
+    ids=["no-predictors", "pressure-taps-3", "with-Ps"],
+)
 def mixed_bank(request):
     """Joint, separate and flow-from-position models of several shapes, one
     trained where T1 is constant (its column is removed by the networks);
-    without and with pressure predictors (each model has its own)."""
+    without and with pressure predictors (each model has its own); and with
+    a third output Ps that is not fed back."""
+    taps, with_ps = request.param
     rec = toy_record(300, seed=21)
     train, val, _ = split_records(rec)
     flat = rec.copy()
     flat["T1"] = 0.4
     ftrain, fval, _ = split_records(flat)
-    kw = {"input_lags": (0, 1), "output_lags": (1, 2), "epochs": 8, "pressure_taps": request.param}
+    kw = {"input_lags": (0, 1), "output_lags": (1, 2), "epochs": 8, "pressure_taps": taps}
+    if with_ps:
+        kw.update(outputs=("X", "F", "Ps"), feedback_outputs=("X", "F"))
     models = [
         NARXModel((4, 2), random_state=1, **kw).fit(train, val),
         NARXModel((3,), separate_outputs=True, random_state=2, **kw).fit(train, val),
@@ -79,7 +87,7 @@ def test_bank_streams_equal_batch_exactly(mixed_bank, mode):
     batch = np.stack([mixed_bank.residuals(r, mode) for r in recs], axis=1)
     many = mixed_bank.streamer(mode)
     one = mixed_bank.streamer(mode)
-    cols_u, cols_y = ["CV", "P1", "P2", "T1"], ["X", "F"]
+    cols_u, cols_y = ["CV", "P1", "P2", "T1"], list(mixed_bank.outputs)
     for t in range(80):
         u = np.stack([r[cols_u].to_numpy()[t] for r in recs])
         y = np.stack([r[cols_y].to_numpy()[t] for r in recs])
@@ -113,7 +121,7 @@ def test_resync_restarts_the_free_run_and_keeps_the_predicted_pressures(mixed_ba
     rec = toy_record(120, seed=26)
     batch = mixed_bank.residuals(rec, "parallel", start=50)
     st_ = mixed_bank.streamer("parallel")
-    U, Y = rec[["CV", "P1", "P2", "T1"]].to_numpy(), rec[["X", "F"]].to_numpy()
+    U, Y = rec[["CV", "P1", "P2", "T1"]].to_numpy(), rec[list(mixed_bank.outputs)].to_numpy()
     out = []
     for t in range(120):
         if t == 50:

@@ -27,7 +27,10 @@ __all__ = [
     "RecordSettings",
     "fault_records",
     "graded_fault_records",
+    "record_columns",
+    "record_frame",
     "record_seed",
+    "with_pressure",
 ]
 
 EXCITATIONS = ("dgen", "multisine", "steps")
@@ -35,6 +38,11 @@ EXCITATIONS = ("dgen", "multisine", "steps")
 DEFAULT_EXCITATIONS = {True: ("dgen", "dgen"), False: ("dgen",)}
 PURPOSES = ("train", "calibrate", "test")
 RECORD_COLUMNS = ["t", "CV", "P1", "P2", "T1", "X", "F"]
+#: Column of the chamber-pressure transducer Ps' (ExtAct, normalised by its 1 MPa span, with
+#: its transducer noise and f14) that simulated records carry after ``RECORD_COLUMNS``.
+PRESSURE_COLUMN = "Ps"
+#: Outputs a model of the actuator may estimate: X, F and the chamber-pressure Ps'.
+OUTPUTS = ("X", "F", PRESSURE_COLUMN)
 #: Shortest kept part of a strength segment [s]: below it lags and taps leave almost no row.
 MIN_SEGMENT_S = 60.0
 #: Column of the unsigned fault strength fs(t) in the records of strength-aware models.
@@ -107,6 +115,60 @@ class RecordSettings:
         return d
 
 
+def record_columns(outputs=("X", "F")) -> list[str]:
+    """Columns of a record for models of the outputs ``outputs``: t, CV, P1, P2, T1, outputs."""
+    return [*RECORD_COLUMNS[:5], *outputs]
+
+
+def record_frame(simulated: pd.DataFrame, outputs=OUTPUTS) -> pd.DataFrame:
+    """A record from a simulation: t, CV, P1, P2, T1 and ``outputs``.
+
+    Parameters
+    ----------
+    simulated : DataFrame
+        Output of ``simulate``; for Ps' it must be ``extended`` (its column
+        ``Ps_norm`` becomes ``Ps``).
+    outputs : sequence of str, default ("X", "F", "Ps")
+
+    Returns
+    -------
+    DataFrame
+    """
+    df = simulated.rename(columns={"Ps_norm": PRESSURE_COLUMN})
+    columns = record_columns(outputs)
+    missing = [c for c in columns if c not in df.columns]
+    if missing:
+        raise ValueError(
+            f"the simulation lacks column(s) {missing} (Ps' needs simulate(..., extended=True))"
+        )
+    return df[columns]
+
+
+def with_pressure(simulated: pd.DataFrame, extended: bool = False) -> pd.DataFrame:
+    """A simulation with the record column ``Ps`` (Ps') after F.
+
+    Parameters
+    ----------
+    simulated : DataFrame
+        Output of ``simulate(..., extended=True)``.
+    extended : bool, default False
+        Keep the other internal signals (else only the record and fault columns).
+
+    Returns
+    -------
+    DataFrame
+    """
+    if "Ps_norm" not in simulated.columns:
+        raise ValueError("Ps' needs simulate(..., extended=True)")
+    from .simulator import EXTENDED_COLUMNS
+
+    df = simulated.copy()
+    df.insert(list(df.columns).index("F") + 1, PRESSURE_COLUMN, df["Ps_norm"].to_numpy())
+    if not extended:
+        df = df.drop(columns=[c for c in EXTENDED_COLUMNS if c in df.columns])
+    return df
+
+
 def record_seed(random_state: int, fault_number: int, purpose: str, index: int) -> int:
     """Seed of one record, distinct for every (base seed, fault, purpose, index)."""
     if purpose not in PURPOSES:
@@ -147,8 +209,8 @@ def fault_records(
     Returns
     -------
     list of DataFrame
-        One per excitation, columns ``t, CV, P1, P2, T1, X, F``, the start-up
-        dropped.
+        One per excitation, columns ``t, CV, P1, P2, T1, X, F, Ps``, the
+        start-up dropped.
     """
     settings = settings or RecordSettings()
     profiles = []
@@ -168,9 +230,14 @@ def fault_records(
 def _record(settings, kind, duration_s, profiles, seed):
     """One simulated record of ``settings``' noise, the start-up dropped."""
     df = simulate(
-        duration_s, profiles, _excitation(kind, duration_s, seed), noise=settings.noise, seed=seed
+        duration_s,
+        profiles,
+        _excitation(kind, duration_s, seed),
+        noise=settings.noise,
+        seed=seed,
+        extended=True,
     )
-    return df.loc[df["t"] >= settings.discard_s, RECORD_COLUMNS].reset_index(drop=True)
+    return record_frame(df[df["t"] >= settings.discard_s]).reset_index(drop=True)
 
 
 def graded_fault_records(
@@ -205,7 +272,7 @@ def graded_fault_records(
     Returns
     -------
     list of DataFrame
-        One per segment, columns ``t, CV, P1, P2, T1, X, F, strength`` (the
+        One per segment, columns ``t, CV, P1, P2, T1, X, F, Ps, strength`` (the
         unsigned strength fs(t)), the start-up of each segment dropped.
     """
     settings = settings or RecordSettings()

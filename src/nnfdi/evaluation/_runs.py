@@ -21,7 +21,7 @@ import pandas as pd
 from nnfdi._io import write_table
 from nnfdi.damadics import SCENARIOS, FaultProfile, SimulationConfig, simulate_many
 from nnfdi.damadics.faults import fault_info
-from nnfdi.damadics.records import RecordSettings, record_seed
+from nnfdi.damadics.records import RecordSettings, record_seed, with_pressure
 from nnfdi.fdi import Diagnoser, read_calibration
 from nnfdi.workflows import (
     CalibrationSettings,
@@ -400,7 +400,8 @@ def records_stage(
     folder.mkdir(parents=True, exist_ok=True)
     name = f"records-{noise_name}"
     old = cache.info(name).get("runs", {}) if not cache.force else {}
-    fps = {sp.id: fingerprint("record", sp.to_dict(), noise) for sp in specs}
+    # "Ps": the records carry the chamber-pressure column for banks with Ps'
+    fps = {sp.id: fingerprint("record", "Ps", sp.to_dict(), noise) for sp in specs}
     paths = {sp.id: folder / f"{sp.id}.parquet" for sp in specs}
     todo = [sp for sp in specs if old.get(sp.id) != fps[sp.id] or not paths[sp.id].exists()]
     if not todo:
@@ -414,6 +415,7 @@ def records_stage(
             None,
             noise,
             sp.seed,
+            extended=True,
             name=sp.id,
         )
         for sp in todo
@@ -427,7 +429,7 @@ def records_stage(
         part = todo[start : start + batch]
         frames = simulate_many(configs[start : start + batch], n_jobs=jobs)
         for sp, df in zip(part, frames, strict=True):
-            write_table(df, paths[sp.id])
+            write_table(with_pressure(df), paths[sp.id])
             old[sp.id] = fps[sp.id]
         done += len(part)
         progress(f"simulate ({noise_name})", done, total)

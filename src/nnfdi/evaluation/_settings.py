@@ -158,6 +158,11 @@ class ReproductionSettings:
         also train, calibrate and diagnose a bank of the paper's
         fixed-strength models on the noise-on records, and report both side
         by side (ignored when a bank is given).
+    pressure_output : bool
+        Also train, calibrate and diagnose a bank of the models' outputs plus
+        the chamber-pressure transducer Ps' (``outputs=("X", "F", "Ps")``)
+        on the noise-on records, and report Table 7 with and without Ps'
+        (ignored when a bank is given).
     jobs : int
         Default worker count when ``reproduce`` gets ``jobs=None``.
     random_state : int
@@ -208,6 +213,7 @@ class ReproductionSettings:
     sweep_faults: tuple | None = None
     separability_step: float = 0.05
     compare_fault_models: bool = True
+    pressure_output: bool = True
     jobs: int = 2
     random_state: int = 0
 
@@ -235,7 +241,8 @@ def full_settings(random_state: int = 0) -> ReproductionSettings:
     LM epochs on one 12000 s DGen record per model (a strength-aware model
     shares it among its ten strengths and the ramp); the signature runs with
     every benchmark mode; the 44 scenarios over their whole horizons; the
-    fixed-strength comparison bank and the strength sweep (three seeds).
+    fixed-strength comparison bank, the bank with Ps' and the strength sweep
+    (three seeds).
     """
     return ReproductionSettings(preset="full", random_state=random_state)
 
@@ -244,7 +251,8 @@ def quick_settings(random_state: int = 0) -> ReproductionSettings:
     """Fewer, shorter records and fewer epochs; same code path (under 3 min).
 
     The 44 scenarios are cut at 2400 s (the 5100 s and 85500 s incipient
-    scenarios are truncated, so their faults barely develop).
+    scenarios are truncated, so their faults barely develop); no bank with
+    Ps' (the full reproduction has it).
     """
     return ReproductionSettings(
         preset="quick",
@@ -263,6 +271,7 @@ def quick_settings(random_state: int = 0) -> ReproductionSettings:
         sweep_strengths=(0.2, 0.4, 0.6, 0.8, 1.0),
         sweep_seeds=1,
         separability_step=0.1,
+        pressure_output=False,
         random_state=random_state,
     )
 

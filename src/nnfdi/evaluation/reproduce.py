@@ -47,6 +47,8 @@ _FIGURES_VERSION = 2
 
 #: Name of the fixed-strength comparison bank's stages (noise-on records).
 FIXED = "noise-on-fixed"
+#: Name of the bank with the chamber-pressure output Ps' (noise on) and of its results.
+WITH_PS = "noise-on-ps"
 _COUNT_KEYS = (
     "detection_threshold",
     "isolation_threshold",
@@ -228,29 +230,30 @@ def reproduce(
                 cache,
                 progress,
             )
+
+    def noise_on_variant(variant, name, label):
+        """Train, calibrate and diagnose a second bank on the noise-on records."""
+        with stage(f"training the {label} bank (noise-on)"):
+            trained_v, fp_v = bank_stage(out, variant, None, name, True, jobs, cache, progress)
+        with stage(f"calibration ({label}, noise-on)"):
+            bank_v, cal_fp_v, _ = calibration_stage(
+                out, variant, trained_v, fp_v, name, True, jobs, cache, progress
+            )
+        with stage(f"diagnosis ({label}, noise-on)"):
+            rows_v = results_stage(
+                out, variant, bank_v, cal_fp_v, specs, paths["noise-on"], effects, name, cache,
+                progress, records_name="noise-on",
+            )  # fmt: skip
+        return bank_v, cal_fp_v, rows_v
+
     rows_fixed, fixed_bank, fixed_cal_fp = [], None, None
     if s.compare_fault_models and bank is None and s.model.fault_models == "strength":
         s_fixed = s.replace(model=replace(s.model, fault_models="fixed"))
-        with stage("training the fixed-strength bank (noise-on)"):
-            f_trained, f_fp = bank_stage(out, s_fixed, None, FIXED, True, jobs, cache, progress)
-        with stage("calibration (fixed-strength, noise-on)"):
-            fixed_bank, fixed_cal_fp, _ = calibration_stage(
-                out, s_fixed, f_trained, f_fp, FIXED, True, jobs, cache, progress
-            )
-        with stage("diagnosis (fixed-strength, noise-on)"):
-            rows_fixed = results_stage(
-                out,
-                s_fixed,
-                fixed_bank,
-                fixed_cal_fp,
-                specs,
-                paths["noise-on"],
-                effects,
-                FIXED,
-                cache,
-                progress,
-                records_name="noise-on",
-            )
+        fixed_bank, fixed_cal_fp, rows_fixed = noise_on_variant(s_fixed, FIXED, "fixed-strength")
+    rows_ps = []
+    if s.pressure_output and bank is None and "Ps" not in s.model.outputs:
+        s_ps = s.replace(model=replace(s.model, outputs=(*s.model.outputs, "Ps")))
+        _, _, rows_ps = noise_on_variant(s_ps, WITH_PS, "Ps'")
     sweeps, separability = {}, None
     if s.sweep_seeds:
         with stage("isolation and size by strength (noise-on)"):
@@ -289,6 +292,8 @@ def reproduce(
         progress("tables", 0, 1)
         tables, counts, extra = _build_tables(out, s, structure, banks, cal_summaries, rows, ps)
         _strength_tables(tables, out, s, rows, rows_fixed, sweeps, separability)
+        if rows_ps:
+            _pressure_tables(tables, out, rows, rows_ps)
         progress("tables", 1, 1)
     with stage("figures"):
         fig_fp = fingerprint(
@@ -494,6 +499,33 @@ def _strength_tables(tables, out, s, rows, rows_fixed, sweeps, separability):
     _write(tables, out, "strength_sweep_confusion", sweep_confusion(sweeps[main]).reset_index())
     runs = pd.concat([df.assign(fault_models=kind) for kind, df in sweeps.items()])
     _write(tables, out, "strength_sweep_runs", runs.reset_index(drop=True))
+
+
+def _pressure_tables(tables, out, rows, rows_ps):
+    """Table 7 of the bank with Ps' and the counts with and without it (in place)."""
+    t7 = T.table7(rows_ps, WITH_PS)
+    _write(tables, out, f"table7_{WITH_PS}", t7)
+    without = T.counts(tables["table7_noise-on"])
+    with_ps = T.counts(t7)
+    rows_out = []
+    for label, c in (("X, F", without), ("X, F, Ps'", with_ps)):
+        row = {"outputs": label}
+        for key, name in (
+            ("detection_threshold", "detected (thresholds)"),
+            ("isolation_threshold", "isolated (thresholds)"),
+            ("fdi_probability", "found (probabilities)"),
+        ):
+            row[name] = f"{c[key]['count']}/{c['n_faults']}"
+        rows_out.append(row)
+    f14 = t7[t7["fault"] == "f14"]
+    if len(f14):
+        r = f14.iloc[0]
+        rows_out[-1]["f14"] = f"{r['most_probable']} (P = {r['P']:.2f})" if r["P"] == r["P"] else ""
+        base = tables["table7_noise-on"]
+        b14 = base[base["fault"] == "f14"]
+        if len(b14):
+            rows_out[0]["f14"] = str(b14.iloc[0]["most_probable"])
+    _write(tables, out, "table7_with_and_without_ps", pd.DataFrame(rows_out))
 
 
 # --------------------------------------------------------------------------- figures
@@ -849,6 +881,22 @@ def _report_blocks(result: ReproductionResult, cache: StageCache, rows, extra, p
             "f14: effect on X, F, Ps' and detection with a residual on Ps'",
         )
     )
+    if "table7_with_and_without_ps" in tables:
+        b.append(("h2", "Table 7 with Ps' as a third output (noise on)"))
+        b.append(
+            (
+                "p",
+                "The same noise-on scenario records diagnosed with a second bank whose models "
+                "also estimate Ps' (nnfdi train --outputs X,F,Ps): the X and F networks are "
+                "trained as in the main bank, a third network per model estimates Ps' from the "
+                "inputs and the position (never from its own past, which f14 corrupts), and "
+                "thresholds and signatures cover r_Ps as well.",
+            )
+        )
+        b.append(
+            ("table", tables["table7_with_and_without_ps"], "Table 7 counts with and without Ps'")
+        )
+        b.append(("table", tables[f"table7_{WITH_PS}"], "Table 7 with Ps' (noise-on)"))
     b.append(("h2", "Files"))
     b.append(
         ("list", sorted(f"{k}.csv" for k in tables) + ["summary.json", "settings.json", "run.json"])

@@ -36,9 +36,9 @@ from .base import (
     CALIBRATION_FORMAT,
     CALIBRATION_KEY,
     FAULT_FREE,
-    OUTPUT_COLUMNS,
     CalibrationError,
     NotCalibratedError,
+    bank_outputs,
 )
 
 __all__ = ["calibrate", "CalibrationSummary", "write_calibration", "read_calibration"]
@@ -222,7 +222,7 @@ def calibrate(
         raise CalibrationError(
             f"faulty runs for {unknown}, which are not faulty models of the bank ({labels[1:]})"
         )
-    outputs = OUTPUT_COLUMNS
+    outputs = bank_outputs(bank)
     r0_free = []
     for record in fault_free_records:
         _, residuals = compute_residuals(bank, record, dt, mode, fill_gaps, range_tolerance)

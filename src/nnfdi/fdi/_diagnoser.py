@@ -16,7 +16,13 @@ from ._calibration import read_calibration
 from ._fused import _monitor_sample_packed
 from ._records import SampleReader, compute_residuals
 from ._strength import StrengthEstimator
-from .base import FAULT_FREE, CalibrationError, MissingSampleWarning, NotCalibratedError
+from .base import (
+    FAULT_FREE,
+    CalibrationError,
+    MissingSampleWarning,
+    NotCalibratedError,
+    bank_outputs,
+)
 
 __all__ = ["Diagnoser", "DiagnosisResult", "Diagnosis", "Monitor", "SampleDecision", "SCHEMES"]
 
@@ -915,7 +921,8 @@ class Diagnoser:
         Parameters
         ----------
         record : pandas.DataFrame
-            Columns t, CV, P1, P2, T1, X, F (normalised, 1 s sampling).
+            Columns t, CV, P1, P2, T1 and the bank's outputs (normalised, 1 s
+            sampling).
 
         Returns
         -------
@@ -1017,7 +1024,12 @@ class Monitor:
         self._plan = _Plan(diagnoser)
         self._diagnoser = diagnoser
         self._streamer = None
-        self._reader = SampleReader(self._plan.dt, diagnoser.fill_gaps, diagnoser.range_tolerance)
+        self._reader = SampleReader(
+            self._plan.dt,
+            diagnoser.fill_gaps,
+            diagnoser.range_tolerance,
+            outputs=bank_outputs(diagnoser.bank),
+        )
         self._cand_cache = {}
         plan = self._plan
         self._nan_row = np.full((plan.n_models, plan.n_outputs), np.nan)
@@ -1090,9 +1102,9 @@ class Monitor:
         Parameters
         ----------
         sample : mapping or sequence
-            t, CV, P1, P2, T1, X, F (a dict, a pandas Series or a sequence in
-            that order). Absent samples before it (time gap) are processed as
-            missing samples first.
+            t, CV, P1, P2, T1 and the bank's outputs X, F, ... (a dict, a
+            pandas Series or a sequence in that order). Absent samples
+            before it (time gap) are processed as missing samples first.
 
         Returns
         -------

@@ -24,21 +24,20 @@ import numpy as np
 import pandas as pd
 
 from .base import (
-    INPUT_COLUMNS,
     OUTPUT_COLUMNS,
-    RECORD_COLUMNS,
     MissingColumnError,
     OutOfRangeError,
     RecordError,
     SamplingPeriodError,
     TimeGapError,
+    bank_outputs,
+    record_columns,
 )
 
 __all__ = ["PreparedRecord", "prepare_record", "SampleReader", "HOLD_START"]
 
 #: Value given to the models for a column that has not had a valid value yet.
 HOLD_START = 0.5
-_VALUE_COLUMNS = INPUT_COLUMNS + OUTPUT_COLUMNS
 _GRID_TOL = 1e-6
 
 
@@ -49,7 +48,7 @@ class PreparedRecord:
     Attributes
     ----------
     frame : pandas.DataFrame
-        Columns t, CV, P1, P2, T1, X, F on the grid; missing values held.
+        Columns t, CV, P1, P2, T1 and the outputs on the grid; missing values held.
     missing : ndarray of shape (n_samples,), bool
         True where the record had a NaN value or no sample at all.
     n_nan : int
@@ -64,14 +63,14 @@ class PreparedRecord:
     n_filled: int
 
 
-def _check_range(values, timepts, range_tolerance):
+def _check_range(values, timepts, range_tolerance, columns):
     lo, hi = -range_tolerance, 1.0 + range_tolerance
     with np.errstate(invalid="ignore"):
         bad = np.isfinite(values) & ((values < lo) | (values > hi))
     if bad.any():
         i, j = np.argwhere(bad)[0]
         raise OutOfRangeError(
-            f"column {_VALUE_COLUMNS[j]!r} has {int(bad[:, j].sum())} value(s) outside "
+            f"column {columns[j]!r} has {int(bad[:, j].sum())} value(s) outside "
             f"[{lo:g}, {hi:g}] (normalised transducer outputs); first at t = {timepts[i]:g} s: "
             f"{values[i, j]!r}"
         )
@@ -95,14 +94,14 @@ def _grid_steps(step, dt):
     return k.astype(np.int64)
 
 
-def prepare_record(record, dt=1.0, fill_gaps=True, range_tolerance=0.0):
+def prepare_record(record, dt=1.0, fill_gaps=True, range_tolerance=0.0, outputs=OUTPUT_COLUMNS):
     """Validate a record and put it on its regular time grid.
 
     Parameters
     ----------
     record : pandas.DataFrame or mapping of column name to array
-        Columns t (s), CV, P1, P2, T1, X, F (normalised, in [0, 1]); extra
-        columns are ignored.
+        Columns t (s), CV, P1, P2, T1 and the outputs (normalised, in [0, 1]);
+        extra columns are ignored.
     dt : float, default 1.0
         Sampling period in s.
     fill_gaps : bool, default True
@@ -110,6 +109,8 @@ def prepare_record(record, dt=1.0, fill_gaps=True, range_tolerance=0.0):
         raising :class:`TimeGapError`.
     range_tolerance : float, default 0.0
         Finite values may lie in ``[-range_tolerance, 1 + range_tolerance]``.
+    outputs : sequence of str, default ("X", "F")
+        The measured outputs (a bank's ``outputs``).
 
     Returns
     -------
@@ -125,21 +126,21 @@ def prepare_record(record, dt=1.0, fill_gaps=True, range_tolerance=0.0):
             record = pd.DataFrame(record)
         except (TypeError, ValueError) as exc:
             raise RecordError(f"cannot read the record as a table: {exc}") from exc
-    absent = [c for c in RECORD_COLUMNS if c not in record.columns]
+    required = record_columns(outputs)
+    value_columns = required[1:]
+    absent = [c for c in required if c not in record.columns]
     if absent:
-        raise MissingColumnError(
-            f"record lacks column(s) {absent}; required: {list(RECORD_COLUMNS)}"
-        )
+        raise MissingColumnError(f"record lacks column(s) {absent}; required: {list(required)}")
     if len(record) == 0:
         raise RecordError("record has no samples")
     try:
         timepts = record["t"].to_numpy(dtype=np.float64)
-        values = record[list(_VALUE_COLUMNS)].to_numpy(dtype=np.float64)
+        values = record[list(value_columns)].to_numpy(dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise RecordError(f"record columns must be numeric: {exc}") from exc
     if not np.all(np.isfinite(timepts)):
         raise SamplingPeriodError("time column t has NaN or infinite values")
-    _check_range(values, timepts, range_tolerance)
+    _check_range(values, timepts, range_tolerance, value_columns)
     n = len(timepts)
     if n > 1:
         k = _grid_steps(np.diff(timepts), dt)
@@ -163,7 +164,7 @@ def prepare_record(record, dt=1.0, fill_gaps=True, range_tolerance=0.0):
     grid_index = np.arange(n_grid, dtype=np.int64)
     previous = np.searchsorted(positions, grid_index, side="right") - 1
     grid_t = timepts[previous] + dt * (grid_index - positions[previous])
-    grid = np.full((n_grid, len(_VALUE_COLUMNS)), np.nan)
+    grid = np.full((n_grid, len(value_columns)), np.nan)
     grid[positions] = values
     bad = ~np.isfinite(grid)
     missing = bad.any(axis=1)
@@ -172,7 +173,7 @@ def prepare_record(record, dt=1.0, fill_gaps=True, range_tolerance=0.0):
         grid[bad] = np.nan
         held = pd.DataFrame(grid).ffill().fillna(HOLD_START).to_numpy()
         grid = held
-    frame = pd.DataFrame(grid, columns=list(_VALUE_COLUMNS))
+    frame = pd.DataFrame(grid, columns=list(value_columns))
     frame.insert(0, "t", grid_t)
     return PreparedRecord(frame=frame, missing=missing, n_nan=n_nan, n_filled=n_filled)
 
@@ -188,6 +189,8 @@ class SampleReader:
         Fill absent samples instead of raising :class:`TimeGapError`.
     range_tolerance : float
         Tolerance on the range [0, 1] of finite values.
+    outputs : sequence of str, default ("X", "F")
+        The measured outputs (a bank's ``outputs``).
 
     Notes
     -----
@@ -195,21 +198,22 @@ class SampleReader:
     with gaps one sample at a time: it is treated as gaps.
     """
 
-    def __init__(self, dt=1.0, fill_gaps=True, range_tolerance=0.0):
+    def __init__(self, dt=1.0, fill_gaps=True, range_tolerance=0.0, outputs=OUTPUT_COLUMNS):
         self.dt = float(dt)
         self.fill_gaps = bool(fill_gaps)
         self.range_tolerance = float(range_tolerance)
-        self._held = [HOLD_START] * len(_VALUE_COLUMNS)
+        self.columns = record_columns(outputs)
+        self._held = [HOLD_START] * (len(self.columns) - 1)
         self._last_t = None
 
     def reset(self):
         """Forget the previous sample."""
-        self._held = [HOLD_START] * len(_VALUE_COLUMNS)
+        self._held = [HOLD_START] * (len(self.columns) - 1)
         self._last_t = None
 
     @property
     def held(self):
-        """ndarray of shape (6,): last valid CV, P1, P2, T1, X, F."""
+        """ndarray: last valid CV, P1, P2, T1 and outputs."""
         return np.array(self._held)
 
     def read(self, sample):
@@ -218,36 +222,36 @@ class SampleReader:
         Parameters
         ----------
         sample : mapping or sequence
-            Mapping with keys t, CV, P1, P2, T1, X, F (a dict or a pandas
-            Series), or a sequence in that order.
+            Mapping with keys t, CV, P1, P2, T1 and the outputs (a dict or a
+            pandas Series), or a sequence in that order.
 
         Returns
         -------
         t : float
             Time of the sample in s.
-        values : list of 6 float
-            CV, P1, P2, T1, X, F with missing values held.
+        values : list of float
+            CV, P1, P2, T1 and the outputs, with missing values held.
         missing : bool
             The sample had a NaN or infinite value.
         n_absent : int
             Samples absent between the previous sample and this one.
-        gap_values : list of 6 float or None
+        gap_values : list of float or None
             Held values for the absent samples (None when ``n_absent == 0``).
         """
+        columns = self.columns
         if hasattr(sample, "keys"):
             try:
-                raw = [sample[c] for c in RECORD_COLUMNS]
+                raw = [sample[c] for c in columns]
             except KeyError as exc:
-                absent = [c for c in RECORD_COLUMNS if c not in sample]
+                absent = [c for c in columns if c not in sample]
                 raise MissingColumnError(
-                    f"sample lacks field(s) {absent}; required: {list(RECORD_COLUMNS)}"
+                    f"sample lacks field(s) {absent}; required: {list(columns)}"
                 ) from exc
         else:
             raw = list(sample)
-            if len(raw) != len(RECORD_COLUMNS):
+            if len(raw) != len(columns):
                 raise MissingColumnError(
-                    f"sample has {len(raw)} values; expected {len(RECORD_COLUMNS)}: "
-                    f"{list(RECORD_COLUMNS)}"
+                    f"sample has {len(raw)} values; expected {len(columns)}: {list(columns)}"
                 )
         try:
             row = [float(v) for v in raw]
@@ -264,7 +268,7 @@ class SampleReader:
                 missing = True
             elif v < lo or v > hi:
                 raise OutOfRangeError(
-                    f"column {RECORD_COLUMNS[j]!r} value {v!r} at t = {t:g} s is outside "
+                    f"column {columns[j]!r} value {v!r} at t = {t:g} s is outside "
                     f"[{lo:g}, {hi:g}] (normalised transducer outputs)"
                 )
         n_absent = 0
@@ -304,7 +308,7 @@ def compute_residuals(
     bank : ResidualBank
         Model bank.
     record : pandas.DataFrame
-        Record with columns t, CV, P1, P2, T1, X, F.
+        Record with columns t, CV, P1, P2, T1 and the bank's outputs.
     dt, fill_gaps, range_tolerance
         See :func:`prepare_record`.
     mode : optional
@@ -320,7 +324,10 @@ def compute_residuals(
         Measured minus estimate; NaN at missing samples and during warm-up.
         With ``grid``, of shape (n_samples, n_models, n_grid, n_outputs).
     """
-    prepared = prepare_record(record, dt=dt, fill_gaps=fill_gaps, range_tolerance=range_tolerance)
+    prepared = prepare_record(
+        record, dt=dt, fill_gaps=fill_gaps, range_tolerance=range_tolerance,
+        outputs=bank_outputs(bank),
+    )  # fmt: skip
     compute = bank.grid_residuals if grid else bank.residuals
     residuals = np.array(compute(prepared.frame, mode=mode), dtype=np.float64)
     n = len(prepared.frame)

@@ -29,14 +29,18 @@ __all__ = [
     "NotCalibratedError",
     "CalibrationError",
     "MissingSampleWarning",
+    "bank_outputs",
     "entry_names",
+    "record_columns",
 ]
 
-#: Columns of a record: time in s, then the normalised transducer outputs in [0, 1].
+#: Columns of a record of a bank of the default outputs: time in s, then the normalised
+#: transducer outputs in [0, 1] (``record_columns`` for a bank's own outputs).
 RECORD_COLUMNS = ("t", "CV", "P1", "P2", "T1", "X", "F")
 #: Input columns U(t) of the models, in the order the streamer expects them.
 INPUT_COLUMNS = ("CV", "P1", "P2", "T1")
-#: Measured outputs Y(t); residual index k follows this order (k = 0: X, k = 1: F).
+#: Default measured outputs Y(t); residual index k follows a bank's ``outputs`` (k = 0: X,
+#: k = 1: F, k = 2: Ps' when the bank has it).
 OUTPUT_COLUMNS = ("X", "F")
 #: Label of the fault-free model NNFM(0) and of the fault-free signature.
 FAULT_FREE = "fault-free"
@@ -44,6 +48,16 @@ FAULT_FREE = "fault-free"
 CALIBRATION_KEY = "fdi"
 #: Format tag stored in that section.
 CALIBRATION_FORMAT = "nnfdi.fdi/1"
+
+
+def bank_outputs(bank) -> tuple[str, ...]:
+    """The outputs of a bank's residuals, in order: ``bank.outputs``, else ("X", "F")."""
+    return tuple(getattr(bank, "outputs", OUTPUT_COLUMNS))
+
+
+def record_columns(outputs=OUTPUT_COLUMNS) -> tuple[str, ...]:
+    """Columns a record needs for a bank of outputs ``outputs``: t, the inputs, the outputs."""
+    return ("t", *INPUT_COLUMNS, *outputs)
 
 
 def entry_names(outputs=OUTPUT_COLUMNS):

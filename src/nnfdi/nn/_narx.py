@@ -38,8 +38,11 @@ __all__ = [
 
 #: Input signals of the actuator models, in regressor order.
 INPUT_COLUMNS = ("CV", "P1", "P2", "T1")
-#: Output signals of the actuator models (X = rod position, F = flow).
+#: Output signals of the actuator models by default (X = rod position, F = flow).
 OUTPUT_COLUMNS = ("X", "F")
+#: Outputs a model may estimate: X, F, and Ps' (the chamber-pressure transducer of
+#: DABLib's ExtAct block, normalised by its 1 MPa span), which sees f14.
+KNOWN_OUTPUTS = ("X", "F", "Ps")
 #: Evaluation modes of a NARX model.
 MODES = ("series-parallel", "parallel")
 #: What ``NARXModel`` makes of the restarts of a network (keep the best, or average).
@@ -93,6 +96,50 @@ def _max_lag(il, ol, taps=0):
     return max(max(il) + taps, max(ol) if ol else 0)
 
 
+def check_outputs(outputs, feedback_outputs=None):
+    """Validated outputs of a model and the number of them fed back.
+
+    Parameters
+    ----------
+    outputs : sequence of str
+        Record columns the model estimates, X first (the position that the
+        flow and pressure networks of a ``flow_from_position`` model take).
+    feedback_outputs : sequence of str or None
+        Outputs whose past measured values are regressors: the first entries
+        of ``outputs``. None: all of them.
+
+    Returns
+    -------
+    outputs : tuple of str
+    n_feedback : int
+    """
+    if isinstance(outputs, str):
+        raise ValueError(f"outputs must be a sequence of column names, got the string {outputs!r}")
+    try:
+        out = tuple(str(c) for c in outputs)
+    except TypeError:
+        raise ValueError(f"outputs must be a sequence of column names, got {outputs!r}") from None
+    if not out or len(set(out)) != len(out):
+        raise ValueError(f"outputs must be distinct column names, got {outputs!r}")
+    unknown = [c for c in out if c not in KNOWN_OUTPUTS]
+    if unknown:
+        raise ValueError(f"unknown outputs {unknown}; expected some of {KNOWN_OUTPUTS}")
+    if out[0] != "X":
+        raise ValueError(f"the first output must be the position 'X', got {outputs!r}")
+    if feedback_outputs is None:
+        return out, len(out)
+    if isinstance(feedback_outputs, str):
+        raise ValueError(
+            f"feedback_outputs must be a sequence of column names, got {feedback_outputs!r}"
+        )
+    fb = tuple(str(c) for c in feedback_outputs)
+    if fb != out[: len(fb)]:
+        raise ValueError(
+            f"feedback_outputs must be the first outputs {out}, in order; got {feedback_outputs!r}"
+        )
+    return out, len(fb)
+
+
 def _check_taps(taps):
     if not _is_int(taps) or taps < 0:
         raise ValueError(f"parameter 'pressure_taps' must be an int >= 0, got {taps!r}")
@@ -103,7 +150,9 @@ def _check_taps(taps):
 PREDICTED_INPUTS = (1, 2)
 
 
-def regressor_names(input_lags=(0,), output_lags=(1,), pressure_taps=0) -> list[str]:
+def regressor_names(
+    input_lags=(0,), output_lags=(1,), pressure_taps=0, feedback_outputs=OUTPUT_COLUMNS
+) -> list[str]:
     """Names of the regressor columns, e.g. ``"CV(t-0)"``, ``"X(t-1)"``.
 
     Parameters
@@ -112,23 +161,25 @@ def regressor_names(input_lags=(0,), output_lags=(1,), pressure_taps=0) -> list[
     pressure_taps : int, default 0
         With ``pressure_taps > 0`` the predicted pressures follow, named
         ``"P1_pred(t-0)"`` and so on (see ``fit_pressure_predictor``).
+    feedback_outputs : sequence of str, default ("X", "F")
+        Outputs fed back at each output lag.
 
     Returns
     -------
     list of str
-        For each input lag, the 4 inputs; then for each output lag, X and F;
-        then, with predictors, P1_pred and P2_pred at each input lag.
+        For each input lag, the 4 inputs; then for each output lag, the fed-back
+        outputs; then, with predictors, P1_pred and P2_pred at each input lag.
     """
     il, ol = _check_lags(input_lags, output_lags)
     names = [f"{c}(t-{lag})" for lag in il for c in INPUT_COLUMNS]
-    names += [f"{c}(t-{lag})" for lag in ol for c in OUTPUT_COLUMNS]
+    names += [f"{c}(t-{lag})" for lag in ol for c in feedback_outputs]
     if _check_taps(pressure_taps):
         names += [f"{INPUT_COLUMNS[q]}_pred(t-{lag})" for lag in il for q in PREDICTED_INPUTS]
     return names
 
 
-def _n_regressors(il, ol, taps):
-    return 4 * len(il) + 2 * len(ol) + (len(PREDICTED_INPUTS) * len(il) if taps else 0)
+def _n_regressors(il, ol, taps, n_feedback=2):
+    return 4 * len(il) + n_feedback * len(ol) + (len(PREDICTED_INPUTS) * len(il) if taps else 0)
 
 
 def _past_samples(u, taps):
@@ -163,7 +214,7 @@ def fit_pressure_predictor(records, taps):
     taps = _check_taps(taps)
     if taps == 0:
         raise ValueError("taps must be >= 1")
-    blocks = [record_arrays(r)[0] for r in _as_record_list(records)]
+    blocks = [record_arrays(r, ())[0] for r in _as_record_list(records)]
     coef = np.zeros((len(PREDICTED_INPUTS), taps + 1))
     for i, q in enumerate(PREDICTED_INPUTS):
         A = [_past_samples(U[:, q], taps) for U in blocks if U.shape[0] > taps]
@@ -186,29 +237,32 @@ def _predicted_pressures(U, coef):
     return out
 
 
-def record_arrays(record) -> tuple[np.ndarray, np.ndarray]:
+def record_arrays(record, outputs=OUTPUT_COLUMNS) -> tuple[np.ndarray, np.ndarray]:
     """Inputs and outputs of one record as float arrays.
 
     Parameters
     ----------
     record : pandas.DataFrame
-        Columns ``CV, P1, P2, T1, X, F`` (``t`` optional), one row per sample.
+        Columns ``CV, P1, P2, T1`` and the outputs (``t`` optional), one row
+        per sample.
+    outputs : sequence of str, default ("X", "F")
+        Output columns, in order.
 
     Returns
     -------
     U : ndarray of shape (n_samples, 4)
         CV, P1, P2, T1.
-    Y : ndarray of shape (n_samples, 2)
-        X, F.
+    Y : ndarray of shape (n_samples, len(outputs))
+        The outputs.
     """
     cols = getattr(record, "columns", None)
     if cols is None:
         raise TypeError(f"record must be a pandas DataFrame, got {type(record).__name__}")
-    missing = [c for c in (*INPUT_COLUMNS, *OUTPUT_COLUMNS) if c not in cols]
+    missing = [c for c in (*INPUT_COLUMNS, *outputs) if c not in cols]
     if missing:
         raise ValueError(f"record is missing columns {missing}")
     U = np.ascontiguousarray(record[list(INPUT_COLUMNS)].to_numpy(dtype=np.float64))
-    Y = np.ascontiguousarray(record[list(OUTPUT_COLUMNS)].to_numpy(dtype=np.float64))
+    Y = np.ascontiguousarray(record[list(outputs)].to_numpy(dtype=np.float64))
     return U, Y
 
 
@@ -224,14 +278,15 @@ def _as_record_list(records):
     return out
 
 
-def _regressors_arrays(U, Y, il, ol, coef=None):
+def _regressors_arrays(U, Y, il, ol, coef=None, n_feedback=2):
     n = U.shape[0]
     taps = 0 if coef is None else coef.shape[1] - 1
     L = _max_lag(il, ol, taps)
     rows = np.arange(L, n)
     if rows.size == 0:
-        return np.zeros((0, _n_regressors(il, ol, taps))), np.zeros((0, 2)), rows
-    parts = [U[rows - lag] for lag in il] + [Y[rows - lag] for lag in ol]
+        d = _n_regressors(il, ol, taps, n_feedback)
+        return np.zeros((0, d)), np.zeros((0, Y.shape[1])), rows
+    parts = [U[rows - lag] for lag in il] + [Y[rows - lag, :n_feedback] for lag in ol]
     if taps:
         pred = _predicted_pressures(U, coef)
         parts += [pred[rows - lag] for lag in il]
@@ -251,14 +306,21 @@ def _check_predictor(pressure_predictor):
     return coef
 
 
-def build_regressors(records, input_lags=(0,), output_lags=(1,), pressure_predictor=None):
+def build_regressors(
+    records,
+    input_lags=(0,),
+    output_lags=(1,),
+    pressure_predictor=None,
+    outputs=OUTPUT_COLUMNS,
+    feedback_outputs=None,
+):
     """Regressor matrix and targets of one or several records.
 
     Parameters
     ----------
     records : DataFrame or list of DataFrame
-        Records with columns ``CV, P1, P2, T1, X, F``. Regressor rows never use
-        samples of another record.
+        Records with columns ``CV, P1, P2, T1`` and the outputs. Regressor rows
+        never use samples of another record.
     input_lags : sequence of int >= 0, default (0,)
         Lags of the inputs ``[CV, P1, P2, T1](t - lag)``.
     output_lags : sequence of int >= 1, default (1,)
@@ -267,30 +329,37 @@ def build_regressors(records, input_lags=(0,), output_lags=(1,), pressure_predic
     pressure_predictor : ndarray of shape (2, taps + 1), optional
         Coefficients from ``fit_pressure_predictor``: the predicted pressures
         at each input lag are appended, and rows start ``taps`` samples later.
+    outputs : sequence of str, default ("X", "F")
+        Output columns (the targets), X first.
+    feedback_outputs : sequence of str or None
+        The first outputs, fed back at each output lag; None: all of them.
 
     Returns
     -------
     Phi : ndarray of shape (n_rows, n_regressors)
         Regressors, columns as ``regressor_names``: ``4 * len(input_lags) +
-        2 * len(output_lags)``, plus ``2 * len(input_lags)`` with a predictor.
-    T : ndarray of shape (n_rows, 2)
-        Targets ``[X, F](t)``.
+        n_feedback * len(output_lags)``, plus ``2 * len(input_lags)`` with a
+        predictor.
+    T : ndarray of shape (n_rows, len(outputs))
+        Targets, the outputs at t.
     index : ndarray of shape (n_rows, 2) of int
         ``(record number, sample number)`` of each row; sample numbers start at
         ``max_lag`` in each record.
     """
     il, ol = _check_lags(input_lags, output_lags)
+    outputs, nb = check_outputs(outputs, feedback_outputs)
     coef = _check_predictor(pressure_predictor)
     P, T, idx = [], [], []
     for i, rec in enumerate(_as_record_list(records)):
-        U, Y = record_arrays(rec)
-        p, t, rows = _regressors_arrays(U, Y, il, ol, coef)
+        U, Y = record_arrays(rec, outputs)
+        p, t, rows = _regressors_arrays(U, Y, il, ol, coef, nb)
         P.append(p)
         T.append(t)
         idx.append(np.column_stack([np.full(rows.size, i), rows]))
-    d = _n_regressors(il, ol, 0 if coef is None else coef.shape[1] - 1)
+    d = _n_regressors(il, ol, 0 if coef is None else coef.shape[1] - 1, nb)
     if not P:
-        return np.zeros((0, d)), np.zeros((0, 2)), np.zeros((0, 2), dtype=np.int64)
+        empty = np.zeros((0, 2), dtype=np.int64)
+        return np.zeros((0, d)), np.zeros((0, len(outputs))), empty
     return np.vstack(P), np.vstack(T), np.vstack(idx).astype(np.int64)
 
 
@@ -339,9 +408,10 @@ def _flatten_networks(models, d):
     interleaved network by network, so that the kernel's innermost loop runs
     over the networks of a pack. Each network reads only the regressor
     columns it uses; shorter input lists are padded with a constant column
-    of zero weight. The flow network of a ``flow_from_position`` model
-    takes X(t) as regressor column ``d`` and is put in a second stage, after
-    the X networks. With pressure predictors, the predicted pressures of
+    of zero weight. The networks after the X network of a
+    ``flow_from_position`` model (flow, chamber pressure) take X(t) as
+    regressor column ``d`` and are put in a second stage, after the X
+    networks. With pressure predictors, the predicted pressures of
     model ``m`` are read from the columns ``width + 1 + o * K`` of the
     kernel's regressor rows, where ``o`` is the first model with the same
     predictor as ``m`` (each model of a bank has its own predictor; the
@@ -354,15 +424,16 @@ def _flatten_networks(models, d):
     width = d + 1 if position else d
     il, ol = models[0].input_lags_, models[0].output_lags_
     taps = models[0].pressure_taps_
-    base = 4 * len(il) + 2 * len(ol)
+    ny, nb = len(models[0].outputs_), models[0].n_feedback_
+    base = 4 * len(il) + nb * len(ol)
     K = d - base
     packs = {}
-    yoff = np.zeros((len(models), 2))
-    ygain = np.ones((len(models), 2))
+    yoff = np.zeros((len(models), ny))
+    ygain = np.ones((len(models), ny))
     for mi, model in enumerate(models):
         q0 = 0
         for net in model.networks_:
-            stage = int(q0 == 1 and bool(getattr(model, "flow_from_position", False)))
+            stage = int(q0 >= 1 and bool(getattr(model, "flow_from_position", False)))
             if net.n_features_in_ != d + stage:
                 raise ValueError("network inputs do not match the model's regressors")
             sizes = tuple(int(s) for s in net.layer_sizes_)
@@ -371,8 +442,8 @@ def _flatten_networks(models, d):
             ygain[mi, q0 : q0 + k] = net.y_scaler_.gain_
             packs.setdefault((stage, sizes[1:]), []).append((mi, q0, net))
             q0 += k
-        if q0 != 2:
-            raise ValueError("the networks of a NARX model must have 2 outputs in total")
+        if q0 != ny:
+            raise ValueError(f"the networks of a NARX model must have {ny} outputs in total")
     owner = _predictor_owners(models) if taps else list(range(len(models)))
     table_at = NK.HEADER + len(il) + len(ol)
     int_at = table_at + NK.PACK_FIELDS * len(packs)
@@ -440,6 +511,7 @@ def _flatten_networks(models, d):
     header[NK.H_ROW] = width + 1 + len(models) * K
     header[NK.H_PRED_ROWS] = max(il) + 1 if taps else 0
     header[NK.H_PRED_OWNER] = int_at
+    header[NK.H_NY], header[NK.H_NFB] = ny, nb
     ints.append(np.asarray(owner, dtype=np.int64))
     lags = np.array([*il, *ol], dtype=np.int64)
     ic = np.concatenate([header, lags, *table, *ints]).astype(np.int64)
@@ -510,11 +582,13 @@ class NARXEvaluator:
     Parameters
     ----------
     models : list of NARXModel
-        Fitted models with identical ``input_lags``, ``output_lags`` and
-        ``pressure_taps``.
+        Fitted models with identical ``input_lags``, ``output_lags``,
+        ``pressure_taps``, outputs and fed-back outputs.
 
     Attributes
     ----------
+    outputs : tuple of str
+        The outputs every model estimates, in order.
     fc, ic : ndarray of float64, int64
         The flattened bank (layout in ``nnfdi.nn._narx_kernels``).
     state_size : int
@@ -527,14 +601,22 @@ class NARXEvaluator:
             raise ValueError("at least one model is needed")
         il, ol = models[0].input_lags_, models[0].output_lags_
         taps = models[0].pressure_taps_
+        outputs, nb = models[0].outputs_, models[0].n_feedback_
         for m in models:
             if m.input_lags_ != il or m.output_lags_ != ol or m.pressure_taps_ != taps:
                 raise ValueError("all models must share input_lags, output_lags and pressure_taps")
+            if m.outputs_ != outputs or m.n_feedback_ != nb:
+                raise ValueError(
+                    f"all models must share their outputs and fed-back outputs; "
+                    f"got {outputs} and {m.outputs_}"
+                )
         self.input_lags = il
         self.output_lags = ol
+        self.outputs = outputs
+        self.n_feedback = nb
         self.max_lag = _max_lag(il, ol, taps)
         self.n_models = len(models)
-        self.fc, self.ic = _flatten_networks(models, _n_regressors(il, ol, taps))
+        self.fc, self.ic = _flatten_networks(models, _n_regressors(il, ol, taps, nb))
         self._Lu, self._Ly = int(self.ic[NK.H_LU]), int(self.ic[NK.H_LY])
         self.state_size = state_length(self.ic)
 
@@ -546,8 +628,8 @@ class NARXEvaluator:
         """Make every model's past outputs equal to the measured ones (free-run restart)."""
         rows = state[0]
         lo = 4 * self._Lu
-        hi = lo + 2 * self._Ly
-        seen = rows[:, hi : hi + 2 * self._Ly * self.n_models].reshape(
+        hi = lo + self.n_feedback * self._Ly
+        seen = rows[:, hi : hi + self.n_feedback * self._Ly * self.n_models].reshape(
             rows.shape[0], self.n_models, -1
         )
         seen[...] = rows[:, None, lo:hi]
@@ -558,7 +640,7 @@ class NARXEvaluator:
         Parameters
         ----------
         U : ndarray of shape (n_steps, n_streams, 4)
-        Y : ndarray of shape (n_steps, n_streams, 2)
+        Y : ndarray of shape (n_steps, n_streams, n_outputs)
         state : tuple
             From ``new_state`` (updated in place).
         parallel : bool
@@ -566,17 +648,17 @@ class NARXEvaluator:
         free_from : int
             First sample number (counted from the start of the state) to
             estimate; earlier samples give NaN and feed measured outputs.
-        out : ndarray of shape (n_steps, n_streams, n_models, 2), optional
+        out : ndarray of shape (n_steps, n_streams, n_models, n_outputs), optional
             Where to write the estimates.
 
         Returns
         -------
-        ndarray of shape (n_steps, n_streams, n_models, 2)
+        ndarray of shape (n_steps, n_streams, n_models, n_outputs)
         """
         U = np.ascontiguousarray(U, dtype=np.float64)
         Y = np.ascontiguousarray(Y, dtype=np.float64)
         if out is None:
-            out = np.empty((U.shape[0], U.shape[1], self.n_models, 2))
+            out = np.empty((U.shape[0], U.shape[1], self.n_models, len(self.outputs)))
         _narx_run(U, Y, out, self.fc, self.ic, state[0], state[1], bool(parallel), int(free_from))
         return out
 
@@ -586,7 +668,7 @@ class NARXEvaluator:
         Parameters
         ----------
         U : ndarray of shape (n_samples, 4)
-        Y : ndarray of shape (n_samples, 2)
+        Y : ndarray of shape (n_samples, n_outputs)
         mode : {"series-parallel", "parallel"}
         start : int or None
             First sample to estimate (default ``max_lag``); in parallel mode
@@ -594,7 +676,7 @@ class NARXEvaluator:
 
         Returns
         -------
-        ndarray of shape (n_samples, n_models, 2)
+        ndarray of shape (n_samples, n_models, n_outputs)
             NaN before ``max(start, max_lag)``.
         """
         parallel = _check_mode(mode)
@@ -619,6 +701,15 @@ class NARXModel(ParamsMixin):
     ----------
     hidden_layer_sizes : tuple of int, default (6, 3)
         Hidden layer widths of each network.
+    outputs : tuple of str, default ("X", "F")
+        Record columns the model estimates, X first; ``("X", "F", "Ps")``
+        adds the chamber-pressure transducer Ps' of DABLib's ExtAct block.
+    feedback_outputs : tuple of str or None, default None
+        The first outputs, whose past measured values are regressors at each
+        output lag; None: all outputs. A measurement fault such as f14 (a gain
+        on Ps') is hidden from a model that feeds the faulty signal back, so
+        Ps' is best estimated without its own past: ``feedback_outputs=("X",
+        "F")``.
     input_lags : tuple of int, default (0,)
         Lags of the inputs ``CV, P1, P2, T1``.
     output_lags : tuple of int, default (1,)
@@ -626,9 +717,10 @@ class NARXModel(ParamsMixin):
     separate_outputs : bool, default False
         False: one network with two outputs; True: one network per output.
     flow_from_position : bool, default False
-        The flow network also takes the position X(t): measured in
-        series-parallel evaluation, the model's own estimate of X(t) in
-        parallel (free-run) evaluation. Needs ``separate_outputs=True``.
+        The flow network (and the network of every later output) also takes
+        the position X(t): measured in series-parallel evaluation, the model's
+        own estimate of X(t) in parallel (free-run) evaluation. Needs
+        ``separate_outputs=True``.
     pressure_taps : int, default 0
         With ``N > 0``, linear one-step predictors of P1 and P2 from their own
         past N samples are fitted on the training records
@@ -671,14 +763,18 @@ class NARXModel(ParamsMixin):
     Attributes
     ----------
     networks_ : list of MLPRegressorLM
-        One network (2 outputs) or two (X, then F).
+        One network (all outputs) or one per output, in the order of ``outputs``.
+    outputs_ : tuple of str
+        Validated outputs.
+    n_feedback_ : int
+        Number of fed-back outputs (the first ``n_feedback_`` of ``outputs_``).
     input_lags_, output_lags_ : tuple of int
         Validated lags.
     max_lag_ : int
         Largest lag, counting the pressure taps; the first ``max_lag_``
         samples of a record have no estimate.
     n_regressors_ : int
-        Regressor length ``4 * len(input_lags) + 2 * len(output_lags)``, plus
+        Regressor length ``4 * len(input_lags) + n_feedback_ * len(output_lags)``, plus
         ``2 * len(input_lags)`` with pressure predictors (without the strength
         of a strength-aware model, which comes after them).
     pressure_taps_ : int
@@ -714,6 +810,8 @@ class NARXModel(ParamsMixin):
 
     _PARAM_NAMES = (
         "hidden_layer_sizes",
+        "outputs",
+        "feedback_outputs",
         "input_lags",
         "output_lags",
         "separate_outputs",
@@ -729,6 +827,8 @@ class NARXModel(ParamsMixin):
     def __init__(
         self,
         hidden_layer_sizes=(6, 3),
+        outputs=OUTPUT_COLUMNS,
+        feedback_outputs=None,
         input_lags=(0,),
         output_lags=(1,),
         separate_outputs=False,
@@ -748,6 +848,8 @@ class NARXModel(ParamsMixin):
         random_state=0,
     ):
         self.hidden_layer_sizes = hidden_layer_sizes
+        self.outputs = outputs
+        self.feedback_outputs = feedback_outputs
         self.input_lags = input_lags
         self.output_lags = output_lags
         self.separate_outputs = separate_outputs
@@ -798,6 +900,7 @@ class NARXModel(ParamsMixin):
         rs = self.random_state
         if not (rs is None or (_is_int(rs) and rs >= 0)):
             raise ValueError(f"parameter 'random_state' must be an int >= 0 or None, got {rs!r}")
+        check_outputs(self.outputs, self.feedback_outputs)
         return _check_lags(self.input_lags, self.output_lags)
 
     def _network(self, random_state):
@@ -833,7 +936,7 @@ class NARXModel(ParamsMixin):
         Parameters
         ----------
         records : DataFrame or list of DataFrame
-            Training records (columns ``CV, P1, P2, T1, X, F``, and
+            Training records (columns ``CV, P1, P2, T1``, the outputs, and
             ``strength`` for a strength-aware model).
         val_records : DataFrame, list of DataFrame or None
             Validation records for early stopping.
@@ -843,21 +946,22 @@ class NARXModel(ParamsMixin):
         self : NARXModel
         """
         il, ol = self._validate_params()
+        outputs, nb = check_outputs(self.outputs, self.feedback_outputs)
         taps = int(self.pressure_taps)
         coef = fit_pressure_predictor(records, taps) if taps else None
         graded = bool(self.strength_input)
-        Phi, T, _ = _regressors_of(records, il, ol, coef, graded)
+        Phi, T, _ = _regressors_of(records, il, ol, coef, graded, outputs, nb)
         if Phi.shape[0] == 0:
             raise ValueError("the training records are too short for the lags")
         Pv = Tv = None
         if val_records is not None and len(_as_record_list(val_records)) > 0:
-            Pv, Tv, _ = _regressors_of(val_records, il, ol, coef, graded)
+            Pv, Tv, _ = _regressors_of(val_records, il, ol, coef, graded, outputs, nb)
             if Pv.shape[0] == 0:
                 Pv = Tv = None
         if self.separate_outputs:
             position = bool(self.flow_from_position)
             fitted = []
-            for k in range(2):
+            for k in range(len(outputs)):
                 Xk = _network_inputs(Phi, T, k, position)
                 Xvk = None if Pv is None else _network_inputs(Pv, Tv, k, position)
                 yvk = None if Tv is None else Tv[:, k]
@@ -871,13 +975,14 @@ class NARXModel(ParamsMixin):
 
     def _set_networks(self, nets, il, ol, pressure_predictor=None):
         taps = 0 if pressure_predictor is None else pressure_predictor.shape[1] - 1
+        self.outputs_, self.n_feedback_ = check_outputs(self.outputs, self.feedback_outputs)
         self.networks_ = list(nets)
         self.input_lags_ = tuple(il)
         self.output_lags_ = tuple(ol)
         self.pressure_taps_ = taps
         self.pressure_predictor_ = pressure_predictor
         self.max_lag_ = _max_lag(il, ol, taps)
-        self.n_regressors_ = _n_regressors(il, ol, taps)
+        self.n_regressors_ = _n_regressors(il, ol, taps, self.n_feedback_)
         self.records_ = [n.record_ for n in nets]
         self.stop_reasons_ = [n.stop_reason_ for n in nets]
         self.n_epochs_ = [n.n_epochs_ for n in nets]
@@ -919,6 +1024,8 @@ class NARXModel(ParamsMixin):
             self.output_lags_,
             self.pressure_predictor_,
             bool(self.strength_input),
+            self.outputs_,
+            self.n_feedback_,
         )
 
     def evaluator(self) -> NARXEvaluator:
@@ -933,38 +1040,37 @@ class NARXModel(ParamsMixin):
         return self._evaluator
 
     def predict_regressors(self, Phi, position=None):
-        """Estimates ``[X, F](t)`` from a regressor matrix.
+        """Estimates of the outputs at t from a regressor matrix.
 
         Parameters
         ----------
         Phi : ndarray of shape (n_rows, n_regressors_)
         position : ndarray of shape (n_rows,), optional
-            X(t) for the flow network of a ``flow_from_position`` model:
+            X(t) for the later networks of a ``flow_from_position`` model:
             the measured position (series-parallel); by default the model's
             own estimate of X(t) (as in a free run).
 
         Returns
         -------
-        ndarray of shape (n_rows, 2)
+        ndarray of shape (n_rows, len(outputs_))
         """
         self._check_fitted()
         if len(self.networks_) == 1:
             return self.networks_[0].predict(Phi)
         x_hat = self.networks_[0].predict(Phi)
+        later = Phi
         if getattr(self, "flow_from_position", False):
             x_in = x_hat if position is None else np.asarray(position, dtype=np.float64)
-            f_hat = self.networks_[1].predict(np.column_stack([Phi, x_in]))
-        else:
-            f_hat = self.networks_[1].predict(Phi)
-        return np.column_stack([x_hat, f_hat])
+            later = np.column_stack([Phi, x_in])
+        return np.column_stack([x_hat, *(net.predict(later) for net in self.networks_[1:])])
 
     def predict(self, record, mode="series-parallel", start=None):
-        """Estimates of X and F for every sample of one record.
+        """Estimates of the outputs (X, F, ...) for every sample of one record.
 
         Parameters
         ----------
         record : DataFrame
-            Columns ``CV, P1, P2, T1, X, F``.
+            Columns ``CV, P1, P2, T1`` and the outputs.
         mode : {"series-parallel", "parallel"}, default "series-parallel"
             One-step-ahead on measured past outputs, or free run on the model's
             own past estimates.
@@ -974,8 +1080,8 @@ class NARXModel(ParamsMixin):
 
         Returns
         -------
-        ndarray of shape (n_samples, 2)
-            Estimates of X and F, NaN before ``max(start, max_lag_)``.
+        ndarray of shape (n_samples, len(outputs_))
+            Estimates of the outputs, NaN before ``max(start, max_lag_)``.
 
         Notes
         -----
@@ -985,7 +1091,7 @@ class NARXModel(ParamsMixin):
         """
         if self.strength_input:
             return self._graded_predict(record, mode, start)
-        U, Y = record_arrays(record)
+        U, Y = record_arrays(record, self.outputs_)
         return self.evaluator().estimates(U, Y, mode, start)[:, 0, :]
 
     def _graded_predict(self, record, mode, start):
@@ -996,7 +1102,7 @@ class NARXModel(ParamsMixin):
         if _check_mode(mode):
             raise ValueError("a varying strength is supported series-parallel only")
         Phi, T, idx = self.regressors(record)
-        out = np.full((len(record), 2), np.nan)
+        out = np.full((len(record), len(self.outputs_)), np.nan)
         rows = idx[:, 1]
         est = self.predict_regressors(Phi, position=T[:, 0])
         keep = rows >= (0 if start is None else int(start))
@@ -1035,7 +1141,7 @@ class NARXModel(ParamsMixin):
         return model
 
     def mse(self, records, mode="series-parallel"):
-        """Mean squared error of the estimates over records and both outputs.
+        """Mean squared error of the estimates over records and all outputs.
 
         Parameters
         ----------
@@ -1045,18 +1151,19 @@ class NARXModel(ParamsMixin):
         Returns
         -------
         float
-            Mean of ``(Y - estimate)**2`` over all estimated samples and both
+            Mean of ``(Y - estimate)**2`` over all estimated samples and all
             outputs, in the units of the records (NaN if no sample).
         """
+        self._check_fitted()
         se, n = 0.0, 0
         for rec in _as_record_list(records):
-            U, Y = record_arrays(rec)
+            U, Y = record_arrays(rec, self.outputs_)
             if U.shape[0] == 0:
                 continue
             e = Y - self.predict(rec, mode)
             ok = np.all(np.isfinite(e), axis=1)
             se += float(np.sum(e[ok] ** 2))
-            n += int(ok.sum()) * 2
+            n += int(ok.sum()) * Y.shape[1]
         return se / n if n else float("nan")
 
     # ------------------------------------------------------------------ serialisation
@@ -1069,6 +1176,8 @@ class NARXModel(ParamsMixin):
         self._check_fitted()
         params = self.get_params()
         params["hidden_layer_sizes"] = [int(h) for h in params["hidden_layer_sizes"]]
+        params["outputs"] = list(self.outputs_)
+        params["feedback_outputs"] = list(self.outputs_[: self.n_feedback_])
         params["input_lags"] = [int(v) for v in params["input_lags"]]
         params["output_lags"] = [int(v) for v in params["output_lags"]]
         params["separate_outputs"] = bool(params["separate_outputs"])
@@ -1112,14 +1221,22 @@ class NARXModel(ParamsMixin):
         params["hidden_layer_sizes"] = tuple(params["hidden_layer_sizes"])
         params["input_lags"] = tuple(params["input_lags"])
         params["output_lags"] = tuple(params["output_lags"])
+        # files written before the outputs were a parameter hold X and F, both fed back
+        params["outputs"] = tuple(params.get("outputs", OUTPUT_COLUMNS))
+        fb = params.get("feedback_outputs")
+        params["feedback_outputs"] = None if fb is None else tuple(fb)
+        outputs, nb = check_outputs(params["outputs"], params["feedback_outputs"])
         model = cls(**params)
         nets = []
         for k, nm in enumerate(meta["networks"]):
             pre = f"net{k}/"
             arrs = {n[len(pre) :]: a for n, a in arrays.items() if n.startswith(pre)}
             nets.append(MLPRegressorLM.from_dict({"meta": nm, "arrays": arrs}))
-        if len(nets) not in (1, 2):
-            raise ValueError(f"a NARXModel has 1 or 2 networks, got {len(nets)}")
+        if len(nets) not in (1, len(outputs)):
+            raise ValueError(
+                f"a NARXModel of {len(outputs)} outputs has 1 or {len(outputs)} networks, "
+                f"got {len(nets)}"
+            )
         il, ol = _check_lags(meta["input_lags"], meta["output_lags"])
         taps = _check_taps(meta.get("pressure_taps", 0))
         coef = None
@@ -1131,14 +1248,14 @@ class NARXModel(ParamsMixin):
                 raise ValueError("the pressure predictor does not match pressure_taps")
         position = bool(params.get("flow_from_position", False))
         graded = int(bool(params.get("strength_input", False)))
-        if position and len(nets) != 2:
+        if position and len(nets) != len(outputs):
             raise ValueError("a flow_from_position model has one network per output")
         for k, net in enumerate(nets):
-            extra = (1 if position and k == 1 else 0) + graded
-            if net.n_features_in_ != _n_regressors(il, ol, taps) + extra:
+            extra = (1 if position and k >= 1 else 0) + graded
+            if net.n_features_in_ != _n_regressors(il, ol, taps, nb) + extra:
                 raise ValueError("network inputs do not match the lags")
-        if sum(n.n_outputs_ for n in nets) != 2:
-            raise ValueError("the networks must have 2 outputs in total")
+        if sum(n.n_outputs_ for n in nets) != len(outputs):
+            raise ValueError(f"the networks must have {len(outputs)} outputs in total")
         model._set_networks(nets, il, ol, coef)
         restart_mse = meta.get("restart_mse")
         if restart_mse is not None:
@@ -1166,9 +1283,9 @@ def _record_strength(record):
     return theta
 
 
-def _regressors_of(records, il, ol, coef, graded):
+def _regressors_of(records, il, ol, coef, graded, outputs=OUTPUT_COLUMNS, n_feedback=2):
     """``build_regressors``, with the strength appended as the last column when graded."""
-    Phi, T, idx = build_regressors(records, il, ol, coef)
+    Phi, T, idx = build_regressors(records, il, ol, coef, outputs, outputs[:n_feedback])
     if not graded:
         return Phi, T, idx
     recs = _as_record_list(records)
@@ -1193,14 +1310,15 @@ def _is_number(v):
 
 
 def _network_inputs(Phi, T, k, position):
-    """Inputs of network ``k`` (0: X, 1: F) of a separate-output model.
+    """Inputs of network ``k`` (0: X, 1: F, 2: Ps', ...) of a separate-output model.
 
-    With ``position``, the flow network also takes the position X(t) (the
-    first column of ``T``): the valve's flow is a static function of the
-    plug position and the pressures, so given X(t) it is learnt to about
-    1e-5 instead of inheriting the error of the one-step X estimate.
+    With ``position``, every network after the X network also takes the
+    position X(t) (the first column of ``T``): the valve's flow is a static
+    function of the plug position and the pressures, so given X(t) it is
+    learnt to about 1e-5 instead of inheriting the error of the one-step X
+    estimate; the chamber pressure balances the spring at X(t).
     """
-    if k == 1 and position:
+    if k >= 1 and position:
         return np.column_stack([Phi, T[:, 0]])
     return Phi
 

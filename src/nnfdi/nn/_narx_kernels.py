@@ -51,24 +51,26 @@ H_LY = 6  # largest output lag (rows of the output histories)
 H_WIDTH = 7  # regressor width D (the last column is X(t) when H_POSITION)
 H_POSITION = 8  # 1: some network takes X(t) as regressor column D - 1
 H_BUFFER = 9  # scratch length of a layer of a pack (max width * nets)
-H_YOFF = 10  # offset in fc of yoff (M, 2); ygain (M, 2) follows it
+H_YOFF = 10  # offset in fc of yoff (M, Y); ygain (M, Y) follows it
 H_TAPS = 11  # taps N of the pressure predictors (0: none)
 H_PREDICTOR = 12  # offset in fc of their coefficients (M, 2, N + 1)
 H_ROW = 13  # length of a regressor row: D + 1, then M blocks of 2 * n_in_lags
 H_PRED_ROWS = 14  # rows of each model's predicted P1, P2 (lags 0..largest input lag); 0: none
 H_PRED_OWNER = 15  # offset in ic of each model's predictor owner (M): the first model with
 #                    the same predictor, which alone computes the predictions all of them read
-HEADER = 16
+H_NY = 16  # outputs per model (Y): X, F, and any others such as Ps'
+H_NFB = 17  # fed-back outputs (the first NFB of them, whose past values are regressors)
+HEADER = 18
 # ---- one row per pack in the table after the lags ----
 P_NETS = 0  # networks in the pack (P)
 P_LAYERS = 1  # weight layers
 P_SIZES = 2  # offset in ic of the layer sizes (n_layers + 1 ints)
 P_COLS = 3  # offset in ic of the input columns, (n_in, P); column D = constant 0
 P_MODEL = 4  # offset in ic of each network's model index (P)
-P_Q0 = 5  # offset in ic of each network's first output, 0 = X, 1 = F (P)
+P_Q0 = 5  # offset in ic of each network's first output, 0 = X, 1 = F, ... (P)
 P_X = 6  # offset in fc of the input offsets (n_in, P), then the input gains
 P_W = 7  # offset in fc of the layers: W (n_in, n_out, P), then b (n_out, P)
-P_STAGE = 8  # 0, or 1 for flow networks that take X(t) (evaluated after stage 0)
+P_STAGE = 8  # 0, or 1 for networks that take X(t) (evaluated after stage 0)
 P_LEADERS = 9  # networks 0..L-1 compute their first layer; the others share a leader's
 P_LEAD = 10  # offset in ic of each network's leader (P); a leader is its own
 PACK_FIELDS = 11
@@ -112,11 +114,11 @@ def _tanh_block(x, n, tmp):
 
 
 @njit(cache=True, inline="always")
-def _shift_pairs(st, base, rows):
-    """Move the ``rows`` (X, F) or (P1, P2) pairs of a history at ``st[base:]`` one row older."""
+def _shift_rows(st, base, rows, width):
+    """Move the ``rows`` rows of ``width`` values of a history at ``st[base:]`` one row older."""
     for j in range(rows - 1, 0, -1):
-        st[base + 2 * j] = st[base + 2 * j - 2]
-        st[base + 2 * j + 1] = st[base + 2 * j - 1]
+        for q in range(width):
+            st[base + width * j + q] = st[base + width * (j - 1) + q]
 
 
 @njit(cache=True, error_model="numpy")
@@ -125,8 +127,8 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
 
     Parameters
     ----------
-    u : (4,) inputs CV, P1, P2, T1 at t; y : (2,) measured X, F at t.
-    out : (M, 2) estimates, written (NaN when not ``active``).
+    u : (4,) inputs CV, P1, P2, T1 at t; y : (Y,) measured outputs X, F, ... at t.
+    out : (M, Y) estimates, written (NaN when not ``active``).
     fc, ic : flattened bank (see the module docstring).
     st : (state_size,) the stream's state, updated.
     active : bool, estimate this sample (lags filled and free run started).
@@ -141,16 +143,18 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
     Ly = ic[H_LY]
     D = ic[H_WIDTH]
     position = ic[H_POSITION] == 1
+    NY = ic[H_NY]
+    NB = ic[H_NFB]
     yoff = ic[H_YOFF]
-    ygain = yoff + 2 * M
+    ygain = yoff + NY * M
     il0 = HEADER
     ol0 = il0 + n_il
     pt0 = ol0 + n_ol
     yh0 = Lu * 4
-    yhat0 = yh0 + Ly * 2
+    yhat0 = yh0 + Ly * NB
     taps = ic[H_TAPS]
     Lp = ic[H_PRED_ROWS]
-    ph0 = yhat0 + M * Ly * 2
+    ph0 = yhat0 + M * Ly * NB
     owner0 = ic[H_PRED_OWNER]
     if taps > 0:
         # every sample, also before the lags are filled: shift each model's
@@ -159,7 +163,7 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
             if ic[owner0 + m] != m:
                 continue
             base = ph0 + m * Lp * 2
-            _shift_pairs(st, base, Lp)
+            _shift_rows(st, base, Lp, 2)
             c0 = ic[H_PREDICTOR] + m * 2 * (taps + 1)
             for q in range(2):
                 cq = c0 + q * (taps + 1)
@@ -177,11 +181,11 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
                 for q in range(4):
                     V[m, k] = u[q] if lag == 0 else st[(lag - 1) * 4 + q]
                     k += 1
-            src0 = yhat0 + m * Ly * 2 if parallel else yh0
+            src0 = yhat0 + m * Ly * NB if parallel else yh0
             for i in range(n_ol):
                 lag = ic[ol0 + i]
-                for q in range(2):
-                    V[m, k] = st[src0 + (lag - 1) * 2 + q]
+                for q in range(NB):
+                    V[m, k] = st[src0 + (lag - 1) * NB + q]
                     k += 1
             if position:
                 V[m, D - 1] = y[0]
@@ -210,7 +214,7 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
             xo = ic[row + P_X]
             off = ic[row + P_W]
             if parallel and position and ic[row + P_STAGE] == 1 and not staged:
-                # free run: the flow networks see their model's own X(t)
+                # free run: the stage-1 networks see their model's own X(t)
                 for m in range(M):
                     V[m, D - 1] = out[m, 0]
                 staged = True
@@ -259,26 +263,22 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
                 for n in range(P):
                     m = ic[mo + n]
                     qq = ic[qo + n] + q
-                    out[m, qq] = (src[q * P + n] - _YMIN) / fc[ygain + 2 * m + qq] + fc[
-                        yoff + 2 * m + qq
+                    out[m, qq] = (src[q * P + n] - _YMIN) / fc[ygain + NY * m + qq] + fc[
+                        yoff + NY * m + qq
                     ]
     else:
         for m in range(M):
-            out[m, 0] = np.nan
-            out[m, 1] = np.nan
+            for q in range(NY):
+                out[m, q] = np.nan
     if Ly > 0:
         for m in range(M):
-            base = yhat0 + m * Ly * 2
-            _shift_pairs(st, base, Ly)
-            if parallel and active:
-                st[base] = out[m, 0]
-                st[base + 1] = out[m, 1]
-            else:
-                st[base] = y[0]
-                st[base + 1] = y[1]
-        _shift_pairs(st, yh0, Ly)
-        st[yh0] = y[0]
-        st[yh0 + 1] = y[1]
+            base = yhat0 + m * Ly * NB
+            _shift_rows(st, base, Ly, NB)
+            for q in range(NB):
+                st[base + q] = out[m, q] if parallel and active else y[q]
+        _shift_rows(st, yh0, Ly, NB)
+        for q in range(NB):
+            st[yh0 + q] = y[q]
     for j in range(Lu - 1, 0, -1):
         for q in range(4):
             st[4 * j + q] = st[4 * (j - 1) + q]
@@ -293,8 +293,8 @@ def _narx_run(U, Y, out, fc, ic, state, count, parallel, free_from):
 
     Parameters
     ----------
-    U : (T, S, 4) inputs; Y : (T, S, 2) measured outputs.
-    out : (T, S, M, 2) estimates, NaN where not computed.
+    U : (T, S, 4) inputs; Y : (T, S, NY) measured outputs.
+    out : (T, S, M, NY) estimates, NaN where not computed.
     fc, ic : flattened bank.
     state : (S, state_size) stream states, updated.
     count : int64 (1,) samples seen so far by the streams, updated.
@@ -328,7 +328,8 @@ def state_length(ic):
     """Length of one stream's state: past inputs, past outputs, per-model
     outputs, per-model predicted pressures."""
     M = int(ic[H_MODELS])
-    return 4 * int(ic[H_LU]) + 2 * int(ic[H_LY]) * (1 + M) + 2 * M * int(ic[H_PRED_ROWS])
+    NB = int(ic[H_NFB])
+    return 4 * int(ic[H_LU]) + NB * int(ic[H_LY]) * (1 + M) + 2 * M * int(ic[H_PRED_ROWS])
 
 
 def one_stream_buffers(ic, parallel):

@@ -23,10 +23,12 @@ from ._estimator import _is_int, _is_real
 from ._lm import LM_DEFAULTS
 from ._narx import (
     MODES,
+    OUTPUT_COLUMNS,
     NARXEvaluator,
     NARXModel,
     _check_mode,
     _check_taps,
+    check_outputs,
     derive_seed,
     record_arrays,
 )
@@ -222,6 +224,11 @@ class ModelBank:
         """Output lags common to all models."""
         return self._evaluator.output_lags
 
+    @property
+    def outputs(self) -> tuple[str, ...]:
+        """Outputs every model estimates (record columns, X first): the residuals' last axis."""
+        return self._evaluator.outputs
+
     def index_of(self, fault_number) -> int:
         """Position of the model of ``fault_number`` in the bank."""
         try:
@@ -235,12 +242,12 @@ class ModelBank:
         return _check_mode(mode)
 
     def estimates(self, record, mode=None, start=None):
-        """Estimates of X and F by every model.
+        """Estimates of the outputs (X, F, ...) by every model.
 
         Parameters
         ----------
         record : DataFrame
-            Columns ``CV, P1, P2, T1, X, F``.
+            Columns ``CV, P1, P2, T1`` and the bank's ``outputs``.
         mode : {"series-parallel", "parallel"} or None
             None uses ``residual_mode``.
         start : int or None
@@ -250,8 +257,9 @@ class ModelBank:
 
         Returns
         -------
-        ndarray of shape (n_samples, n_models, 2)
-            Estimates of X (``[..., 0]``) and F (``[..., 1]``). A
+        ndarray of shape (n_samples, n_models, n_outputs)
+            Estimates of X (``[..., 0]``), F (``[..., 1]``) and any further
+            ``outputs``. A
             strength-aware model gives its estimate at the strength of the
             grid that fits the whole record best (least squares); use
             ``grid_estimates`` for every strength.
@@ -268,13 +276,13 @@ class ModelBank:
 
         Returns
         -------
-        ndarray of shape (n_samples, n_models, n_grid, 2)
+        ndarray of shape (n_samples, n_models, n_grid, n_outputs)
             ``[:, i, g]`` is model i at ``strength_grid[g]``; a fixed-strength
             model repeats its estimate along the grid (``n_grid`` is 1 for a
             bank without strength-aware models).
         """
         parallel = self._mode(mode)
-        U, Y = record_arrays(record)
+        U, Y = record_arrays(record, self.outputs)
         est = self._evaluator.estimates(U, Y, MODES[int(parallel)], start)
         return est[:, self._columns, :]
 
@@ -283,17 +291,17 @@ class ModelBank:
 
         Returns
         -------
-        ndarray of shape (n_samples, n_models, n_grid, 2)
+        ndarray of shape (n_samples, n_models, n_grid, n_outputs)
             As ``grid_estimates``, measured minus estimate.
         """
-        U, Y = record_arrays(record)
+        U, Y = record_arrays(record, self.outputs)
         return Y[:, None, None, :] - self.grid_estimates(record, mode, start)
 
     def _grid_pick(self, grid_values, record):
         """Per model, the grid column of the strength that fits the whole record best."""
         if self.strength_grid is None:
             return grid_values[:, :, 0, :]
-        _, Y = record_arrays(record)
+        _, Y = record_arrays(record, self.outputs)
         sq = np.nansum((Y[:, None, None, :] - grid_values) ** 2, axis=(0, 3))
         best = np.argmin(sq, axis=1)
         return grid_values[:, np.arange(len(self)), best, :]
@@ -304,7 +312,7 @@ class ModelBank:
         Parameters
         ----------
         record : DataFrame
-            Columns ``CV, P1, P2, T1, X, F``.
+            Columns ``CV, P1, P2, T1`` and the bank's ``outputs``.
         mode : {"series-parallel", "parallel"} or None
             None uses ``residual_mode``.
         start : int or None
@@ -312,13 +320,14 @@ class ModelBank:
 
         Returns
         -------
-        ndarray of shape (n_samples, n_models, 2)
-            ``r[t, i, 0] = X(t) - X'_i(t)``, ``r[t, i, 1] = F(t) - F'_i(t)``;
+        ndarray of shape (n_samples, n_models, n_outputs)
+            ``r[t, i, 0] = X(t) - X'_i(t)``, ``r[t, i, 1] = F(t) - F'_i(t)``, and
+            so on for the further ``outputs``;
             NaN for the first ``max_lag`` samples (and before ``start``). A
             strength-aware model at the strength that fits the record best, as
             in ``estimates``.
         """
-        U, Y = record_arrays(record)
+        U, Y = record_arrays(record, self.outputs)
         return Y[:, None, :] - self.estimates(record, mode, start)
 
     def streamer(self, mode=None):
@@ -551,19 +560,20 @@ class BankStreamer:
         ----------
         u : array-like of shape (4,) or (n_streams, 4)
             ``CV, P1, P2, T1`` at time t.
-        y : array-like of shape (2,) or (n_streams, 2)
-            Measured ``X, F`` at time t.
+        y : array-like of shape (n_outputs,) or (n_streams, n_outputs)
+            The measured outputs (X, F, ...) at time t.
 
         Returns
         -------
-        ndarray of shape (n_models, 2) or (n_streams, n_models, 2)
+        ndarray of shape (n_models, n_outputs) or (n_streams, n_models, n_outputs)
             ``measured - estimate`` for each model; NaN while the lags are not
             yet filled (the first ``max_lag`` samples).
         """
+        ny = len(self._ev.outputs)
         if (
             self._fast is not None
             and getattr(u, "shape", None) == (4,)
-            and getattr(y, "shape", None) == (2,)
+            and getattr(y, "shape", None) == (ny,)
         ):
             # One stream, the monitor's case: reuse preallocated buffers.
             U, Y, out = self._fast
@@ -578,9 +588,9 @@ class BankStreamer:
         if single:
             u = u[None, :]
             y = y[None, :] if y.ndim == 1 else y
-        if u.ndim != 2 or u.shape[1] != 4 or y.shape != (u.shape[0], 2):
+        if u.ndim != 2 or u.shape[1] != 4 or y.shape != (u.shape[0], ny):
             raise ValueError(
-                f"u must have shape (4,) or (n_streams, 4) and y (2,) or (n_streams, 2); "
+                f"u must have shape (4,) or (n_streams, 4) and y ({ny},) or (n_streams, {ny}); "
                 f"got {u.shape} and {y.shape}"
             )
         S = u.shape[0]
@@ -588,8 +598,8 @@ class BankStreamer:
             self._state = self._ev.new_state(S)
             self.n_streams = S
             if single:
-                self._fast = (np.empty((1, 1, 4)), np.empty((1, 1, 2)),
-                              np.empty((1, 1, self._ev.n_models, 2)))  # fmt: skip
+                self._fast = (np.empty((1, 1, 4)), np.empty((1, 1, ny)),
+                              np.empty((1, 1, self._ev.n_models, ny)))  # fmt: skip
         elif S != self.n_streams:
             raise ValueError(f"this streamer has {self.n_streams} streams, got {S}; call reset()")
         est = self._ev.run(u[None], y[None], self._state, self.parallel, 0)[0]
@@ -602,8 +612,8 @@ class GradedBankStreamer:
     """Residuals per model and strength of a bank with strength-aware models.
 
     Obtained from ``ModelBank.streamer``; as ``BankStreamer``, but ``update``
-    returns an array of shape ``(n_models, n_grid, 2)`` (or ``(n_streams,
-    n_models, n_grid, 2)``) equal to ``ModelBank.grid_residuals`` sample by
+    returns an array of shape ``(n_models, n_grid, n_outputs)`` (or
+    ``(n_streams, n_models, n_grid, n_outputs)``) equal to ``ModelBank.grid_residuals`` sample by
     sample.
 
     Attributes
@@ -634,7 +644,7 @@ class GradedBankStreamer:
         self._inner.resync()
 
     def update(self, u, y):
-        """Process one sample; residuals of shape ``(n_models, n_grid, 2)``."""
+        """Process one sample; residuals of shape ``(n_models, n_grid, n_outputs)``."""
         return self._inner.update(u, y)[..., self._columns, :]
 
 
@@ -813,6 +823,8 @@ def train_bank(
     fault_numbers,
     strengths=None,
     hidden_layer_sizes=(6, 3),
+    outputs=OUTPUT_COLUMNS,
+    feedback_outputs=None,
     input_lags=(0,),
     output_lags=(1,),
     separate_outputs=False,
@@ -836,7 +848,7 @@ def train_bank(
     ----------
     records_for : callable
         ``records_for(fault_number) -> list of DataFrame`` (columns ``CV, P1,
-        P2, T1, X, F``): the training records of that model, with the fault
+        P2, T1`` and the outputs): the training records of that model, with the fault
         present from t = 0. Must be picklable when ``jobs > 1`` (a top-level
         function or a ``functools.partial`` of one).
     fault_numbers : sequence of int >= 0
@@ -844,7 +856,9 @@ def train_bank(
     strengths : None, float, dict or sequence, default None
         Fault strength of each model's data (metadata only): one value for all
         faulty models, a dict by fault number or one entry per fault number.
-    hidden_layer_sizes, input_lags, output_lags, separate_outputs, flow_from_position, pressure_taps
+    hidden_layer_sizes, outputs, feedback_outputs, input_lags, output_lags
+        ``NARXModel`` structure.
+    separate_outputs, flow_from_position, pressure_taps
         ``NARXModel`` structure.
     n_restarts : int >= 1, default 1
         Networks trained per output of each model (``NARXModel``).
@@ -898,8 +912,11 @@ def train_bank(
         if unknown:
             raise ValueError(f"unknown lm_params {sorted(unknown)}")
         lm.update(lm_params)
+    outputs, n_feedback = check_outputs(outputs, feedback_outputs)
     base = {
         "hidden_layer_sizes": tuple(int(h) for h in hidden_layer_sizes),
+        "outputs": outputs,
+        "feedback_outputs": outputs[:n_feedback],
         "input_lags": tuple(int(v) for v in input_lags),
         "output_lags": tuple(int(v) for v in output_lags),
         "separate_outputs": bool(separate_outputs),
