@@ -23,10 +23,13 @@ Sections (``--sections``, default all):
 - ``speed``: one stream through ``Diagnoser.monitor().update`` with the
   strength-aware bank (size estimation included), and ``Diagnoser.run``.
 
+``--outputs X,F,Ps`` trains the banks with the chamber-pressure output Ps'
+(use another ``--out``); the sweep then also covers f14.
+
 Run::
 
     python benchmarks/bench_strength.py [--out runs/bench_strength] [--seeds 3]
-        [--sections train,models,sweep,speed] [--jobs 2]
+        [--sections train,models,sweep,speed] [--jobs 2] [--outputs X,F]
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ import pandas as pd
 
 from nnfdi.damadics import FaultProfile, simulate
 from nnfdi.damadics.faults import FAULTS, STRENGTH_GRID
-from nnfdi.damadics.records import RecordSettings, graded_fault_records
+from nnfdi.damadics.records import RecordSettings, graded_fault_records, record_frame
 from nnfdi.evaluation._figures import strength_sweep_figure
 from nnfdi.evaluation._strength_sweep import (
     SENSOR_SIGMA,
@@ -68,7 +71,7 @@ CLI_MODEL = {"hidden_layer_sizes": (6, 3), "pressure_taps": 20, "n_restarts": 1,
 CLI_RECORDS = RecordSettings(duration_s=12000.0, excitations=("dgen",), noise=True)
 
 
-def _banks(out: Path, jobs: int) -> dict:
+def _banks(out: Path, jobs: int, outputs: str) -> dict:
     banks = {}
     for kind in ("strength", "fixed"):
         path = out / kind
@@ -77,7 +80,7 @@ def _banks(out: Path, jobs: int) -> dict:
             print(f"{kind}: reusing {path}")
             continue
         t0 = time.perf_counter()
-        model = ModelSettings(**CLI_MODEL, fault_models=kind)
+        model = ModelSettings(**CLI_MODEL, fault_models=kind, outputs=outputs)
         bank = train_damadics_bank("all", model, CLI_RECORDS, jobs=jobs)
         t1 = time.perf_counter()
         calibrate_damadics_bank(bank, CalibrationSettings(), jobs=jobs)
@@ -177,9 +180,11 @@ def section_sweep(banks: dict, out: Path, seeds: int, jobs: int) -> None:
 
 def section_speed(bank, samples: int) -> None:
     print("\n== speed with size estimation (strength-aware bank, one core) ==")
-    rec = simulate(float(samples), FaultProfile("f1", 0.4, onset_s=samples / 2), "dgen", seed=7)
-    rec = rec.iloc[20:].reset_index(drop=True)
-    rows = rec[["t", "CV", "P1", "P2", "T1", "X", "F"]].to_numpy()
+    rec = simulate(float(samples), FaultProfile("f1", 0.4, onset_s=samples / 2), "dgen", seed=7,
+                   extended=True)  # fmt: skip
+    rec = record_frame(rec.iloc[20:], bank.outputs).reset_index(drop=True)
+    print(f"outputs {','.join(bank.outputs)}")
+    rows = rec.to_numpy()
     diagnoser = Diagnoser(bank, window=50.0)
     monitor = diagnoser.monitor()
     for row in rows[:200]:
@@ -208,6 +213,7 @@ def main() -> None:
     parser.add_argument("--sections", default=",".join(SECTIONS))
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--samples", type=int, default=20000)
+    parser.add_argument("--outputs", default="X,F", help="X,F or X,F,Ps")
     args = parser.parse_args()
     sections = [s for s in args.sections.split(",") if s]
     unknown = set(sections) - set(SECTIONS)
@@ -215,7 +221,9 @@ def main() -> None:
         parser.error(f"unknown sections {sorted(unknown)}; choose from {SECTIONS}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    banks = _banks(out, args.jobs) if {"train", "sweep", "speed"} & set(sections) else {}
+    banks = (
+        _banks(out, args.jobs, args.outputs) if {"train", "sweep", "speed"} & set(sections) else {}
+    )
     if "models" in sections:
         section_models(args.seeds)
     if "sweep" in sections:

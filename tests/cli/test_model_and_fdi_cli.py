@@ -189,3 +189,31 @@ def test_select_structure_table(tmp_path):
     assert list(table["structure"]) == ["(2, 2, 2)", "(4, 2, 2)"]
     assert {"train_mse", "val_mse", "test_mse", "epochs", "stop_reason"} <= set(table.columns)
     assert (table["val_mse"] > 0).all()
+
+
+def test_train_simulate_and_diagnose_with_ps(tmp_path):
+    # --outputs X,F,Ps: f14, which only Ps' sees, is detected and named
+    bank = tmp_path / "bank-ps"
+    args = ["train", "--out", str(bank), "--faults", "f14", "--duration", "2000",
+            "--outputs", "X,F,Ps", "--excitations", "dgen"]  # fmt: skip
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    info = json.loads(runner.invoke(app, ["bank-info", str(bank), "--json"]).output)
+    assert all(m["outputs"] == "X,F,Ps" and m["structure"] == "(6, 3, 3)" for m in info["models"])
+    result = runner.invoke(app, ["calibrate", "--bank", str(bank)])
+    assert result.exit_code == 0 and "S_Ps0" in result.output, result.output
+    record = tmp_path / "f14.csv"
+    args = ["simulate", "--fault", "f14", "--mode", "abrupt-big", "--onset", "400",
+            "--duration", "900", "--outputs", "X,F,Ps", "--out", str(record)]  # fmt: skip
+    assert runner.invoke(app, args).exit_code == 0
+    assert list(pd.read_csv(record).columns) == ["t", "CV", "P1", "P2", "T1", "X", "F", "Ps", "f14"]
+    result = runner.invoke(app, ["diagnose", "--bank", str(bank), "--data", str(record), "--json"])
+    assert result.exit_code == 0, result.output
+    d = json.loads(result.output)
+    assert d["detected"] and d["most_probable"] == "f14"
+    no_ps = tmp_path / "no-ps.csv"
+    pd.read_csv(record).drop(columns="Ps").to_csv(no_ps, index=False)
+    result = runner.invoke(app, ["diagnose", "--bank", str(bank), "--data", str(no_ps)])
+    assert result.exit_code == 2 and "Ps" in result.output
+    result = runner.invoke(app, ["train", "--out", str(tmp_path / "b"), "--outputs", "X,Pz"])
+    assert result.exit_code == 2 and "unknown output" in result.output

@@ -20,7 +20,7 @@ import pandas as pd
 
 from nnfdi.damadics import FaultProfile, SimulationConfig, simulate_many
 from nnfdi.damadics.faults import FAULTS, fault_info
-from nnfdi.damadics.records import record_seed
+from nnfdi.damadics.records import record_seed, with_pressure
 
 __all__ = [
     "SENSOR_SIGMA",
@@ -42,7 +42,7 @@ _SEPARABLE_SIGMAS = 2.0
 def _fault_run(label, strength, onset_s, duration_s, noise, seed, name):
     info = fault_info(label)
     profile = FaultProfile(info.label, float(strength), onset_s=onset_s)
-    return SimulationConfig(duration_s, (profile,), None, noise, seed, name=name)
+    return SimulationConfig(duration_s, (profile,), None, noise, seed, extended=True, name=name)
 
 
 def separability_table(
@@ -193,6 +193,7 @@ def strength_sweep(
     for done, ((label, s, seed), record) in enumerate(zip(keys, records, strict=True), start=1):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
+            record = with_pressure(record)  # for a bank with Ps'
             result = diagnose_record(bank, record, window=window_s, start_s=start_s)
         rows.append(_run_row(result, label, s, seed))
         if progress is not None:
