@@ -24,7 +24,8 @@ Sections (``--sections``, default all):
   strength-aware bank (size estimation included), and ``Diagnoser.run``.
 
 ``--outputs X,F,Ps`` trains the banks with the chamber-pressure output Ps'
-(use another ``--out``); the sweep then also covers f14.
+(use another ``--out``); the sweep then also covers f14. ``--fault-models
+strength`` trains only the strength-aware bank.
 
 Run::
 
@@ -71,9 +72,9 @@ CLI_MODEL = {"hidden_layer_sizes": (6, 3), "pressure_taps": 20, "n_restarts": 1,
 CLI_RECORDS = RecordSettings(duration_s=12000.0, excitations=("dgen",), noise=True)
 
 
-def _banks(out: Path, jobs: int, outputs: str) -> dict:
+def _banks(out: Path, jobs: int, outputs: str, kinds: list[str]) -> dict:
     banks = {}
-    for kind in ("strength", "fixed"):
+    for kind in kinds:
         path = out / kind
         if (path / "bank.json").exists():
             banks[kind] = ModelBank.load(path)
@@ -214,6 +215,7 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--samples", type=int, default=20000)
     parser.add_argument("--outputs", default="X,F", help="X,F or X,F,Ps")
+    parser.add_argument("--fault-models", default="strength,fixed", help="banks to train")
     args = parser.parse_args()
     sections = [s for s in args.sections.split(",") if s]
     unknown = set(sections) - set(SECTIONS)
@@ -222,7 +224,9 @@ def main() -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     banks = (
-        _banks(out, args.jobs, args.outputs) if {"train", "sweep", "speed"} & set(sections) else {}
+        _banks(out, args.jobs, args.outputs, args.fault_models.split(","))
+        if {"train", "sweep", "speed"} & set(sections)
+        else {}
     )
     if "models" in sections:
         section_models(args.seeds)
