@@ -31,7 +31,7 @@ from nnfdi.workflows import (
 )
 
 from ._decisions import method_indices, signals_of_result
-from ._settings import ReproductionSettings, fingerprint
+from ._settings import ReproductionSettings, code_fingerprint, fingerprint
 
 __all__ = ["RunSpec", "StageCache", "evaluate_run", "run_specs"]
 
@@ -141,6 +141,7 @@ def structure_stage(out: Path, s: ReproductionSettings, cache: StageCache) -> pd
     model = ModelSettings(**{**asdict(s.model), "epochs": s.structure_epochs})
     fp = fingerprint(
         "structure",
+        code_fingerprint("models"),
         s.structures,
         model.to_dict(),
         s.structure_records.to_dict(),
@@ -194,7 +195,12 @@ def bank_stage(
         **{**s.records.to_dict(), "noise": noise, "excitations": tuple(s.records.excitations)}
     )
     fp = fingerprint(
-        name, s.model.to_dict(), records.to_dict(), sorted(s.strengths.items()), s.random_state
+        name,
+        code_fingerprint("models"),
+        s.model.to_dict(),
+        records.to_dict(),
+        sorted(s.strengths.items()),
+        s.random_state,
     )
     if cache.valid(name, fp, target / "bank.json"):
         return ModelBank.load(target), fp
@@ -240,7 +246,9 @@ def calibration_stage(
     cal = CalibrationSettings(
         **{**asdict(s.calibration), "noise": noise, "fault_free": s.calibration.fault_free}
     )
-    fp = fingerprint(name, CALIBRATION_VERSION, bank_fp, _cal_dict(cal))
+    fp = fingerprint(
+        name, CALIBRATION_VERSION, code_fingerprint("calibration"), bank_fp, _cal_dict(cal)
+    )
     summary_path = out / "cache" / f"{name}-summary.json"
     if cache.valid(name, fp, target / "bank.json", summary_path):
         return ModelBank.load(target), fp, json.loads(summary_path.read_text())
@@ -400,8 +408,8 @@ def records_stage(
     folder.mkdir(parents=True, exist_ok=True)
     name = f"records-{noise_name}"
     old = cache.info(name).get("runs", {}) if not cache.force else {}
-    # "Ps": the records carry the chamber-pressure column for banks with Ps'
-    fps = {sp.id: fingerprint("record", "Ps", sp.to_dict(), noise) for sp in specs}
+    code = code_fingerprint("records")
+    fps = {sp.id: fingerprint("record", code, sp.to_dict(), noise) for sp in specs}
     paths = {sp.id: folder / f"{sp.id}.parquet" for sp in specs}
     todo = [sp for sp in specs if old.get(sp.id) != fps[sp.id] or not paths[sp.id].exists()]
     if not todo:
@@ -679,7 +687,13 @@ def results_stage(
     progress(f"diagnose ({noise_name})", 0, len(faulty))
     for k, sp in enumerate(faulty):
         fp = fingerprint(
-            "result", RESULT_VERSION, cal_fp, rec_info.get(sp.id), diag_settings, effects.get(sp.id)
+            "result",
+            RESULT_VERSION,
+            code_fingerprint("diagnosis"),
+            cal_fp,
+            rec_info.get(sp.id),
+            diag_settings,
+            effects.get(sp.id),
         )
         target = folder / f"{sp.id}.json"
         samples = folder / f"{sp.id}-samples.parquet"
@@ -735,7 +749,9 @@ def separability_stage(out: Path, s: ReproductionSettings, jobs: int, cache: Sta
 
     name = "separability"
     target = out / "cache" / f"{name}.parquet"
-    fp = fingerprint(name, SWEEP_VERSION, s.sweep_faults, s.separability_step)
+    fp = fingerprint(
+        name, SWEEP_VERSION, code_fingerprint("sweep"), s.sweep_faults, s.separability_step
+    )
     if not cache.valid(name, fp, target):
         n = int(round(1.0 / s.separability_step))
         levels = [round(s.separability_step * k, 6) for k in range(1, n + 1)]
@@ -763,6 +779,7 @@ def sweep_stage(
         name,
         SWEEP_VERSION,
         RESULT_VERSION,
+        code_fingerprint("sweep"),
         cal_fp,
         list(s.sweep_strengths),
         s.sweep_seeds,

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import importlib.util
 import json
 from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
 
 from nnfdi.damadics.records import RecordSettings
 from nnfdi.evaluation._strength_sweep import SWEEP_STRENGTHS
@@ -13,7 +16,9 @@ from nnfdi.workflows import CalibrationSettings, ModelSettings
 __all__ = [
     "NOISE_SETTINGS",
     "ReproductionSettings",
+    "STAGE_CODE",
     "ShowcaseScenario",
+    "code_fingerprint",
     "fingerprint",
     "full_settings",
     "quick_settings",
@@ -22,6 +27,21 @@ __all__ = [
 
 #: The two noise settings of every run: (name, transducer noise on).
 NOISE_SETTINGS = (("noise-off", False), ("noise-on", True))
+
+_MODELS = ("nnfdi.damadics", "nnfdi.nn", "nnfdi.workflows", "nnfdi._io")
+_DECISION = (*_MODELS, "nnfdi.fdi")
+#: The code behind each kind of stage of ``reproduce`` (modules, or packages with all their
+#: modules): a stage's fingerprint covers their source and the package version, so that
+#: changing any of them makes the stage stale.
+STAGE_CODE = {
+    "records": ("nnfdi.damadics", "nnfdi._io"),
+    "models": _MODELS,
+    "calibration": _DECISION,
+    "diagnosis": (*_DECISION, "nnfdi.evaluation._runs", "nnfdi.evaluation._decisions"),
+    "sweep": (*_DECISION, "nnfdi.evaluation._strength_sweep"),
+    "observability": ("nnfdi.damadics", "nnfdi.evaluation._observability"),
+    "figures": (*_DECISION, "nnfdi.evaluation"),
+}
 
 
 @dataclass(frozen=True)
@@ -230,6 +250,39 @@ def fingerprint(*parts) -> str:
     """Short SHA-256 fingerprint of JSON-able parts (settings, upstream fingerprints)."""
     text = json.dumps(parts, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def source_fingerprint(modules) -> str:
+    """Fingerprint of the nnfdi version and the source files of modules and packages.
+
+    Parameters
+    ----------
+    modules : sequence of str
+        Importable names; a package stands for every ``.py`` file under it.
+
+    Returns
+    -------
+    str
+    """
+    from nnfdi import __version__
+
+    digest = hashlib.sha256(__version__.encode())
+    for name in sorted(set(modules)):
+        spec = importlib.util.find_spec(name)
+        if spec is None or spec.origin is None:
+            raise ValueError(f"no module {name!r} to fingerprint")
+        origin = Path(spec.origin)
+        files = sorted(origin.parent.rglob("*.py")) if spec.submodule_search_locations else [origin]
+        for path in files:
+            digest.update(f"{name}:{path.relative_to(origin.parent).as_posix()}".encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+@functools.cache
+def code_fingerprint(kind: str) -> str:
+    """``source_fingerprint`` of the code behind a kind of stage (``STAGE_CODE``), once per run."""
+    return source_fingerprint(STAGE_CODE[kind])
 
 
 def full_settings(random_state: int = 0) -> ReproductionSettings:

@@ -35,6 +35,7 @@ from ._runs import (
 from ._settings import (
     NOISE_SETTINGS,
     ReproductionSettings,
+    code_fingerprint,
     fingerprint,
     full_settings,
     quick_settings,
@@ -178,7 +179,8 @@ def reproduce(
     Stages are cached in ``out_dir`` (``bank-<noise>/`` trained on records
     of that noise setting, ``bank-<noise>-calibrated/``, ``records/<noise>/*.parquet``,
     ``results/<noise>/*.json``) with fingerprint markers in ``cache/``; a
-    stage is recomputed when a setting it depends on changes.
+    stage is recomputed when a setting it depends on or the code behind it
+    changes (``STAGE_CODE``).
     """
     s = settings or (quick_settings() if quick else full_settings())
     jobs = int(jobs or s.jobs)
@@ -271,7 +273,13 @@ def reproduce(
         ps = {}
         for k, (noise_name, noise) in enumerate(NOISE_SETTINGS):
             name = f"observability-{noise_name}"
-            ofp = fingerprint(name, s.calibration.kappa, s.discard_s, s.random_state)
+            ofp = fingerprint(
+                name,
+                code_fingerprint("observability"),
+                s.calibration.kappa,
+                s.discard_s,
+                s.random_state,
+            )
             target = out / "cache" / f"{name}-result.json"
             if not cache.valid(name, ofp, target):
                 write_json(
@@ -299,6 +307,7 @@ def reproduce(
         fig_fp = fingerprint(
             "figures",
             _FIGURES_VERSION,
+            code_fingerprint("figures"),
             sorted(cal_fps.items()),
             [cache.info(f"diagnose-{n}").get("runs") for n, _ in NOISE_SETTINGS],
             s.window_s,
