@@ -79,6 +79,25 @@ VARIANTS = {
     "20 pressure taps": ({"pressure_taps": 20}, {}, SEEDS, (True,)),
     "no pressure predictors": ({"pressure_taps": 0}, {}, SEEDS[:1], (False, True)),
     "F from X(t-1)": ({"flow_from_position": False}, {}, SEEDS[:1], (False, True)),
+    # candidates for fast defaults: one network per output, 20 taps, one record per model
+    "(10, 8), 20 taps, 1 network, 1 record": (
+        {"n_restarts": 1, "pressure_taps": 20},
+        {"excitations": ("dgen",)},
+        SEEDS,
+        (False, True),
+    ),
+    "(6, 3), 20 taps, 1 network, 1 record": (
+        {"hidden_layer_sizes": (6, 3), "n_restarts": 1, "pressure_taps": 20},
+        {"excitations": ("dgen",)},
+        SEEDS,
+        (False, True),
+    ),
+    "(10, 8), 20 taps, mean of 3, 1 record": (
+        {"n_restarts": 3, "pressure_taps": 20},
+        {"excitations": ("dgen",)},
+        SEEDS,
+        (True,),
+    ),
 }
 SECTIONS = ("pressure", "noise-free", "noisy", "excitations")
 

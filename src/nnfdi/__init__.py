@@ -14,8 +14,51 @@ fdi
     confidence factor, in batch and streaming.
 evaluation
     Reproduction of the seed paper, reports and figures.
+
+
+The main chain, with the same defaults as the command line::
+
+    import nnfdi
+
+    bank = nnfdi.train("all", jobs=2)              # NNFM(0) and the 19 faulty models
+    bank = nnfdi.calibrate(bank)                   # a calibrated copy
+    result = nnfdi.diagnose(bank, "record.csv")   # a DataFrame or a .csv/.parquet file
+    print(result.diagnosis.most_probable, result.diagnosis.strength)
+    monitor = nnfdi.monitor(bank)                  # streaming: monitor.update(sample)
+
+``simulate``, ``FaultProfile``, ``ModelSettings``, ``RecordSettings``,
+``CalibrationSettings``, ``ModelBank`` and ``Diagnoser`` come with it.
 """
+
+from importlib import import_module
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__"]
+# Public names, loaded on first use so that ``import nnfdi`` (and the CLI's start) stays light.
+_EXPORTS = {
+    "train": "nnfdi.workflows",
+    "calibrate": "nnfdi.workflows",
+    "diagnose": "nnfdi.workflows",
+    "monitor": "nnfdi.workflows",
+    "ModelSettings": "nnfdi.workflows",
+    "CalibrationSettings": "nnfdi.workflows",
+    "RecordSettings": "nnfdi.damadics.records",
+    "simulate": "nnfdi.damadics",
+    "FaultProfile": "nnfdi.damadics",
+    "ModelBank": "nnfdi.nn",
+    "Diagnoser": "nnfdi.fdi",
+}
+
+__all__ = ["__version__", *_EXPORTS]
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        value = getattr(import_module(_EXPORTS[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'nnfdi' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

@@ -21,11 +21,13 @@ from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
+from nnfdi.defaults import DEFAULT_SCHEME, DEFAULT_START_S, DEFAULT_WINDOW_S
+
 app = typer.Typer(
     name="nnfdi",
     help="Fault detection and isolation with neural models; DAMADICS actuator simulator.",
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,
     pretty_exceptions_enable=False,
     # help texts are plain: units such as [s] must not be read as Rich markup
     rich_markup_mode=None,
@@ -39,6 +41,43 @@ SeedOpt = Annotated[int, typer.Option("--seed", help="Seed of every random strea
 NoiseOpt = Annotated[
     bool, typer.Option("--noise/--no-noise", help="Transducer noise on (DABLib default) or off.")
 ]
+
+
+#: Global options of the invocation (set by ``_main``).
+_OPTIONS = {"quiet": False}
+
+
+def note(message: str) -> None:
+    """An informational line on stderr (files written, stages), silenced by ``--quiet``."""
+    if not _OPTIONS["quiet"]:
+        err.print(message, highlight=False)
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        from nnfdi import __version__
+
+        print(f"nnfdi {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_print_version, is_eager=True, help="Print the version and exit."
+        ),
+    ] = False,
+    quiet: Annotated[
+        bool,
+        typer.Option(
+            "--quiet", "-q", help="No progress bars or notes on stderr; results and errors only."
+        ),
+    ] = False,
+) -> None:
+    """Fault detection and isolation with neural models; DAMADICS actuator simulator."""
+    _OPTIONS["quiet"] = quiet
 
 
 def _fail(message: str) -> None:
@@ -62,7 +101,7 @@ def handle_errors(func: Callable) -> Callable:
 @contextmanager
 def progress_bar(description: str, enabled: bool = True):
     """A Rich progress bar on stderr; yields ``update(done, total)``."""
-    if not enabled or not err.is_terminal and not _force_progress():
+    if not enabled or _OPTIONS["quiet"] or not err.is_terminal and not _force_progress():
         yield lambda done, total: None
         return
     with Progress(
@@ -131,7 +170,8 @@ def simulate(
         str | None, typer.Option("--scenario", help="Benchmark scenario id or number.")
     ] = None,
     out_path: Annotated[
-        Path | None, typer.Option("--out", help="Write the record to a .csv or .parquet file.")
+        Path | None,
+        typer.Option("--out", "-o", help="Write the record to a .csv or .parquet file."),
     ] = None,
     outputs: Annotated[
         str,
@@ -172,7 +212,7 @@ def simulate(
         df = with_pressure(df, extended)
     if out_path is not None:
         write_table(df, out_path)
-        err.print(f"wrote {len(df)} samples x {df.shape[1]} columns to {out_path}")
+        note(f"wrote {len(df)} samples x {df.shape[1]} columns to {escape(str(out_path))}")
     _print_summary(df, config)
 
 
@@ -233,7 +273,7 @@ def scenarios(
 StructureOpt = Annotated[
     str, typer.Option("--structure", help="Hidden units per layer, e.g. 6,3 (the paper's 6,3,2).")
 ]
-JobsOpt = Annotated[int, typer.Option("--jobs", help="Worker processes.", min=1)]
+JobsOpt = Annotated[int, typer.Option("--jobs", "-j", help="Worker processes.", min=1)]
 FaultModelsOpt = Annotated[
     str | None,
     typer.Option(
@@ -266,7 +306,7 @@ def _load_bank(path: Path):
 @app.command()
 @handle_errors
 def train(
-    out_path: Annotated[Path, typer.Option("--out", help="Directory to write the bank to.")],
+    out_path: Annotated[Path, typer.Option("--out", "-o", help="Directory to write the bank to.")],
     faults: Annotated[
         str, typer.Option("--faults", help="Faulty models: all, none or a list f1,f3,...")
     ] = "all",
@@ -276,7 +316,7 @@ def train(
     jobs: JobsOpt = 1,
     data: Annotated[
         Path | None,
-        typer.Option("--data", help="Folder of records to train on instead of simulating."),
+        typer.Option("--data", "-d", help="Folder of records to train on instead of simulating."),
     ] = None,
     duration: Annotated[
         float, typer.Option("--duration", help="Length of each simulated record [s].")
@@ -361,7 +401,7 @@ def train(
             progress=lambda done, total, label: update(done, total),
         )  # fmt: skip
     bank.save(out_path)
-    err.print(f"wrote a bank of {len(bank)} models to {out_path}")
+    note(f"wrote a bank of {len(bank)} models to {escape(str(out_path))}")
     _print_frame(bank_summary(bank), "model bank")
 
 
@@ -413,7 +453,9 @@ def select_structure(
     extra: Annotated[
         list[str] | None, typer.Argument(help="More candidates (6,3 10,8 ...).")
     ] = None,
-    out_path: Annotated[Path | None, typer.Option("--out", help="Write the table (CSV).")] = None,
+    out_path: Annotated[
+        Path | None, typer.Option("--out", "-o", help="Write the table (CSV).")
+    ] = None,
     noise: NoiseOpt = False,
     seed: SeedOpt = 0,
     duration: Annotated[float, typer.Option("--duration", help="Record length [s].")] = 2000.0,
@@ -444,9 +486,9 @@ def select_structure(
 @app.command()
 @handle_errors
 def residuals(
-    bank: Annotated[Path, typer.Option("--bank", help="Bank directory.")],
-    data: Annotated[Path, typer.Option("--data", help="Record (.csv or .parquet).")],
-    out_path: Annotated[Path, typer.Option("--out", help="Output table (.csv or .parquet).")],
+    bank: Annotated[Path, typer.Option("--bank", "-b", help="Bank directory.")],
+    data: Annotated[Path, typer.Option("--data", "-d", help="Record (.csv or .parquet).")],
+    out_path: Annotated[Path, typer.Option("--out", "-o", help="Output table (.csv or .parquet).")],
     mode: Annotated[
         str | None, typer.Option("--mode", help="series-parallel or parallel (default: bank's).")
     ] = None,
@@ -466,21 +508,23 @@ def residuals(
         raise ValueError(f"{data}: missing column(s) {', '.join(missing)}")
     table = residual_table(b, record, mode)
     write_table(table, out_path)
-    err.print(f"wrote residuals of {len(b)} models over {len(table)} samples to {out_path}")
+    note(f"wrote residuals of {len(b)} models over {len(table)} samples to {escape(str(out_path))}")
 
 
 # --------------------------------------------------------------------------- decision
 @app.command()
 @handle_errors
 def calibrate(
-    bank: Annotated[Path, typer.Option("--bank", help="Bank directory (updated in place).")],
+    bank: Annotated[Path, typer.Option("--bank", "-b", help="Bank directory (updated in place).")],
     kappa: Annotated[float, typer.Option("--kappa", help="Thresholds S = kappa * sigma.")] = 10.0,
     data: Annotated[
         Path | None,
-        typer.Option("--data", help="Folder of records instead of simulating (fN columns)."),
+        typer.Option("--data", "-d", help="Folder of records instead of simulating (fN columns)."),
     ] = None,
     seed: SeedOpt = 0,
-    jobs: Annotated[int | None, typer.Option("--jobs", help="Simulation threads.", min=1)] = None,
+    jobs: Annotated[
+        int | None, typer.Option("--jobs", "-j", help="Simulation threads.", min=1)
+    ] = None,
 ) -> None:
     """Learn thresholds and the signature table (Table 4) and store them in the bank."""
     from nnfdi.workflows import CalibrationSettings, calibrate_damadics_bank
@@ -532,19 +576,21 @@ StartOpt = Annotated[
 @app.command()
 @handle_errors
 def diagnose(
-    bank: Annotated[Path, typer.Option("--bank", help="Calibrated bank directory.")],
-    data: Annotated[Path, typer.Option("--data", help="Record (.csv or .parquet), 1 s samples.")],
+    bank: Annotated[Path, typer.Option("--bank", "-b", help="Calibrated bank directory.")],
+    data: Annotated[
+        Path, typer.Option("--data", "-d", help="Record (.csv or .parquet), 1 s samples.")
+    ],
     window: Annotated[
         float, typer.Option("--window", help="Window T [s] of the cumulative residuals (inf ok).")
-    ] = 50.0,
+    ] = DEFAULT_WINDOW_S,
     scheme: Annotated[
         str, typer.Option("--scheme", help="hierarchical, single-stage or combined.")
-    ] = "combined",
+    ] = DEFAULT_SCHEME,
     out_path: Annotated[
-        Path | None, typer.Option("--out", help="Write the per-sample table (.csv/.parquet).")
+        Path | None, typer.Option("--out", "-o", help="Write the per-sample table (.csv/.parquet).")
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
-    start: StartOpt = 20.0,
+    start: StartOpt = DEFAULT_START_S,
 ) -> None:
     """Detect and isolate faults in a record; print the diagnosis."""
     import json
@@ -620,13 +666,13 @@ def _json_default(v):
 @app.command()
 @handle_errors
 def monitor(
-    bank: Annotated[Path, typer.Option("--bank", help="Calibrated bank directory.")],
+    bank: Annotated[Path, typer.Option("--bank", "-b", help="Calibrated bank directory.")],
     input_path: Annotated[
         str, typer.Option("--input", help="CSV with a header (t,CV,P1,P2,T1,X,F); - for stdin.")
     ] = "-",
-    window: Annotated[float, typer.Option("--window", help="Window T [s].")] = 50.0,
-    scheme: Annotated[str, typer.Option("--scheme", help="Decision scheme.")] = "combined",
-    start: StartOpt = 20.0,
+    window: Annotated[float, typer.Option("--window", help="Window T [s].")] = DEFAULT_WINDOW_S,
+    scheme: Annotated[str, typer.Option("--scheme", help="Decision scheme.")] = DEFAULT_SCHEME,
+    start: StartOpt = DEFAULT_START_S,
 ) -> None:
     """Diagnose CSV rows as they arrive; print a line whenever the decision changes."""
     from nnfdi.workflows import monitor_stream
@@ -647,11 +693,11 @@ def monitor(
 @contextmanager
 def stage_progress(enabled: bool = True):
     """Rich progress with one bar per stage; yields ``progress(stage, done, total)``."""
-    if not enabled or not err.is_terminal and not _force_progress():
+    if not enabled or _OPTIONS["quiet"] or not err.is_terminal and not _force_progress():
 
         def log(stage: str, done: int, total: int) -> None:
             if done == 0:
-                err.print(f"- {stage}", highlight=False)
+                note(f"- {escape(stage)}")
 
         yield log
         return
@@ -675,13 +721,15 @@ def stage_progress(enabled: bool = True):
 @app.command()
 @handle_errors
 def reproduce(
-    out_dir: Annotated[Path, typer.Option("--out", help="Output folder (cache and report).")],
+    out_dir: Annotated[Path, typer.Option("--out", "-o", help="Output folder (cache and report).")],
     quick: Annotated[
         bool, typer.Option("--quick", help="Smaller records, fewer epochs, same code path.")
     ] = False,
-    jobs: Annotated[int | None, typer.Option("--jobs", help="Worker processes.", min=1)] = None,
+    jobs: Annotated[
+        int | None, typer.Option("--jobs", "-j", help="Worker processes.", min=1)
+    ] = None,
     bank: Annotated[
-        Path | None, typer.Option("--bank", help="Use this trained bank instead of training.")
+        Path | None, typer.Option("--bank", "-b", help="Use this trained bank instead of training.")
     ] = None,
     force: Annotated[bool, typer.Option("--force", help="Recompute every cached stage.")] = False,
 ) -> None:
@@ -710,7 +758,7 @@ def reproduce(
         )
     out.print(table)
     stages = ", ".join(f"{k} {v:.0f} s" for k, v in result.timings.items())
-    err.print(f"stages: {stages}", highlight=False)
+    note(f"stages: {escape(stages)}")
 
 
 def main() -> None:

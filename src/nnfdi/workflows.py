@@ -52,25 +52,30 @@ from nnfdi.damadics.records import (
     record_seed,
 )
 from nnfdi.damadics.simulator import SimulationConfig, simulate_many
+from nnfdi.defaults import DEFAULT_SCHEME, DEFAULT_START_S, DEFAULT_WINDOW_S
 from nnfdi.fdi.base import bank_outputs
 
 __all__ = [
     "CalibrationSettings",
     "ModelSettings",
     "bank_summary",
+    "calibrate",
     "calibrate_damadics_bank",
     "calibration_runs",
     "describe_decision",
+    "diagnose",
     "diagnose_record",
     "learn_interval_scale",
     "learn_outlier_tolerance",
     "learn_single_stage_ratio",
+    "monitor",
     "monitor_stream",
     "parse_faults",
     "parse_outputs",
     "read_records",
     "residual_table",
     "structure_selection_table",
+    "train",
     "train_damadics_bank",
 ]
 
@@ -833,8 +838,8 @@ def _check_start(start_s):
     return start
 
 
-def diagnose_record(bank, record: pd.DataFrame, window: float | None = 50.0,
-                    scheme: str = "combined", start_s: float | None = None,
+def diagnose_record(bank, record: pd.DataFrame, window: float | None = DEFAULT_WINDOW_S,
+                    scheme: str = DEFAULT_SCHEME, start_s: float | None = DEFAULT_START_S,
                     **options):  # fmt: skip
     """Run the decision block over a record (see :class:`nnfdi.fdi.Diagnoser`).
 
@@ -894,8 +899,8 @@ def describe_decision(d) -> str:
     return "; ".join(parts)
 
 
-def monitor_stream(bank, lines: Iterable[str], window: float | None = 50.0,
-                   scheme: str = "combined", start_s: float | None = None,
+def monitor_stream(bank, lines: Iterable[str], window: float | None = DEFAULT_WINDOW_S,
+                   scheme: str = DEFAULT_SCHEME, start_s: float | None = DEFAULT_START_S,
                    **options):  # fmt: skip
     """Diagnose CSV lines as they arrive; yield a line whenever the decision changes.
 
@@ -958,3 +963,92 @@ def monitor_stream(bank, lines: Iterable[str], window: float | None = 50.0,
         if key != last:
             last = key
             yield describe_decision(decision)
+
+
+# --------------------------------------------------------------------------- the main chain
+#: ``nnfdi.train``: the bank's training (``nnfdi train``), returning a bank to calibrate.
+train = train_damadics_bank
+
+
+def calibrate(bank, settings: CalibrationSettings | None = None, data: str | Path | None = None,
+              jobs: int | None = None):  # fmt: skip
+    """A calibrated copy of a bank: thresholds, signatures and tolerances (``nnfdi calibrate``).
+
+    Parameters
+    ----------
+    bank : ModelBank
+        A trained bank; it is not changed.
+    settings : CalibrationSettings, optional
+        The simulated calibration records (ignored with ``data``).
+    data : path, optional
+        A folder of records to calibrate on instead of simulating.
+    jobs : int, optional
+        Simulation threads (default all cores).
+
+    Returns
+    -------
+    ModelBank
+        The calibrated copy; ``bank.calibration["fdi"]`` holds what was learnt
+        (:func:`nnfdi.fdi.read_calibration` reads it back). Use
+        :func:`calibrate_damadics_bank` to calibrate in place and get the
+        summary.
+    """
+    import copy
+
+    from nnfdi.nn import ModelBank
+
+    if not isinstance(bank, ModelBank):
+        raise TypeError(f"calibrate needs a ModelBank, got {type(bank).__name__}")
+    calibrated = copy.deepcopy(bank)
+    calibrate_damadics_bank(calibrated, settings, data=data, jobs=jobs)
+    return calibrated
+
+
+def diagnose(bank, data, window: float | None = DEFAULT_WINDOW_S, scheme: str = DEFAULT_SCHEME,
+             start_s: float | None = DEFAULT_START_S, **options):  # fmt: skip
+    """Detect and isolate faults in a record (``nnfdi diagnose``).
+
+    Parameters
+    ----------
+    bank : ModelBank
+        A calibrated bank.
+    data : DataFrame or path
+        The record, or a ``.csv`` / ``.parquet`` file of it (columns ``t, CV,
+        P1, P2, T1`` and the bank's outputs, 1 s samples).
+    window, scheme, start_s, **options
+        As in :func:`diagnose_record`.
+
+    Returns
+    -------
+    DiagnosisResult
+        ``.diagnosis`` the decision at the end, ``.table`` the per-sample table.
+    """
+    from nnfdi.damadics.inputs import read_table
+
+    record = data if isinstance(data, pd.DataFrame) else read_table(data)
+    return diagnose_record(bank, record, window=window, scheme=scheme, start_s=start_s, **options)
+
+
+def monitor(bank, window: float | None = DEFAULT_WINDOW_S, scheme: str = DEFAULT_SCHEME,
+            **options):  # fmt: skip
+    """A streaming decision block over a bank (``nnfdi monitor``).
+
+    Parameters
+    ----------
+    bank : ModelBank
+        A calibrated bank.
+    window, scheme, **options
+        As in :class:`nnfdi.fdi.Diagnoser`.
+
+    Returns
+    -------
+    Monitor
+        ``update(sample)`` takes one sample (a mapping with ``t, CV, P1, P2,
+        T1`` and the bank's outputs) and returns its ``SampleDecision``; the
+        same decisions as :func:`diagnose` over the same samples.
+    """
+    from nnfdi.fdi import Diagnoser
+
+    if window is not None and math.isinf(window):
+        window = None
+    return Diagnoser(bank, window=window, scheme=scheme, **options).monitor()
