@@ -99,3 +99,16 @@ def test_write_false_leaves_bank_untouched():
     )
     assert bank.calibration == {}
     assert summary.faults_without_runs == ["f2", "f3", "f5", "f6", "f9", "f14"]
+
+
+def test_calibrate_alone_learns_the_single_stage_ratio(calibrated):
+    # the ratio comes from the fault-free records, like a threshold, not from a fallback
+    from nnfdi.fdi import learn_single_stage_ratio
+
+    bank, _ = calibrated
+    section = bank.calibration[CALIBRATION_KEY]
+    assert section["single_stage_window_s"] == 50.0
+    fresh = [make_record(800, seed=s) for s in (11, 12)]
+    assert section["single_stage_ratio"] >= 1.0
+    assert learn_single_stage_ratio(bank, fresh, margin=1.0) <= 1.5 * section["single_stage_ratio"]
+    assert "outlier_tolerance" not in section  # fixed-strength models keep the paper's rule

@@ -151,7 +151,7 @@ class ReproductionSettings:
         group holds f14, whose model equals NNFM(0) on X and F, so a ratio of
         1 fires on fault-free data). None (default) uses the ratio learnt on
         the fault-free calibration records
-        (:func:`nnfdi.workflows.learn_single_stage_ratio`).
+        (:func:`nnfdi.fdi.learn_single_stage_ratio`).
     discard_s : float
         Start-up transient dropped from every record before diagnosis [s].
     showcase : tuple of ShowcaseScenario

@@ -83,6 +83,7 @@ from ._probabilities import confidence_factor, fault_distances, fault_probabilit
 from ._records import PreparedRecord, compute_residuals, prepare_record
 from ._signatures import SignatureGroup, SignatureTable
 from ._strength import StrengthEstimator, StrengthTrack
+from ._tuning import learn_interval_scale, learn_outlier_tolerance, learn_single_stage_ratio
 from .base import (
     CALIBRATION_KEY,
     FAULT_FREE,
@@ -145,4 +146,8 @@ __all__ = [
     "NotCalibratedError",
     "CalibrationError",
     "MissingSampleWarning",
+    # learnt from calibration records
+    "learn_interval_scale",
+    "learn_outlier_tolerance",
+    "learn_single_stage_ratio",
 ]

@@ -44,6 +44,26 @@ from .base import (
 __all__ = ["calibrate", "CalibrationSummary", "write_calibration", "read_calibration"]
 
 
+def _learn_tolerances(bank, free, faulty, window, margin, strength_runs):
+    """The learnt parts of the decision beyond thresholds and signatures (``_tuning``)."""
+    from ._tuning import learn_interval_scale, learn_outlier_tolerance, learn_single_stage_ratio
+
+    section = bank.calibration[CALIBRATION_KEY]
+    ratio = learn_single_stage_ratio(bank, free, window=window, margin=margin)
+    if ratio is not None:
+        section["single_stage_ratio"] = ratio
+        section["single_stage_window_s"] = float(window)
+    if getattr(bank, "strength_grid", None) is not None:
+        # the paper's fixed-strength models keep its rule (no outlaw point tolerated):
+        # their calibration runs at other strengths are not theirs to fit
+        runs = [(label, rec, onset) for label, runs_ in faulty.items() for rec, onset in runs_]
+        section["outlier_tolerance"] = learn_outlier_tolerance(bank, runs, window=window)
+        if strength_runs:
+            section["strength_interval_scale"] = learn_interval_scale(
+                bank, strength_runs, window=window
+            )
+
+
 def write_calibration(bank, thresholds, signatures=None, dt=1.0):
     """Store thresholds and signature table in ``bank.calibration["fdi"]``.
 
@@ -184,8 +204,11 @@ def calibrate(
     fill_gaps=True,
     range_tolerance=0.0,
     write=True,
+    window=50.0,
+    single_stage_margin=1.5,
+    strength_runs=None,
 ):
-    """Learn thresholds and the signature table and store them in the bank.
+    """Learn thresholds, the signature table and the decision's tolerances into the bank.
 
     Parameters
     ----------
@@ -208,7 +231,19 @@ def calibrate(
     fill_gaps, range_tolerance
         Record handling, see :func:`nnfdi.fdi.prepare_record`.
     write : bool, default True
-        Write the result into ``bank.calibration``.
+        Write the result into ``bank.calibration``. Then also learn, from the
+        same records only, the single-stage test's detection ratio (fault-free
+        records, ``learn_single_stage_ratio``) and, for a bank of
+        strength-aware models, the outlaw points a fault's own model may show
+        (faulty runs, ``learn_outlier_tolerance``) and the widening of the
+        strength intervals (``strength_runs``, ``learn_interval_scale``).
+    window : float, default 50.0
+        Window T [s] of the diagnoses those learners run.
+    single_stage_margin : float, default 1.5
+        Margin of the single-stage ratio over its largest fault-free value.
+    strength_runs : list of (str, pandas.DataFrame, float), optional
+        Faulty runs at one known constant strength (fault label, record,
+        strength) for the intervals; None leaves their scale at 1.
 
     Returns
     -------
@@ -265,6 +300,9 @@ def calibrate(
     table = SignatureTable(min_count=min_count, outputs=outputs).fit(runs, detector.thresholds_)
     if write:
         write_calibration(bank, detector, table, dt=dt)
+        _learn_tolerances(
+            bank, fault_free_records, faulty_records, window, single_stage_margin, strength_runs
+        )
     return CalibrationSummary(
         thresholds=detector,
         signatures=table,
