@@ -64,6 +64,25 @@ def test_model_settings_give_the_narx_parameters():
     assert {k: getattr(model, k) for k in params} == params
     assert params["pressure_taps"] == 3 and params["n_restarts"] == 2 and params["max_fail"] == 9
     assert params["combine_restarts"] == "best"
-    assert ModelSettings().narx_params()["combine_restarts"] == "mean"
+    # one source of defaults: ModelSettings, NARXModel and train_bank agree
+    assert {k: getattr(NARXModel(), k) for k in params} == {
+        **ModelSettings().narx_params(),
+        "feedback_outputs": None,
+    }
     with pytest.raises(ValueError, match="combine_restarts"):
         ModelSettings(combine_restarts="median")
+
+
+def test_presets_change_the_defaults_and_refuse_unknown_names():
+    from nnfdi.workflows import PRESETS, training_settings
+
+    model, records = training_settings()
+    assert model == ModelSettings() and records.excitations == ("dgen",)
+    model, records = training_settings("accurate", noise=True, random_state=4, pressure_taps=30)
+    assert model.n_restarts == 5 and model.combine_restarts == "mean" and model.pressure_taps == 30
+    assert records.excitations == ("dgen", "dgen") and records.random_state == 4
+    assert set(PRESETS) == {"fast", "accurate"}
+    with pytest.raises(ValueError, match="unknown preset"):
+        training_settings("slow")
+    with pytest.raises(ValueError, match="unknown settings"):
+        training_settings(epoch=3)

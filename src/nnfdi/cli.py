@@ -21,6 +21,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
+from nnfdi import defaults as D
 from nnfdi.defaults import DEFAULT_SCHEME, DEFAULT_START_S, DEFAULT_WINDOW_S
 
 app = typer.Typer(
@@ -270,9 +271,6 @@ def scenarios(
 
 
 # --------------------------------------------------------------------------- models
-StructureOpt = Annotated[
-    str, typer.Option("--structure", help="Hidden units per layer, e.g. 6,3 (the paper's 6,3,2).")
-]
 JobsOpt = Annotated[int, typer.Option("--jobs", "-j", help="Worker processes.", min=1)]
 FaultModelsOpt = Annotated[
     str | None,
@@ -310,7 +308,14 @@ def train(
     faults: Annotated[
         str, typer.Option("--faults", help="Faulty models: all, none or a list f1,f3,...")
     ] = "all",
-    structure: StructureOpt = "6,3",
+    structure: Annotated[
+        str | None,
+        typer.Option(
+            "--structure",
+            help="Hidden units per layer (the paper's 6,3,2 is 6,3). "
+            f"[default: {','.join(map(str, D.HIDDEN_LAYER_SIZES))}]",
+        ),
+    ] = None,
     noise: NoiseOpt = True,
     seed: SeedOpt = 0,
     jobs: JobsOpt = 1,
@@ -318,82 +323,104 @@ def train(
         Path | None,
         typer.Option("--data", "-d", help="Folder of records to train on instead of simulating."),
     ] = None,
-    duration: Annotated[
-        float, typer.Option("--duration", help="Length of each simulated record [s].")
-    ] = 12000.0,
-    excitations: Annotated[
+    preset: Annotated[
         str,
-        typer.Option("--excitations", help="Records per model: dgen, multisine, steps (a list)."),
-    ] = "dgen",
+        typer.Option(
+            "--preset",
+            help="fast (the defaults) or accurate (mean of 5 networks per output, 60 taps, "
+            "two records per model; about ten times slower). The options below override it.",
+        ),
+    ] = "fast",
+    duration: Annotated[
+        float | None,
+        typer.Option(
+            "--duration",
+            help=f"Length of each simulated record [s]. [default: {D.RECORD_DURATION_S:g}]",
+        ),
+    ] = None,
+    excitations: Annotated[
+        str | None,
+        typer.Option(
+            "--excitations",
+            help="Records per model: dgen, multisine, steps (a list). "
+            f"[default: {','.join(D.EXCITATIONS)}]",
+        ),
+    ] = None,
     mode: Annotated[
-        str, typer.Option("--mode", help="Residual mode: series-parallel or parallel.")
-    ] = "series-parallel",
+        str | None, typer.Option("--mode", help="Residual mode: series-parallel or parallel.")
+    ] = None,
     flow_from_position: Annotated[
-        bool,
+        bool | None,
         typer.Option(
             "--flow-from-position/--no-flow-from-position",
             help="The flow network also takes the position X(t).",
         ),
-    ] = True,
+    ] = None,
     pressure_taps: Annotated[
-        int,
+        int | None,
         typer.Option(
             "--pressure-taps",
             min=0,
-            help="Past samples of the one-step predictors of P1, P2 (0: no predictors).",
+            help="Past samples of the one-step predictors of P1, P2 (0: no predictors). "
+            f"[default: {D.PRESSURE_TAPS}]",
         ),
-    ] = 20,
+    ] = None,
     restarts: Annotated[
-        int,
+        int | None,
         typer.Option(
             "--restarts",
             min=1,
-            help="Networks trained per output (see --combine-restarts).",
+            help=f"Networks trained per output (see --combine-restarts). [default: {D.N_RESTARTS}]",
         ),
-    ] = 1,
+    ] = None,
     combine_restarts: Annotated[
-        str,
+        str | None,
         typer.Option(
             "--combine-restarts",
-            help="best: keep the lowest validation MSE; mean: average all restarts.",
+            help="best: keep the lowest validation MSE; mean: average all restarts. "
+            f"[default: {D.COMBINE_RESTARTS}]",
         ),
-    ] = "best",
+    ] = None,
     fault_models: FaultModelsOpt = None,
     outputs: Annotated[
-        str,
+        str | None,
         typer.Option(
             "--outputs",
             help="Outputs the models estimate: X,F (the benchmark's) or X,F,Ps "
             "(adds the chamber-pressure transducer Ps', which f14 acts on).",
         ),
-    ] = "X,F",
+    ] = None,
 ) -> None:
-    """Train the model bank NNFM(0) and NNFM(i) (records simulated unless --data)."""
-    from nnfdi.damadics.records import RecordSettings
+    """Train the model bank NNFM(0) and NNFM(i) (records simulated unless --data).
+
+    The defaults are those of the library (nnfdi.defaults); --preset accurate is slower and
+    more accurate on noisy records.
+    """
     from nnfdi.workflows import (
-        ModelSettings,
         bank_summary,
         parse_faults,
         parse_outputs,
         train_damadics_bank,
+        training_settings,
     )
 
     n_models = 1 + len(parse_faults(faults))
-    model = ModelSettings(
-        outputs=parse_outputs(outputs),
-        hidden_layer_sizes=_structure(structure),
+    model, records = training_settings(
+        preset,
+        noise=noise,
+        random_state=seed,
+        outputs=None if outputs is None else parse_outputs(outputs),
+        hidden_layer_sizes=None if structure is None else _structure(structure),
         residual_mode=mode,
         flow_from_position=flow_from_position,
         pressure_taps=pressure_taps,
         n_restarts=restarts,
         combine_restarts=combine_restarts,
-        **({} if fault_models is None else {"fault_models": fault_models}),
-    )
-    records = RecordSettings(
+        fault_models=fault_models,
         duration_s=duration,
-        excitations=tuple(e for e in excitations.replace(" ", "").split(",") if e),
-        noise=noise,
-        random_state=seed,
+        excitations=None
+        if excitations is None
+        else tuple(e for e in excitations.replace(" ", "").split(",") if e),
     )
     with progress_bar(f"training {n_models} models") as update:
         bank = train_damadics_bank(
@@ -473,8 +500,7 @@ def select_structure(
     records = RecordSettings(
         duration_s=duration, excitations=("dgen",), noise=noise, random_state=seed
     )
-    # one network per output, 20 pressure taps and one record, as `nnfdi train` trains
-    model = ModelSettings(pressure_taps=20, n_restarts=1)
+    model = ModelSettings()  # as `nnfdi train` trains
     with progress_bar("training structures", enabled=False):
         result = structure_selection_table(cands, model, records, random_state=seed)
     table = result.table.drop(columns=["hidden_layer_sizes"], errors="ignore")

@@ -1,10 +1,54 @@
-"""Defaults shared by the library and the command line, written once.
+"""Defaults shared by the library, the command line and the presets, written once.
 
-This module imports nothing heavy, so that the CLI can build its options from it.
+``NARXModel``, ``train_bank``, ``ModelSettings``, ``RecordSettings``, the options of
+``nnfdi train``, ``diagnose`` and ``monitor``, and the presets of ``nnfdi reproduce`` take
+their defaults from here. They are the fast settings: NNFM(0) meets the noise-free accuracy
+target (X RMS below 1e-3) and a 20-model bank trains in a few minutes on 2 cores. The
+slower, more accurate settings are the ``accurate`` preset of ``nnfdi.workflows.PRESETS``
+(docs/models.md gives the figures of both). This module imports nothing heavy, so that the
+CLI can build its options from it.
 """
 
-__all__ = ["DEFAULT_SCHEME", "DEFAULT_START_S", "DEFAULT_WINDOW_S"]
+__all__ = [
+    "COMBINE_RESTARTS",
+    "DEFAULT_SCHEME",
+    "DEFAULT_START_S",
+    "DEFAULT_WINDOW_S",
+    "EXCITATIONS",
+    "FLOW_FROM_POSITION",
+    "HIDDEN_LAYER_SIZES",
+    "INPUT_LAGS",
+    "N_RESTARTS",
+    "OUTPUT_LAGS",
+    "PRESSURE_TAPS",
+    "RECORD_DURATION_S",
+    "SEPARATE_OUTPUTS",
+]
 
+# ---- the models
+#: Hidden units per tanh layer of each network.
+HIDDEN_LAYER_SIZES = (10, 8)
+#: Lags of the inputs CV, P1, P2, T1 in the regressor (0: the current sample).
+INPUT_LAGS = (0, 1, 2)
+#: Lags of the fed-back outputs X, F.
+OUTPUT_LAGS = (1,)
+#: One network per output.
+SEPARATE_OUTPUTS = True
+#: The flow network (and any later one) also takes the position X(t).
+FLOW_FROM_POSITION = True
+#: Past samples of the one-step predictors of P1 and P2 whose predictions join the regressors.
+PRESSURE_TAPS = 20
+#: Networks trained per output, and what becomes of them ("best" or "mean").
+N_RESTARTS = 1
+COMBINE_RESTARTS = "best"
+
+# ---- the training records of each model
+#: Length of each simulated record [s].
+RECORD_DURATION_S = 12000.0
+#: Excitations of the records, one record each.
+EXCITATIONS = ("dgen",)
+
+# ---- the decision
 #: Window T [s] of the cumulative residuals of the decision.
 DEFAULT_WINDOW_S = 50.0
 #: Decision scheme: hierarchical detection, then the single-stage probability test.

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from nnfdi import defaults as D
 from nnfdi.damadics.faults import (
     FAULTS,
     STRENGTH_GRID,
@@ -56,6 +57,7 @@ from nnfdi.defaults import DEFAULT_SCHEME, DEFAULT_START_S, DEFAULT_WINDOW_S
 from nnfdi.fdi.base import bank_outputs
 
 __all__ = [
+    "PRESETS",
     "CalibrationSettings",
     "ModelSettings",
     "bank_summary",
@@ -69,6 +71,7 @@ __all__ = [
     "monitor_stream",
     "parse_faults",
     "parse_outputs",
+    "training_settings",
     "read_records",
     "residual_table",
     "structure_selection_table",
@@ -90,10 +93,10 @@ FED_BACK_OUTPUTS = ("X", "F")
 class ModelSettings:
     """Structure and training of every model of the bank.
 
-    The defaults are the most accurate settings we measured on noisy DGen
-    records (``benchmarks/bench_models.py``). ``nnfdi reproduce`` spells out
-    its own (20 pressure taps, one network per output, noise-free records),
-    and ``nnfdi train`` has its own faster defaults.
+    The defaults are the project's fast settings (``nnfdi.defaults``), the
+    same as ``NARXModel``'s, ``nnfdi train``'s and the reproduction's; the
+    ``accurate`` preset (``PRESETS``) trades ten times the training time for
+    a lower noisy residual (figures in docs/models.md).
 
     Parameters
     ----------
@@ -102,7 +105,7 @@ class ModelSettings:
         default (10, 8) with one network per output is what our structure
         selection found adequate (Table 3 of the ``nnfdi reproduce``
         report); (6, 3) misses the 1e-3 accuracy of NNFM(0) on noise-free
-        data by a factor of 2-4.
+        data.
     input_lags : tuple of int
         Lags of CV, P1, P2, T1 in the regressor (0 = the current sample).
     output_lags : tuple of int
@@ -123,10 +126,10 @@ class ModelSettings:
         fifth of it, those of 20 taps a third (see docs/models.md).
     n_restarts : int
         Networks trained per output of each model, from different
-        initialisations, at ``n_restarts`` times the training time. The
-        default 5 with ``combine_restarts="mean"`` brings the flow's noisy
-        residual of NNFM(0) to about 1.5 sensor sigmas (1.71 with one
-        network and 20 taps; see docs/models.md).
+        initialisations, at ``n_restarts`` times the training time; with
+        ``combine_restarts="mean"`` their mean cancels much of the
+        initialisation-dependent error on noisy records (the ``accurate``
+        preset; see docs/models.md).
     combine_restarts : {"best", "mean"}
         ``"best"`` keeps the restart with the lowest validation MSE (it guards
         against runs that early stopping ended too soon); ``"mean"`` keeps the
@@ -151,14 +154,14 @@ class ModelSettings:
         X and F are fed back (``FED_BACK_OUTPUTS``), Ps' never.
     """
 
-    hidden_layer_sizes: tuple[int, ...] = (10, 8)
-    input_lags: tuple[int, ...] = (0, 1, 2)
-    output_lags: tuple[int, ...] = (1,)
-    separate_outputs: bool = True
-    flow_from_position: bool = True
-    pressure_taps: int = 60
-    n_restarts: int = 5
-    combine_restarts: str = "mean"
+    hidden_layer_sizes: tuple[int, ...] = D.HIDDEN_LAYER_SIZES
+    input_lags: tuple[int, ...] = D.INPUT_LAGS
+    output_lags: tuple[int, ...] = D.OUTPUT_LAGS
+    separate_outputs: bool = D.SEPARATE_OUTPUTS
+    flow_from_position: bool = D.FLOW_FROM_POSITION
+    pressure_taps: int = D.PRESSURE_TAPS
+    n_restarts: int = D.N_RESTARTS
+    combine_restarts: str = D.COMBINE_RESTARTS
     residual_mode: str = "series-parallel"
     epochs: int = 1000
     max_fail: int = 6
@@ -203,6 +206,59 @@ class ModelSettings:
         from nnfdi.nn import NARXModel
 
         return {k: getattr(self, k) for k in NARXModel().get_params() if hasattr(self, k)}
+
+
+#: Named settings of the models and of their training records, as changes to the defaults:
+#: ``fast`` is the defaults themselves; ``accurate`` the mean of 5 networks per output, 60
+#: pressure taps and two noisy DGen records per model, at about ten times the training time
+#: (docs/models.md).
+PRESETS = {
+    "fast": {},
+    "accurate": {
+        "pressure_taps": 60,
+        "n_restarts": 5,
+        "combine_restarts": "mean",
+        "excitations": ("dgen", "dgen"),
+    },
+}
+
+
+def training_settings(
+    preset: str = "fast", noise: bool = True, random_state: int = 0, **changes
+) -> tuple[ModelSettings, RecordSettings]:
+    """The settings of the models and of their records for a preset, with changes.
+
+    Parameters
+    ----------
+    preset : {"fast", "accurate"}
+        A name of ``PRESETS``.
+    noise : bool
+        Transducer noise of the training records.
+    random_state : int
+        Seed of the records.
+    **changes
+        Fields of ``ModelSettings`` or ``RecordSettings`` (``duration_s``,
+        ``excitations``) that override the preset; None leaves a field as the
+        preset has it.
+
+    Returns
+    -------
+    (ModelSettings, RecordSettings)
+    """
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; choose from {', '.join(PRESETS)}")
+    values = {**PRESETS[preset], **{k: v for k, v in changes.items() if v is not None}}
+    record_fields = {"duration_s", "excitations", "discard_s"}
+    unknown = set(values) - record_fields - set(ModelSettings.__dataclass_fields__)
+    if unknown:
+        raise ValueError(f"unknown settings {sorted(unknown)}")
+    model = ModelSettings(**{k: v for k, v in values.items() if k not in record_fields})
+    records = RecordSettings(
+        **{k: v for k, v in values.items() if k in record_fields},
+        noise=noise,
+        random_state=random_state,
+    )
+    return model, records
 
 
 def parse_outputs(outputs: str | Iterable[str]) -> tuple[str, ...]:

@@ -47,7 +47,7 @@ def test_bank_info_json(bank_dir):
     info = json.loads(result.output)
     assert [m["fault"] for m in info["models"]] == ["fault-free", "f1", "f18"]
     assert info["models"][1]["strength"] == "0.1-1"  # a strength-aware model (the default)
-    assert all(m["structure"] == "(6, 3, 2)" and m["epochs"] >= 1 for m in info["models"])
+    assert all(m["structure"] == "(10, 8, 2)" and m["epochs"] >= 1 for m in info["models"])
     assert all(m["flow_from_position"] is True for m in info["models"])
     assert info["calibrated"] in (False, True)
 
@@ -165,7 +165,7 @@ def test_train_from_a_folder_of_records(tmp_path):
     assert model.model.n_restarts == 2 and [len(s) for s in model.model.restart_mse_] == [2, 2]
     # the two restarts of each output are kept as one network of twice the width
     assert model.model.combine_restarts == "mean"
-    assert [s[1:] for s in model.model.structure_] == [(12, 6, 1), (12, 6, 1)]
+    assert [s[1:] for s in model.model.structure_] == [(20, 16, 1), (20, 16, 1)]
     result = runner.invoke(app, ["train", "--out", str(tmp_path / "bm"), "--faults", "none",
                                  "--data", str(folder),
                                  "--combine-restarts", "median"])  # fmt: skip
@@ -199,7 +199,7 @@ def test_train_simulate_and_diagnose_with_ps(tmp_path):
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     info = json.loads(runner.invoke(app, ["bank-info", str(bank), "--json"]).output)
-    assert all(m["outputs"] == "X,F,Ps" and m["structure"] == "(6, 3, 3)" for m in info["models"])
+    assert all(m["outputs"] == "X,F,Ps" and m["structure"] == "(10, 8, 3)" for m in info["models"])
     result = runner.invoke(app, ["calibrate", "--bank", str(bank)])
     assert result.exit_code == 0 and "S_Ps0" in result.output, result.output
     record = tmp_path / "f14.csv"

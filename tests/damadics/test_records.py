@@ -52,14 +52,14 @@ def test_fault_records_layout_and_fault_from_start():
     assert not np.allclose(held_out[1]["CV"], free[1]["CV"])
 
 
-def test_default_excitations_depend_on_the_noise():
-    # Noise-free DGen records would repeat each other; noisy ones differ in their noise.
-    assert RecordSettings().excitations == DEFAULT_EXCITATIONS[True] == ("dgen", "dgen")
+def test_default_excitations_and_two_noisy_records():
+    # one DGen record by default (nnfdi.defaults); two noisy ones differ in their noise
+    assert RecordSettings().excitations == DEFAULT_EXCITATIONS[True] == ("dgen",)
     assert RecordSettings(noise=False).excitations == DEFAULT_EXCITATIONS[False] == ("dgen",)
     settings = RecordSettings(duration_s=60.0, excitations=["dgen", "steps"])
     assert settings.excitations == ("dgen", "steps")
     assert RecordSettings(**settings.to_dict()) == settings
-    noisy = fault_records(0, RecordSettings(duration_s=60.0))
+    noisy = fault_records(0, RecordSettings(duration_s=60.0, excitations=("dgen", "dgen")))
     assert len(noisy) == 2 and not np.allclose(noisy[0]["X"], noisy[1]["X"])
     assert noisy[0]["t"].equals(noisy[1]["t"])
 

@@ -35,3 +35,31 @@ def toy_records_for(fault_number, n=300, n_records=2):
     return [
         toy_record(n, seed=100 * fault_number + i, fault=fault_number) for i in range(n_records)
     ]
+
+
+#: The small structure the unit tests train on toy records (one joint network, the current
+#: sample of the inputs, no pressure predictors), not the project's defaults.
+TOY = {
+    "hidden_layer_sizes": (6, 3),
+    "input_lags": (0,),
+    "output_lags": (1,),
+    "separate_outputs": False,
+    "flow_from_position": False,
+    "pressure_taps": 0,
+}
+
+
+def toy_model(*hidden, **params):
+    """``NARXModel`` with ``TOY`` where ``params`` (or a positional structure) says nothing."""
+    from nnfdi.nn import NARXModel
+
+    if hidden:
+        params["hidden_layer_sizes"] = hidden[0]
+    return NARXModel(**{**TOY, **params})
+
+
+def toy_bank(records_for, fault_numbers, *args, **params):
+    """``train_bank`` with ``TOY`` where ``params`` says nothing."""
+    from nnfdi.nn import train_bank
+
+    return train_bank(records_for, fault_numbers, *args, **{**TOY, **params})

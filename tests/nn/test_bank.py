@@ -10,12 +10,10 @@ from nnfdi.nn import (
     BankFormatError,
     BankModel,
     ModelBank,
-    NARXModel,
     split_records,
-    train_bank,
 )
 
-from ._data import toy_record, toy_records_for
+from ._data import toy_bank, toy_model, toy_record, toy_records_for
 
 FAULTS = [0, 1, 3]
 LM = {"epochs": 15}
@@ -23,7 +21,7 @@ LM = {"epochs": 15}
 
 @pytest.fixture(scope="module")
 def bank():
-    return train_bank(toy_records_for, FAULTS, strengths={1: 0.75, 3: 1.0}, lm_params=LM)
+    return toy_bank(toy_records_for, FAULTS, strengths={1: 0.75, 3: 1.0}, lm_params=LM)
 
 
 def _stream(streamer, rec):
@@ -107,9 +105,9 @@ def test_parallel_start_and_resync(bank):
 def test_mixed_structures_stream_equals_batch():
     recs = toy_records_for(0)
     train, val, _ = split_records(recs)
-    m1 = NARXModel((4, 2), epochs=5, random_state=1).fit(train, val)
-    m2 = NARXModel((3,), separate_outputs=True, epochs=5, random_state=2).fit(train, val)
-    m3 = NARXModel((4, 2), epochs=5, random_state=3).fit(train, val)
+    m1 = toy_model((4, 2), epochs=5, random_state=1).fit(train, val)
+    m2 = toy_model((3,), separate_outputs=True, epochs=5, random_state=2).fit(train, val)
+    m3 = toy_model((4, 2), epochs=5, random_state=3).fit(train, val)
     b = ModelBank([BankModel(0, m1), BankModel(2, m2), BankModel(5, m3)])
     rec = toy_record(100, seed=5)
     for mode in ("series-parallel", "parallel"):
@@ -125,7 +123,7 @@ def test_mixed_structures_stream_equals_batch():
 def test_bank_rejects_duplicates_and_mixed_lags(bank):
     with pytest.raises(ValueError, match="distinct"):
         ModelBank([bank.models[0], bank.models[0]])
-    other = NARXModel((2,), output_lags=(1, 2), epochs=2).fit(toy_record(50))
+    other = toy_model((2,), output_lags=(1, 2), epochs=2).fit(toy_record(50))
     with pytest.raises(ValueError, match="lags"):
         ModelBank([bank.models[0], BankModel(4, other)])
 
@@ -271,7 +269,7 @@ def test_tampered_metadata_is_refused(saved):
 def test_training_does_not_depend_on_jobs(bank):
     progress = []
     records_for = functools.partial(toy_records_for, n=300)
-    b2 = train_bank(
+    b2 = toy_bank(
         records_for,
         FAULTS,
         strengths={1: 0.75, 3: 1.0},
@@ -294,7 +292,7 @@ def test_training_does_not_depend_on_jobs(bank):
 
 def test_train_bank_with_pressure_predictors_saves_and_loads(tmp_path):
     records_for = functools.partial(toy_records_for, n=200)
-    b = train_bank(records_for, [0, 1], lm_params=LM, pressure_taps=np.int64(3))
+    b = toy_bank(records_for, [0, 1], lm_params=LM, pressure_taps=np.int64(3))
     assert b.settings["training"]["pressure_taps"] == 3
     assert all(m.model.pressure_taps_ == 3 for m in b.models)
     b.save(tmp_path / "bank")
@@ -303,20 +301,20 @@ def test_train_bank_with_pressure_predictors_saves_and_loads(tmp_path):
     np.testing.assert_array_equal(loaded.residuals(rec), b.residuals(rec))
     assert np.isnan(b.residuals(rec)[:3]).all()
     with pytest.raises(ValueError, match="pressure_taps"):
-        train_bank(records_for, [0], lm_params=LM, pressure_taps=-1)
+        toy_bank(records_for, [0], lm_params=LM, pressure_taps=-1)
 
 
 def test_train_bank_passes_restarts_to_every_model(tmp_path):
     records_for = functools.partial(toy_records_for, n=200)
-    b = train_bank(records_for, [0, 2], lm_params=LM, n_restarts=np.int64(2))
+    b = toy_bank(records_for, [0, 2], lm_params=LM, n_restarts=np.int64(2))
     assert b.settings["training"]["n_restarts"] == 2
     assert all([len(s) for s in m.model.restart_mse_] == [2] for m in b.models)
     b.save(tmp_path / "bank")
     loaded = ModelBank.load(tmp_path / "bank")
     assert [m.model.restart_mse_ for m in loaded.models] == [m.model.restart_mse_ for m in b.models]
     with pytest.raises(ValueError, match="n_restarts"):
-        train_bank(records_for, [0], lm_params=LM, n_restarts=0)
-    mean = train_bank(records_for, [0, 2], lm_params=LM, n_restarts=2, combine_restarts="mean")
+        toy_bank(records_for, [0], lm_params=LM, n_restarts=0)
+    mean = toy_bank(records_for, [0, 2], lm_params=LM, n_restarts=2, combine_restarts="mean")
     assert mean.settings["training"]["combine_restarts"] == "mean"
     assert all(m.model.combine_restarts == "mean" for m in mean.models)
     # the same restarts, averaged instead of chosen among
@@ -327,13 +325,13 @@ def test_train_bank_passes_restarts_to_every_model(tmp_path):
         ModelBank.load(tmp_path / "mean").estimates(rec), mean.estimates(rec)
     )
     with pytest.raises(ValueError, match="combine_restarts"):
-        train_bank(records_for, [0], lm_params=LM, combine_restarts="median")
+        toy_bank(records_for, [0], lm_params=LM, combine_restarts="median")
 
 
 def test_bank_of_three_outputs_streams_saves_and_refuses_mixed_outputs(tmp_path):
     records_for = functools.partial(toy_records_for, n=200)
     outputs = ("X", "F", "Ps")
-    b = train_bank(
+    b = toy_bank(
         records_for, [0, 1], lm_params=LM, outputs=outputs, feedback_outputs=("X", "F"),
         separate_outputs=True,
     )  # fmt: skip
@@ -350,7 +348,7 @@ def test_bank_of_three_outputs_streams_saves_and_refuses_mixed_outputs(tmp_path)
         b.streamer().update(U[:2], Y[:2, :2])
     b.save(tmp_path / "bank")
     np.testing.assert_array_equal(ModelBank.load(tmp_path / "bank").residuals(rec), res)
-    two = NARXModel((3,), epochs=3).fit(records_for(0))
+    two = toy_model((3,), epochs=3).fit(records_for(0))
     with pytest.raises(ValueError, match="outputs"):
         ModelBank([b.models[0], BankModel(2, two)])
     with pytest.raises(ValueError, match="missing columns"):

@@ -12,7 +12,7 @@ from nnfdi.nn import (
     split_records,
 )
 
-from ._data import toy_record
+from ._data import toy_model, toy_record
 from ._reference import narx_parallel_reference, predicted_pressures_reference
 
 
@@ -20,7 +20,7 @@ from ._reference import narx_parallel_reference, predicted_pressures_reference
 def linear_model():
     rec = toy_record(600, seed=1, linear=True)
     train, val, _ = split_records(rec)
-    return NARXModel((6, 3), epochs=200, random_state=0).fit(train, val)
+    return toy_model((6, 3), epochs=200, random_state=0).fit(train, val)
 
 
 def test_regressor_layout_and_names():
@@ -107,7 +107,7 @@ def test_series_parallel_vs_parallel_on_linear_system(linear_model):
 def test_without_output_feedback_both_modes_agree():
     rec = toy_record(300, seed=2)
     train, val, test = split_records(rec)
-    m = NARXModel((4,), input_lags=(0, 1, 2), output_lags=(), epochs=20).fit(train, val)
+    m = toy_model((4,), input_lags=(0, 1, 2), output_lags=(), epochs=20).fit(train, val)
     assert m.max_lag_ == 2 and m.n_regressors_ == 12
     a, b = m.predict(rec, "series-parallel"), m.predict(rec, "parallel")
     np.testing.assert_array_equal(a, b)
@@ -117,7 +117,7 @@ def test_without_output_feedback_both_modes_agree():
 def test_separate_outputs_and_round_trip():
     rec = toy_record(300, seed=3)
     train, val, _ = split_records(rec)
-    m = NARXModel((5, 2), separate_outputs=True, epochs=15, random_state=4).fit(train, val)
+    m = toy_model((5, 2), separate_outputs=True, epochs=15, random_state=4).fit(train, val)
     assert len(m.networks_) == 2 and [s[-1] for s in m.structure_] == [1, 1]
     assert not np.array_equal(m.networks_[0].weights_[:5], m.networks_[1].weights_[:5])
     Phi, _, idx = build_regressors(rec)
@@ -129,8 +129,8 @@ def test_separate_outputs_and_round_trip():
 
 def test_narx_seed_reproducibility():
     rec = toy_record(200, seed=5)
-    a = NARXModel((3,), epochs=10, random_state=9).fit(rec)
-    b = NARXModel((3,), epochs=10, random_state=9).fit(rec)
+    a = toy_model((3,), epochs=10, random_state=9).fit(rec)
+    b = toy_model((3,), epochs=10, random_state=9).fit(rec)
     np.testing.assert_array_equal(a.networks_[0].weights_, b.networks_[0].weights_)
 
 
@@ -138,8 +138,8 @@ def test_restarts_keep_the_lowest_validation_mse_and_round_trip():
     rec = toy_record(300, seed=13)
     train, val, _ = split_records(rec)
     kw = {"hidden_layer_sizes": (4, 2), "separate_outputs": True, "epochs": 15, "random_state": 6}
-    one = NARXModel(**kw).fit(train, val)
-    three = NARXModel(**kw, n_restarts=3).fit(train, val)
+    one = toy_model(**kw).fit(train, val)
+    three = toy_model(**kw, n_restarts=3).fit(train, val)
     assert [len(s) for s in one.restart_mse_] == [1, 1]
     assert [len(s) for s in three.restart_mse_] == [3, 3]
     kept = []
@@ -153,13 +153,13 @@ def test_restarts_keep_the_lowest_validation_mse_and_round_trip():
         if kept[-1] == 0:
             np.testing.assert_array_equal(three.networks_[k].weights_, one.networks_[k].weights_)
     assert kept != [0, 0]  # these seeds exercise the choice of a later restart
-    again = NARXModel(**kw, n_restarts=3).fit(train, val)
+    again = toy_model(**kw, n_restarts=3).fit(train, val)
     assert again.restart_mse_ == three.restart_mse_
     loaded = NARXModel.from_dict(three.to_dict())
     assert loaded.n_restarts == 3 and loaded.restart_mse_ == three.restart_mse_
     np.testing.assert_array_equal(loaded.predict(rec), three.predict(rec))
     # without validation records the training MSE chooses
-    no_val = NARXModel(**kw, n_restarts=2).fit(train)
+    no_val = toy_model(**kw, n_restarts=2).fit(train)
     for net, scores in zip(no_val.networks_, no_val.restart_mse_, strict=True):
         assert net.train_mse_ == min(scores)
 
@@ -175,8 +175,8 @@ def test_mean_of_restarts_averages_every_restart_and_runs_in_the_kernel():
         "epochs": 15,
         "random_state": 6,
     }
-    best = NARXModel(**kw, n_restarts=3).fit(train, val)
-    mean = NARXModel(**kw, n_restarts=3, combine_restarts="mean").fit(train, val)
+    best = toy_model(**kw, n_restarts=3).fit(train, val)
+    mean = toy_model(**kw, n_restarts=3, combine_restarts="mean").fit(train, val)
     assert mean.restart_mse_ == best.restart_mse_
     assert [s[1:] for s in mean.structure_] == [(12, 6, 1), (12, 6, 1)]
     # the members are the restarts that "best" chose among: rebuild them
@@ -209,8 +209,8 @@ def test_mean_of_restarts_averages_every_restart_and_runs_in_the_kernel():
     assert loaded.combine_restarts == "mean"
     np.testing.assert_array_equal(loaded.predict(rec), mean.predict(rec))
     # one restart: "mean" is the single network
-    single = NARXModel(**kw, combine_restarts="mean").fit(train, val)
-    one = NARXModel(**kw).fit(train, val)
+    single = toy_model(**kw, combine_restarts="mean").fit(train, val)
+    one = toy_model(**kw).fit(train, val)
     np.testing.assert_array_equal(single.predict(rec), one.predict(rec))
 
 
@@ -218,7 +218,7 @@ def test_mean_of_restarts_leaves_out_a_diverged_restart(monkeypatch):
     rec = toy_record(200, seed=15)
     train, val, _ = split_records(rec)
     kw = {"hidden_layer_sizes": (3,), "epochs": 5, "random_state": 2, "n_restarts": 3}
-    plain = NARXModel(**kw, combine_restarts="mean").fit(train, val)
+    plain = toy_model(**kw, combine_restarts="mean").fit(train, val)
     build = NARXModel._network
     diverged = derive_seed(2, 1)  # restart 1 of the joint network
 
@@ -238,7 +238,7 @@ def test_mean_of_restarts_leaves_out_a_diverged_restart(monkeypatch):
         return net
 
     monkeypatch.setattr(NARXModel, "_network", network)
-    model = NARXModel(**kw, combine_restarts="mean").fit(train, val)
+    model = toy_model(**kw, combine_restarts="mean").fit(train, val)
     assert np.isnan(model.restart_mse_[0][1])
     assert model.structure_[0][1:] == (6, 2)  # restarts 0 and 2 only
     est = model.predict(rec)
@@ -248,7 +248,7 @@ def test_mean_of_restarts_leaves_out_a_diverged_restart(monkeypatch):
 
 def test_models_saved_before_restarts_load_and_bad_restarts_raise():
     rec = toy_record(200, seed=14)
-    m = NARXModel((3,), epochs=5, n_restarts=2).fit(rec)
+    m = toy_model((3,), epochs=5, n_restarts=2).fit(rec)
     d = m.to_dict()
     del d["meta"]["restart_mse"], d["meta"]["params"]["n_restarts"]
     old = NARXModel.from_dict(d)
@@ -259,10 +259,10 @@ def test_models_saved_before_restarts_load_and_bad_restarts_raise():
         NARXModel.from_dict(d)
     for bad in (0, 1.5, True, None):
         with pytest.raises(ValueError, match="n_restarts"):
-            NARXModel((3,), n_restarts=bad).fit(rec)
+            toy_model((3,), n_restarts=bad).fit(rec)
     for bad in ("average", None, 1):
         with pytest.raises(ValueError, match="combine_restarts"):
-            NARXModel((3,), combine_restarts=bad).fit(rec)
+            toy_model((3,), combine_restarts=bad).fit(rec)
     d = m.to_dict()
     del d["meta"]["params"]["combine_restarts"]
     assert NARXModel.from_dict(d).combine_restarts == "best"
@@ -271,8 +271,8 @@ def test_models_saved_before_restarts_load_and_bad_restarts_raise():
 def test_bad_lags_and_mode_raise():
     rec = toy_record(50, seed=0)
     with pytest.raises(ValueError, match="output_lags"):
-        NARXModel(output_lags=(0,)).fit(rec)
-    m = NARXModel((2,), epochs=2).fit(rec)
+        toy_model(output_lags=(0,)).fit(rec)
+    m = toy_model((2,), epochs=2).fit(rec)
     with pytest.raises(ValueError, match="mode"):
         m.predict(rec, mode="free")
 
@@ -281,7 +281,7 @@ def test_bad_lags_and_mode_raise():
 def position_model():
     rec = toy_record(400, seed=11)
     train, val, _ = split_records(rec)
-    return NARXModel(
+    return toy_model(
         (5, 3), separate_outputs=True, flow_from_position=True, epochs=30, random_state=2
     ).fit(train, val)
 
@@ -317,9 +317,9 @@ def test_flow_from_position_round_trip_and_validation(position_model):
     for mode in ("series-parallel", "parallel"):
         np.testing.assert_array_equal(m2.predict(rec, mode), position_model.predict(rec, mode))
     with pytest.raises(ValueError, match="separate_outputs"):
-        NARXModel(flow_from_position=True).fit(rec)
+        toy_model(flow_from_position=True).fit(rec)
     with pytest.raises(ValueError, match="flow_from_position"):
-        NARXModel(separate_outputs=True, flow_from_position=1).fit(rec)
+        toy_model(separate_outputs=True, flow_from_position=1).fit(rec)
     d = position_model.to_dict()
     d["meta"]["params"]["flow_from_position"] = False
     with pytest.raises(ValueError, match="inputs do not match"):
@@ -392,7 +392,7 @@ def test_pressure_predictor_reduces_dgen_transducer_noise():
 def predictor_model():
     rec = toy_record(400, seed=16)
     train, val, _ = split_records(rec)
-    return NARXModel(
+    return toy_model(
         (4,), separate_outputs=True, flow_from_position=True, pressure_taps=4, epochs=20
     ).fit(train, val)
 
@@ -435,7 +435,7 @@ def test_pressure_predictor_refuses_short_or_nan_records():
 @pytest.mark.parametrize("bad", [-1, 2.5, "3", True])
 def test_bad_pressure_taps_raise(bad):
     with pytest.raises(ValueError, match="pressure_taps"):
-        NARXModel(pressure_taps=bad).fit(toy_record(50, seed=0))
+        toy_model(pressure_taps=bad).fit(toy_record(50, seed=0))
 
 
 # ----------------------------------------------------------------------------- more outputs
@@ -460,8 +460,8 @@ def test_a_third_output_leaves_the_x_and_f_networks_unchanged(position):
     rec = toy_record(300, seed=4)
     train, val, _ = split_records(rec)
     kw = dict(separate_outputs=True, flow_from_position=position, epochs=15, random_state=3)
-    two = NARXModel((4,), **kw).fit(train, val)
-    three = NARXModel((4,), outputs=("X", "F", "Ps"), feedback_outputs=("X", "F"), **kw).fit(
+    two = toy_model((4,), **kw).fit(train, val)
+    three = toy_model((4,), outputs=("X", "F", "Ps"), feedback_outputs=("X", "F"), **kw).fit(
         train, val
     )
     assert three.outputs_ == ("X", "F", "Ps") and three.n_feedback_ == 2
@@ -483,7 +483,7 @@ def test_joint_network_with_three_outputs_and_strength_input():
     rec = toy_record(300, seed=6)
     rec["strength"] = np.linspace(0, 1, len(rec))
     train, val, _ = split_records(rec)
-    model = NARXModel(
+    model = toy_model(
         (5,), outputs=("X", "F", "Ps"), feedback_outputs=("X",), strength_input=True, epochs=10
     ).fit(train, val)
     assert model.structure_ == [(model.networks_[0].n_features_in_, 5, 3)]
@@ -508,13 +508,13 @@ def test_joint_network_with_three_outputs_and_strength_input():
 )
 def test_bad_outputs_raise(outputs, feedback, match):
     with pytest.raises(ValueError, match=match):
-        NARXModel(outputs=outputs, feedback_outputs=feedback).fit(toy_record(50))
+        toy_model(outputs=outputs, feedback_outputs=feedback).fit(toy_record(50))
 
 
 def test_models_saved_before_outputs_existed_load_with_x_and_f():
     rec = toy_record(200, seed=8)
     train, val, _ = split_records(rec)
-    model = NARXModel((3,), epochs=5).fit(train, val)
+    model = toy_model((3,), epochs=5).fit(train, val)
     data = model.to_dict()
     del data["meta"]["params"]["outputs"], data["meta"]["params"]["feedback_outputs"]
     old = NARXModel.from_dict(data)

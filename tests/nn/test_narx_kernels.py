@@ -5,10 +5,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from nnfdi.nn import BankModel, ModelBank, NARXModel, split_records
+from nnfdi.nn import BankModel, ModelBank, split_records
 from nnfdi.nn._narx_kernels import _tanh_block
 
-from ._data import toy_record
+from ._data import toy_model, toy_record
 from ._reference import narx_parallel_reference
 
 
@@ -50,13 +50,13 @@ def mixed_bank(request):
     if with_ps:
         kw.update(outputs=("X", "F", "Ps"), feedback_outputs=("X", "F"))
     models = [
-        NARXModel((4, 2), random_state=1, **kw).fit(train, val),
-        NARXModel((3,), separate_outputs=True, random_state=2, **kw).fit(train, val),
-        NARXModel((4, 2), random_state=3, **kw).fit(ftrain, fval),
-        NARXModel((4, 2), separate_outputs=True, flow_from_position=True, random_state=4, **kw).fit(
+        toy_model((4, 2), random_state=1, **kw).fit(train, val),
+        toy_model((3,), separate_outputs=True, random_state=2, **kw).fit(train, val),
+        toy_model((4, 2), random_state=3, **kw).fit(ftrain, fval),
+        toy_model((4, 2), separate_outputs=True, flow_from_position=True, random_state=4, **kw).fit(
             train, val
         ),
-        NARXModel((4, 2), separate_outputs=True, random_state=5, **kw).fit(ftrain, fval),
+        toy_model((4, 2), separate_outputs=True, random_state=5, **kw).fit(ftrain, fval),
     ]
     assert models[2].networks_[0].input_mask_.sum() < models[0].networks_[0].input_mask_.sum()
     return ModelBank([BankModel(i, m) for i, m in enumerate(models)])
@@ -109,8 +109,8 @@ def test_nan_regressor_gives_nan_estimates(mixed_bank):
 
 def test_models_with_different_pressure_taps_do_not_share_a_bank():
     train, val, _ = split_records(toy_record(200, seed=25))
-    a = NARXModel((3,), epochs=2, pressure_taps=2).fit(train, val)
-    b = NARXModel((3,), epochs=2, pressure_taps=4).fit(train, val)
+    a = toy_model((3,), epochs=2, pressure_taps=2).fit(train, val)
+    b = toy_model((3,), epochs=2, pressure_taps=4).fit(train, val)
     with pytest.raises(ValueError, match="pressure_taps"):
         ModelBank([BankModel(0, a), BankModel(1, b)])
 

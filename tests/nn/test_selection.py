@@ -3,13 +3,12 @@ import pytest
 
 from nnfdi.nn import (
     DEFAULT_CANDIDATES,
-    NARXModel,
     prune_hidden_units,
     select_structure,
     split_records,
 )
 
-from ._data import toy_record
+from ._data import toy_model, toy_record
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +51,7 @@ def test_selection_picks_smallest_within_tolerance(data, tol):
 
 def test_pruning_removes_units_within_tolerance(data):
     train, val, _ = data
-    model = NARXModel((6, 3), epochs=40, random_state=0).fit(train, val)
+    model = toy_model((6, 3), epochs=40, random_state=0).fit(train, val)
     tol = 0.5
     res = prune_hidden_units(model, train, val, tol=tol)
     assert len(res.removed) == int(res.table["accepted"].sum()) >= 1
@@ -69,14 +68,14 @@ def test_pruning_removes_units_within_tolerance(data):
 
 def test_pruning_respects_max_trials(data):
     train, val, _ = data
-    model = NARXModel((3, 2), epochs=10, random_state=0).fit(train, val)
+    model = toy_model((3, 2), epochs=10, random_state=0).fit(train, val)
     res = prune_hidden_units(model, train, val, tol=0.0, max_trials=2)
     assert len(res.table) <= 2
 
 
 def test_pruning_keeps_the_pressure_predictors(data):
     train, val, _ = data
-    model = NARXModel(
+    model = toy_model(
         (4,), separate_outputs=True, flow_from_position=True, pressure_taps=3, epochs=20
     ).fit(train, val)
     res = prune_hidden_units(model, train, val, tol=0.5)

@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pandas as pd
 
+from nnfdi import defaults as D
 from nnfdi.damadics.excitation import multisine_inputs, random_step_inputs
 from nnfdi.damadics.faults import STRENGTH_GRID, FaultProfile, fault_info
 from nnfdi.damadics.inputs import InputSignals, dgen_inputs
@@ -34,8 +35,9 @@ __all__ = [
 ]
 
 EXCITATIONS = ("dgen", "multisine", "steps")
-#: Records per model when ``RecordSettings.excitations`` is None, by noise on/off.
-DEFAULT_EXCITATIONS = {True: ("dgen", "dgen"), False: ("dgen",)}
+#: Records per model when ``RecordSettings.excitations`` is None, by noise on/off: the
+#: project's default (``nnfdi.defaults.EXCITATIONS``) for both.
+DEFAULT_EXCITATIONS = {True: D.EXCITATIONS, False: D.EXCITATIONS}
 PURPOSES = ("train", "calibrate", "test")
 RECORD_COLUMNS = ["t", "CV", "P1", "P2", "T1", "X", "F"]
 #: Column of the chamber-pressure transducer Ps' (ExtAct, normalised by its 1 MPa span, with
@@ -62,11 +64,11 @@ class RecordSettings:
         docs/models.md), at three times the training time.
     excitations : tuple of str or None
         One record per entry, from ``"dgen"``, ``"multisine"``, ``"steps"``.
-        None (the default) gives ``DEFAULT_EXCITATIONS[noise]``: two DGen
-        records with different noise seeds when the transducer noise is on,
-        one when it is off (noise-free DGen records would repeat each other).
-        The DGen sinusoids are the conditions the benchmark's FDI runs in; the
-        second noisy record brings NNFM(0)'s flow residual on fresh noise from
+        None (the default) gives ``DEFAULT_EXCITATIONS[noise]``: one DGen
+        record. Noisy records of the same excitation differ in their noise
+        (noise-free DGen records would repeat each other). The DGen sinusoids
+        are the conditions the benchmark's FDI runs in; a second noisy DGen
+        record (the ``accurate`` preset) brings NNFM(0)'s flow residual on fresh noise from
         1.50-1.57 to 1.45-1.50 sigma (three seeds,
         docs/models.md) at about three times the training time (twice the samples,
         and early stopping comes later: a median of 367 epochs against 216
@@ -83,7 +85,7 @@ class RecordSettings:
         Base seed.
     """
 
-    duration_s: float = 12000.0
+    duration_s: float = D.RECORD_DURATION_S
     excitations: tuple[str, ...] | None = None
     noise: bool = True
     discard_s: float = 20.0

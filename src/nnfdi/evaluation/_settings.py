@@ -78,24 +78,9 @@ class ShowcaseScenario:
 
 
 def _model(**changes) -> ModelSettings:
-    """The project's model defaults (docs/models.md), spelt out so that the
-    fingerprint and the report do not depend on library defaults."""
-    base = {
-        "hidden_layer_sizes": (10, 8),
-        "input_lags": (0, 1, 2),
-        "output_lags": (1,),
-        "separate_outputs": True,
-        "flow_from_position": True,
-        "pressure_taps": 20,
-        "n_restarts": 1,
-        "combine_restarts": "best",
-        "residual_mode": "series-parallel",
-        "epochs": 1000,
-        "max_fail": 6,
-        "fractions": (0.7, 0.15, 0.15),
-        "fault_models": "strength",
-    }
-    return ModelSettings(**{**base, **changes})
+    """The project's model defaults (``nnfdi.defaults``) with some changes; the fingerprint
+    and the report hold every value, so a change of the defaults shows in both."""
+    return ModelSettings(**changes)
 
 
 def _default_showcase() -> tuple[ShowcaseScenario, ...]:

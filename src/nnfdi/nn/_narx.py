@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from nnfdi import defaults as D
+
 from . import _narx_kernels as NK
 from ._estimator import (
     _LM_CONSTRAINTS,
@@ -697,9 +699,12 @@ def _check_mode(mode):
 class NARXModel(ParamsMixin):
     """NARX neural model of the actuator: ``[CV, P1, P2, T1, X, F] -> [X, F](t)``.
 
+    The defaults are the project's (``nnfdi.defaults``), the same as ``nnfdi
+    train`` and ``ModelSettings``.
+
     Parameters
     ----------
-    hidden_layer_sizes : tuple of int, default (6, 3)
+    hidden_layer_sizes : tuple of int, default (10, 8)
         Hidden layer widths of each network.
     outputs : tuple of str, default ("X", "F")
         Record columns the model estimates, X first; ``("X", "F", "Ps")``
@@ -710,18 +715,18 @@ class NARXModel(ParamsMixin):
         on Ps') is hidden from a model that feeds the faulty signal back, so
         Ps' is best estimated without its own past: ``feedback_outputs=("X",
         "F")``.
-    input_lags : tuple of int, default (0,)
+    input_lags : tuple of int, default (0, 1, 2)
         Lags of the inputs ``CV, P1, P2, T1``.
     output_lags : tuple of int, default (1,)
         Lags of the outputs ``X, F`` fed back; ``()`` for no output feedback.
-    separate_outputs : bool, default False
-        False: one network with two outputs; True: one network per output.
-    flow_from_position : bool, default False
+    separate_outputs : bool, default True
+        False: one network with all outputs; True: one network per output.
+    flow_from_position : bool, default True
         The flow network (and the network of every later output) also takes
         the position X(t): measured in series-parallel evaluation, the model's
         own estimate of X(t) in parallel (free-run) evaluation. Needs
         ``separate_outputs=True``.
-    pressure_taps : int, default 0
+    pressure_taps : int, default 20
         With ``N > 0``, linear one-step predictors of P1 and P2 from their own
         past N samples are fitted on the training records
         (``fit_pressure_predictor``), and the predicted pressures at each
@@ -826,16 +831,16 @@ class NARXModel(ParamsMixin):
 
     def __init__(
         self,
-        hidden_layer_sizes=(6, 3),
+        hidden_layer_sizes=D.HIDDEN_LAYER_SIZES,
         outputs=OUTPUT_COLUMNS,
         feedback_outputs=None,
-        input_lags=(0,),
-        output_lags=(1,),
-        separate_outputs=False,
-        flow_from_position=False,
-        pressure_taps=0,
-        n_restarts=1,
-        combine_restarts="best",
+        input_lags=D.INPUT_LAGS,
+        output_lags=D.OUTPUT_LAGS,
+        separate_outputs=D.SEPARATE_OUTPUTS,
+        flow_from_position=D.FLOW_FROM_POSITION,
+        pressure_taps=D.PRESSURE_TAPS,
+        n_restarts=D.N_RESTARTS,
+        combine_restarts=D.COMBINE_RESTARTS,
         strength_input=False,
         epochs=1000,
         goal=0.0,

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from nnfdi import defaults as D
+
 from ._estimator import _is_int, _is_real
 from ._lm import LM_DEFAULTS
 from ._narx import (
@@ -822,16 +824,16 @@ def train_bank(
     records_for,
     fault_numbers,
     strengths=None,
-    hidden_layer_sizes=(6, 3),
+    hidden_layer_sizes=D.HIDDEN_LAYER_SIZES,
     outputs=OUTPUT_COLUMNS,
     feedback_outputs=None,
-    input_lags=(0,),
-    output_lags=(1,),
-    separate_outputs=False,
-    flow_from_position=False,
-    pressure_taps=0,
-    n_restarts=1,
-    combine_restarts="best",
+    input_lags=D.INPUT_LAGS,
+    output_lags=D.OUTPUT_LAGS,
+    separate_outputs=D.SEPARATE_OUTPUTS,
+    flow_from_position=D.FLOW_FROM_POSITION,
+    pressure_taps=D.PRESSURE_TAPS,
+    n_restarts=D.N_RESTARTS,
+    combine_restarts=D.COMBINE_RESTARTS,
     strength_input=False,
     strength_grid=None,
     fractions=(0.7, 0.15, 0.15),
@@ -857,12 +859,12 @@ def train_bank(
         Fault strength of each model's data (metadata only): one value for all
         faulty models, a dict by fault number or one entry per fault number.
     hidden_layer_sizes, outputs, feedback_outputs, input_lags, output_lags
-        ``NARXModel`` structure.
+        ``NARXModel`` structure (defaults: ``nnfdi.defaults``, as ``NARXModel``).
     separate_outputs, flow_from_position, pressure_taps
         ``NARXModel`` structure.
-    n_restarts : int >= 1, default 1
+    n_restarts : int >= 1
         Networks trained per output of each model (``NARXModel``).
-    combine_restarts : {"best", "mean"}, default "best"
+    combine_restarts : {"best", "mean"}
         Keep the restart with the lowest validation MSE, or the mean of all
         restarts as one network (``NARXModel``).
     strength_input : bool, default False
