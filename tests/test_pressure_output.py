@@ -95,3 +95,26 @@ def test_monitor_reads_the_ps_column(banks):
     assert any("f14" in line for line in said)
     with pytest.raises(ValueError, match="Ps"):
         list(monitor_stream(with_ps, [line.rsplit(",", 1)[0] for line in lines]))
+
+
+def test_fixed_strength_bank_with_ps_streams_fused_as_batch():
+    # fixed-strength models take the fused monitor kernel, of any number of outputs
+    bank = train_damadics_bank(
+        "f14",
+        ModelSettings(hidden_layer_sizes=(4,), pressure_taps=5, fault_models="fixed",
+                      outputs=("X", "F", "Ps")),
+        records=RecordSettings(duration_s=1500.0, excitations=("dgen",)),
+    )  # fmt: skip
+    calibrate_damadics_bank(bank, CALIBRATION)
+    rec = _f14_record(seed=33)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        batch = Diagnoser(bank, window=50.0).run(rec).table
+    monitor = Diagnoser(bank, window=50.0).monitor()
+    streamed = [monitor.update(row) for row in rec.to_dict("records")]
+    assert monitor._fused is not None  # the fused path ran
+    assert [s.detected for s in streamed] == list(batch["detected"])
+    np.testing.assert_array_equal(
+        [s.probabilities.get("f14", np.nan) for s in streamed], batch["P_f14"].to_numpy()
+    )
+    assert batch["detected"].iloc[-1] and streamed[-1].most_probable == "f14"

@@ -1080,7 +1080,7 @@ class Monitor:
 
     def _start_streamer(self):
         self._streamer = self._diagnoser.bank.streamer(mode=self._diagnoser.mode)
-        fusable = self._plan.n_outputs == 2 and self._strength_stream is None
+        fusable = self._strength_stream is None
         if fusable and hasattr(self._streamer, "one_stream_kernel"):
             # a bank of nnfdi.nn NARX models: evaluated inside the decision kernel
             fc, ic, nst, ctl = self._streamer.one_stream_kernel()

@@ -32,15 +32,16 @@ def _monitor_sample_packed(values, missing, fc, ic, nst, ctl, r, fbuf, ibuf, off
 
     Parameters
     ----------
-    values : (6,) CV, P1, P2, T1, X, F (held values for a missing sample).
+    values : (4 + n_outputs,) CV, P1, P2, T1, X, F, ... (held values for a missing sample).
     missing : bool, the sample is missing (its residuals are NaN).
     fc, ic, nst, ctl : the bank and its one-stream state
         (``nnfdi.nn._narx_kernels.one_stream_buffers``), updated.
-    r : (n_models, 2) scratch; holds the residuals afterwards.
+    r : (n_models, n_outputs) scratch; holds the residuals afterwards.
     fbuf, ibuf, offsets : the monitor's packed decision state, updated.
     """
-    bank_step(values[:4], values[4:6], r, fc, ic, nst, ctl)
+    ny = r.shape[1]
+    bank_step(values[:4], values[4 : 4 + ny], r, fc, ic, nst, ctl)
     for m in range(r.shape[0]):
-        for q in range(2):
+        for q in range(ny):
             r[m, q] = np.nan if missing else values[4 + q] - r[m, q]
     _diagnose_sample_packed(r, fbuf, ibuf, offsets)
