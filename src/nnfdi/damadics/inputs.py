@@ -19,6 +19,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from nnfdi.schema import INPUT_COLUMNS
+
 __all__ = [
     "INPUT_COLUMNS",
     "InputError",
@@ -28,8 +30,6 @@ __all__ = [
     "read_table",
     "series_inputs",
 ]
-
-INPUT_COLUMNS = ("CV", "P1", "P2", "T1")
 
 
 class InputError(ValueError):

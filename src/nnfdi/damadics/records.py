@@ -16,10 +16,17 @@ import numpy as np
 import pandas as pd
 
 from nnfdi import defaults as D
+from nnfdi import schema
 from nnfdi.damadics.excitation import multisine_inputs, random_step_inputs
 from nnfdi.damadics.faults import STRENGTH_GRID, FaultProfile, fault_info
 from nnfdi.damadics.inputs import InputSignals, dgen_inputs
 from nnfdi.damadics.simulator import simulate
+from nnfdi.schema import (
+    KNOWN_OUTPUTS,
+    OUTPUT_COLUMNS,
+    PRESSURE_COLUMN,
+    STRENGTH_COLUMN,
+)
 
 __all__ = [
     "DEFAULT_EXCITATIONS",
@@ -39,16 +46,10 @@ EXCITATIONS = ("dgen", "multisine", "steps")
 #: project's default (``nnfdi.defaults.EXCITATIONS``) for both.
 DEFAULT_EXCITATIONS = {True: D.EXCITATIONS, False: D.EXCITATIONS}
 PURPOSES = ("train", "calibrate", "test")
-RECORD_COLUMNS = ["t", "CV", "P1", "P2", "T1", "X", "F"]
-#: Column of the chamber-pressure transducer Ps' (ExtAct, normalised by its 1 MPa span, with
-#: its transducer noise and f14) that simulated records carry after ``RECORD_COLUMNS``.
-PRESSURE_COLUMN = "Ps"
 #: Outputs a model of the actuator may estimate: X, F and the chamber-pressure Ps'.
-OUTPUTS = ("X", "F", PRESSURE_COLUMN)
+OUTPUTS = KNOWN_OUTPUTS
 #: Shortest kept part of a strength segment [s]: below it lags and taps leave almost no row.
 MIN_SEGMENT_S = 60.0
-#: Column of the unsigned fault strength fs(t) in the records of strength-aware models.
-STRENGTH_COLUMN = "strength"
 
 
 @dataclass(frozen=True)
@@ -117,9 +118,9 @@ class RecordSettings:
         return d
 
 
-def record_columns(outputs=("X", "F")) -> list[str]:
+def record_columns(outputs=OUTPUT_COLUMNS) -> list[str]:
     """Columns of a record for models of the outputs ``outputs``: t, CV, P1, P2, T1, outputs."""
-    return [*RECORD_COLUMNS[:5], *outputs]
+    return list(schema.record_columns(outputs))
 
 
 def record_frame(simulated: pd.DataFrame, outputs=OUTPUTS) -> pd.DataFrame:

@@ -12,6 +12,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from nnfdi.schema import INPUT_COLUMNS, OUTPUT_COLUMNS, RECORD_COLUMNS, record_columns
+
 __all__ = [
     "RECORD_COLUMNS",
     "INPUT_COLUMNS",
@@ -34,14 +36,8 @@ __all__ = [
     "record_columns",
 ]
 
-#: Columns of a record of a bank of the default outputs: time in s, then the normalised
-#: transducer outputs in [0, 1] (``record_columns`` for a bank's own outputs).
-RECORD_COLUMNS = ("t", "CV", "P1", "P2", "T1", "X", "F")
-#: Input columns U(t) of the models, in the order the streamer expects them.
-INPUT_COLUMNS = ("CV", "P1", "P2", "T1")
-#: Default measured outputs Y(t); residual index k follows a bank's ``outputs`` (k = 0: X,
-#: k = 1: F, k = 2: Ps' when the bank has it).
-OUTPUT_COLUMNS = ("X", "F")
+# The columns of a record (``nnfdi.schema``); residual index k follows a bank's ``outputs``
+# (k = 0: X, k = 1: F, k = 2: Ps' when the bank has it).
 #: Label of the fault-free model NNFM(0) and of the fault-free signature.
 FAULT_FREE = "fault-free"
 #: Key of the decision-engine section in ``bank.calibration``.
@@ -53,11 +49,6 @@ CALIBRATION_FORMAT = "nnfdi.fdi/1"
 def bank_outputs(bank) -> tuple[str, ...]:
     """The outputs of a bank's residuals, in order: ``bank.outputs``, else ("X", "F")."""
     return tuple(getattr(bank, "outputs", OUTPUT_COLUMNS))
-
-
-def record_columns(outputs=OUTPUT_COLUMNS) -> tuple[str, ...]:
-    """Columns a record needs for a bank of outputs ``outputs``: t, the inputs, the outputs."""
-    return ("t", *INPUT_COLUMNS, *outputs)
 
 
 def entry_names(outputs=OUTPUT_COLUMNS):

@@ -32,7 +32,7 @@ mean_network
 
 NARX models of the actuator
 ---------------------------
-INPUT_COLUMNS, OUTPUT_COLUMNS, MODES
+INPUT_COLUMNS, OUTPUT_COLUMNS, RESIDUAL_MODES
     ``(CV, P1, P2, T1)``, ``(X, F)``, ``("series-parallel", "parallel")``.
 build_regressors, regressor_names, record_arrays
     Regressor matrices from records (DataFrames), never across records.
@@ -88,8 +88,8 @@ from ._mlp import (
 from ._narx import (
     COMBINE_RESTARTS,
     INPUT_COLUMNS,
-    MODES,
     OUTPUT_COLUMNS,
+    RESIDUAL_MODES,
     NARXEvaluator,
     NARXModel,
     build_regressors,
@@ -125,7 +125,7 @@ __all__ = [
     "DEFAULT_CANDIDATES",
     "INPUT_COLUMNS",
     "LM_DEFAULTS",
-    "MODES",
+    "RESIDUAL_MODES",
     "OUTPUT_COLUMNS",
     "STOP_MESSAGES",
     "BankFormatError",

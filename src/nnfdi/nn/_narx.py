@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from nnfdi import defaults as D
+from nnfdi.schema import INPUT_COLUMNS, KNOWN_OUTPUTS, OUTPUT_COLUMNS, STRENGTH_COLUMN
 
 from . import _narx_kernels as NK
 from ._estimator import (
@@ -26,7 +27,7 @@ __all__ = [
     "COMBINE_RESTARTS",
     "INPUT_COLUMNS",
     "OUTPUT_COLUMNS",
-    "MODES",
+    "RESIDUAL_MODES",
     "STRENGTH_COLUMN",
     "NARXEvaluator",
     "NARXModel",
@@ -38,19 +39,11 @@ __all__ = [
     "split_records",
 ]
 
-#: Input signals of the actuator models, in regressor order.
-INPUT_COLUMNS = ("CV", "P1", "P2", "T1")
-#: Output signals of the actuator models by default (X = rod position, F = flow).
-OUTPUT_COLUMNS = ("X", "F")
-#: Outputs a model may estimate: X, F, and Ps' (the chamber-pressure transducer of
-#: DABLib's ExtAct block, normalised by its 1 MPa span), which sees f14.
-KNOWN_OUTPUTS = ("X", "F", "Ps")
-#: Evaluation modes of a NARX model.
-MODES = ("series-parallel", "parallel")
+#: How a NARX model computes its estimates: one step ahead, or free run (not the fault modes
+#: of ``nnfdi.damadics.MODES``).
+RESIDUAL_MODES = ("series-parallel", "parallel")
 #: What ``NARXModel`` makes of the restarts of a network (keep the best, or average).
 COMBINE_RESTARTS = ("best", "mean")
-#: Record column of the unsigned fault strength that a strength-aware model takes.
-STRENGTH_COLUMN = "strength"
 
 
 def derive_seed(random_state, *keys):
@@ -690,8 +683,8 @@ class NARXEvaluator:
 
 
 def _check_mode(mode):
-    if mode not in MODES:
-        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    if mode not in RESIDUAL_MODES:
+        raise ValueError(f"mode must be one of {RESIDUAL_MODES}, got {mode!r}")
     return mode == "parallel"
 
 

@@ -24,8 +24,8 @@ from nnfdi import defaults as D
 from ._estimator import _is_int, _is_real
 from ._lm import LM_DEFAULTS
 from ._narx import (
-    MODES,
     OUTPUT_COLUMNS,
+    RESIDUAL_MODES,
     NARXEvaluator,
     NARXModel,
     _check_mode,
@@ -285,7 +285,7 @@ class ModelBank:
         """
         parallel = self._mode(mode)
         U, Y = record_arrays(record, self.outputs)
-        est = self._evaluator.estimates(U, Y, MODES[int(parallel)], start)
+        est = self._evaluator.estimates(U, Y, RESIDUAL_MODES[int(parallel)], start)
         return est[:, self._columns, :]
 
     def grid_residuals(self, record, mode=None, start=None):
