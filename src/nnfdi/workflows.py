@@ -115,15 +115,15 @@ class ModelSettings:
     flow_from_position : bool
         The flow network also takes the position X(t) (needs
         ``separate_outputs``). The valve's flow is a static function of the
-        plug position and the pressures: given X(t), NNFM(0) estimates F to
-        about 1e-5 on noise-free data instead of inheriting the 1e-3 error of
+        plug position and the pressures: given X(t), NNFM(0) estimates F
+        almost exactly on noise-free data instead of inheriting the error of
         the one-step X estimate (see docs/models.md).
     pressure_taps : int
         Past samples of the linear one-step predictors of P1 and P2 whose
         predictions join the regressors (0: none). The transducer noise on
         the measured pressures passes into the X estimate through the plug
-        force; on the DGen sinusoids the predictions of 60 taps carry about a
-        fifth of it, those of 20 taps a third (see docs/models.md).
+        force; the predictions carry a fraction of it, the smaller the more
+        taps (see docs/models.md).
     n_restarts : int
         Networks trained per output of each model, from different
         initialisations, at ``n_restarts`` times the training time; with

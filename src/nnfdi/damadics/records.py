@@ -59,24 +59,20 @@ class RecordSettings:
     Parameters
     ----------
     duration_s : float
-        Length of each record [s] before the start-up is discarded. With
-        transducer noise, 12000 s brings NNFM(0)'s noisy flow residual from
-        about 2.1 to 1.7 sigma against 4000 s, on held-out data (two seeds,
-        docs/models.md), at three times the training time.
+        Length of each record [s] before the start-up is discarded; longer
+        noisy records lower NNFM(0)'s residual at a proportional training
+        time (docs/models.md).
     excitations : tuple of str or None
         One record per entry, from ``"dgen"``, ``"multisine"``, ``"steps"``.
         None (the default) gives ``DEFAULT_EXCITATIONS[noise]``: one DGen
         record. Noisy records of the same excitation differ in their noise
         (noise-free DGen records would repeat each other). The DGen sinusoids
         are the conditions the benchmark's FDI runs in; a second noisy DGen
-        record (the ``accurate`` preset) brings NNFM(0)'s flow residual on fresh noise from
-        1.50-1.57 to 1.45-1.50 sigma (three seeds,
-        docs/models.md) at about three times the training time (twice the samples,
-        and early stopping comes later: a median of 367 epochs against 216
-        over the 20 models of a bank). Adding multisines
-        makes the models general over the operating range (tested to 7e-4 RMS
-        on X on multisine inputs) at 2-3 times the training time and a little
-        accuracy on DGen.
+        record (the ``accurate`` preset) lowers NNFM(0)'s flow residual on
+        fresh noise at about three times the training time (twice the
+        samples, and early stopping comes later). Adding multisines makes the
+        models general over the operating range at 2-3 times the training
+        time and a little accuracy on DGen (figures in docs/models.md).
     noise : bool
         Transducer noise on or off.
     discard_s : float

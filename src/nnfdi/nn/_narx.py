@@ -190,9 +190,8 @@ def fit_pressure_predictor(records, taps):
     ``P_pred(t) = sum_k a_k P(t - k) + c`` over ``k = 1..taps``, fitted on
     the measured pressures of the records (never across records). The
     transducer noise is white, so the prediction from past samples is an
-    unbiased estimate of the noise-free pressure at t: on the DGen sinusoids
-    20 taps bring the pressures' noise from 1 sigma to about 0.3 sigma, 60
-    taps to 0.2 (``benchmarks/bench_models.py``).
+    unbiased estimate of the noise-free pressure at t, with less noise the
+    more taps (figures in docs/models.md, from ``benchmarks/bench_models.py``).
 
     Parameters
     ----------
