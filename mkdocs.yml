@@ -1,6 +1,5 @@
 site_name: nnfdi
 site_description: Fault detection and isolation with neural models of behaviour; the DAMADICS actuator.
-repo_url: https://example.invalid/nnfdi
 docs_dir: docs
 site_dir: site
 strict: true

@@ -1,24 +1,17 @@
 """End-to-end tasks on the DAMADICS benchmark: the library twins of the CLI commands.
 
-Each function here joins the plant (:mod:`nnfdi.damadics`), the models
-(:mod:`nnfdi.nn`) and the decision engine (:mod:`nnfdi.fdi`):
+Each function here joins the plant (``nnfdi.damadics``), the models (``nnfdi.nn``) and
+the decision engine (``nnfdi.fdi``):
 
-train_damadics_bank
-    Generate records with the simulator (or read them) and train NNFM(0..p).
-structure_selection_table
-    Train the candidate structures of NNFM(0): the paper's Table 3.
-bank_summary
-    Per model: fault, strength, structure, epochs, stop reason, MSEs.
-residual_table
-    Estimates and residuals of every model over a record.
-calibrate_damadics_bank
-    Thresholds and the signature table from simulated (or given) records.
-diagnose_record
-    Run the decision block over a record.
-monitor_stream
-    Diagnose CSV lines as they arrive (``nnfdi monitor``).
-read_records
-    Read a folder of records, the fault of each taken from its ``fN`` column.
+- ``train_damadics_bank`` (``nnfdi.train``): generate records with the simulator (or read
+  them) and train NNFM(0..p);
+- ``calibrate`` and ``calibrate_damadics_bank``: thresholds, the signature table and the
+  decision's tolerances from simulated (or given) records;
+- ``diagnose`` and ``diagnose_record``: the decision block over a record;
+- ``monitor`` and ``monitor_stream``: the streaming decision (``nnfdi monitor``);
+- ``structure_selection_table``: the candidate structures of NNFM(0), the paper's Table 3;
+- ``bank_summary``, ``residual_table``: what a bank is, and its residuals over a record;
+- ``read_records``: a folder of records, the fault of each taken from its ``fN`` column.
 """
 
 from __future__ import annotations
