@@ -432,6 +432,17 @@ class _Plan:
             np.minimum(grid[-1], strength + k * (high - strength)),
         )
 
+    def widen_one(self, strength, low, high):
+        """``widen`` of one model's interval, in Python floats (the monitor's per-sample path)."""
+        k = self.interval_scale
+        if k == 1.0 or math.isnan(strength) or math.isnan(low) or math.isnan(high):
+            return low, high  # NaN stays NaN, as in ``widen``
+        grid = self.estimator.grid
+        return (
+            max(float(grid[0]), strength - k * (strength - low)),
+            min(float(grid[-1]), strength + k * (high - strength)),
+        )
+
     def growth_on(self, detection_index, n=None):
         """Samples the growth fit may use: a full strength window after the detection.
 
@@ -1161,8 +1172,8 @@ class Monitor:
             on = self._n > 0 and self._plan.growth_on(int(self._row_i[_O_DET_IDX]), self._n)
             out = self._strength_stream.update(r, on)
             r = np.ascontiguousarray(out[0])
-            low, high = self._plan.widen(out.strength, out.strength_low, out.strength_high)
-            self._last_strength = (out.strength, low, high, *out[4:])
+            # the intervals are widened when read (``_sizes``, ``diagnosis``), not per sample
+            self._last_strength = (out.strength, out.strength_low, out.strength_high, *out[4:])
         _packed_kernel(r, self._fbuf, self._ibuf, self._offsets)
         return self._decision(t)
 
@@ -1179,7 +1190,9 @@ class Monitor:
         if best < 0 or not plan.graded[best]:
             return (cand,)
         g = float(growth[best]) if significant[best] else math.nan
-        return (cand, float(est[best]), float(low[best]), float(high[best]), g)
+        e = float(est[best])
+        lo, hi = plan.widen_one(e, float(low[best]), float(high[best]))
+        return (cand, e, lo, hi, g)
 
     def _decision(self, t):
         """The decision of the sample the kernel just processed, at time ``t``."""
@@ -1232,6 +1245,7 @@ class Monitor:
         last = None
         if self._last_strength is not None:
             est, low, high, _, growth, significant = self._last_strength
+            low, high = self._plan.widen(est, low, high)
             last = (est, low, high, growth, significant)
         return self._plan.final(
             v["out_p"][0],
