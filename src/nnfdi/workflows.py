@@ -48,6 +48,7 @@ from nnfdi.damadics.records import (
 from nnfdi.damadics.simulator import SimulationConfig, simulate_many
 from nnfdi.defaults import DEFAULT_SCHEME, DEFAULT_START_S, DEFAULT_WINDOW_S
 from nnfdi.fdi.base import bank_outputs
+from nnfdi.schema import OUTPUT_COLUMNS
 
 __all__ = [
     "PRESETS",
@@ -79,7 +80,7 @@ FAULT_MODELS = ("strength", "fixed")
 #: Outputs whose past values the models take. Ps' is estimated from the inputs and the
 #: position, never from its own past: a model that fed back the faulty measurement would
 #: follow f14 (a gain on Ps') instead of seeing it.
-FED_BACK_OUTPUTS = ("X", "F")
+FED_BACK_OUTPUTS = OUTPUT_COLUMNS
 
 
 @dataclass(frozen=True)
@@ -160,7 +161,7 @@ class ModelSettings:
     max_fail: int = 6
     fractions: tuple[float, float, float] = (0.7, 0.15, 0.15)
     fault_models: str = "strength"
-    outputs: tuple[str, ...] = ("X", "F")
+    outputs: tuple[str, ...] = OUTPUT_COLUMNS
 
     def __post_init__(self):
         from nnfdi.nn import COMBINE_RESTARTS
@@ -290,7 +291,7 @@ def parse_faults(faults: str | Iterable[str | int] | None) -> list[int]:
 
 # --------------------------------------------------------------------------- records on disk
 def read_records(
-    path: str | Path, outputs: Iterable[str] = ("X", "F")
+    path: str | Path, outputs: Iterable[str] = OUTPUT_COLUMNS
 ) -> dict[int, list[tuple[pd.DataFrame, float | None]]]:
     """Read a folder (or one file) of records and sort them by fault.
 
@@ -339,7 +340,7 @@ def read_records(
 
 
 def _records_from_table(
-    fault_number: int, table: dict, graded: bool = False, outputs=("X", "F")
+    fault_number: int, table: dict, graded: bool = False, outputs=OUTPUT_COLUMNS
 ) -> list:
     """``records_for`` over records read from disk: the faulty part of each record.
 
