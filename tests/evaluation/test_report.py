@@ -51,3 +51,19 @@ def test_write_report(tmp_path):
     md, page = write_report(tmp_path, BLOCKS, "t")
     assert md.read_text().startswith("# Title")
     assert page.read_text().startswith("<!DOCTYPE html>")
+
+
+def test_headers_in_words_and_a_folded_appendix():
+    from nnfdi.evaluation._report import column_label
+
+    assert column_label("detection_threshold (ours)") == "detected by thresholds (ours)"
+    assert column_label("mean_r_fd") == "mean r_fd"  # the DAMADICS indices keep their names
+    assert column_label("r_ti") == "r_ti" and column_label("P_f1") == "P_f1"
+    blocks = [
+        ("table", pd.DataFrame({"most_probable": ["f1"]}), "C"),
+        ("details", "Appendix", [("list", ["a = 1"])]),
+    ]
+    page = render_html(blocks, "t")
+    assert "<th>most probable</th>" in page
+    assert "<details><summary>Appendix</summary>" in page and "<li>a = 1</li>" in page
+    assert "## Appendix" in render_markdown(blocks) and "- a = 1" in render_markdown(blocks)

@@ -3,7 +3,11 @@
 A report is a list of blocks, each a tuple:
 
 ``("h1" | "h2" | "h3", text)``, ``("p", text)``, ``("list", [text, ...])``,
-``("table", DataFrame, caption)``, ``("img", relative_path, caption)``.
+``("table", DataFrame, caption)``, ``("img", relative_path, caption)``,
+``("details", title, [block, ...])`` (a section folded in the HTML page).
+
+Table headers are shown in words (``COLUMN_LABELS``; other snake_case names
+lose their underscores); index names such as ``r_ti`` or ``P_f1`` stay.
 
 :func:`render_markdown` and :func:`render_html` turn the same blocks into
 the two formats; :func:`write_report` writes ``report.md`` and
@@ -14,22 +18,85 @@ from __future__ import annotations
 
 import html
 import math
+import re
 from pathlib import Path
 
 import pandas as pd
 
-__all__ = ["format_value", "render_html", "render_markdown", "write_report"]
+__all__ = ["COLUMN_LABELS", "column_label", "format_value", "render_html", "render_markdown",
+           "write_report"]  # fmt: skip
+
+#: Words for the report's snake_case column names.
+COLUMN_LABELS = {
+    "detection_threshold": "detected by thresholds",
+    "isolation_threshold": "isolated by thresholds",
+    "fdi_probability": "found by probabilities",
+    "fdi_probability_combined": "found by the combined scheme",
+    "detection_delay_threshold": "detection delay, thresholds [s]",
+    "isolation_delay_threshold": "isolation delay, thresholds [s]",
+    "detection_delay": "detection delay [s]",
+    "isolation_delay": "isolation delay [s]",
+    "isolation_delay_probability": "isolation delay, probabilities [s]",
+    "detection_time": "detection time [s]",
+    "detection_method": "detected by",
+    "most_probable": "most probable",
+    "most_probable_combined": "most probable (combined)",
+    "P_combined": "P (combined)",
+    "CF_combined": "CF (combined)",
+    "false_detection_combined": "false detection (combined)",
+    "paper_detection_threshold": "paper: detected",
+    "paper_isolation_threshold": "paper: isolated",
+    "paper_fdi_probability": "paper: found",
+    "noise_setting": "noise",
+    "isolated_threshold": "isolated by thresholds",
+    "group_members": "group members",
+    "scenarios_with_false_detection": "scenarios with a false detection",
+    "t_from": "onset [s]",
+}
+_SNAKE = re.compile(r"([a-z]+(?:_[a-z]+)+)(.*)")
+_INDEX_NAMES = {"t_dt", "r_fd", "r_td", "t_it", "r_fi", "r_ti", "r_mi"}
 
 _CSS = """
-body { font-family: sans-serif; max-width: 1200px; margin: 2em auto; padding: 0 1em; }
-table { border-collapse: collapse; margin: 0.5em 0 1.5em 0; font-size: 0.85em; }
-th, td { border: 1px solid #bbb; padding: 2px 6px; text-align: right; }
-th { background: #eee; }
-caption { caption-side: top; text-align: left; font-weight: bold; padding: 4px 0; }
-img { max-width: 100%; border: 1px solid #ddd; }
-figure { margin: 1em 0; }
+body { font: 15px/1.45 system-ui, -apple-system, "Segoe UI", sans-serif; color: #222;
+       max-width: 1200px; margin: 2em auto; padding: 0 1.5em; }
+h1 { font-size: 1.7em; margin-bottom: 0.2em; }
+h2 { font-size: 1.3em; margin-top: 2em; border-bottom: 1px solid #ddd; padding-bottom: 0.2em; }
+p, li { max-width: 60em; }
+table { border-collapse: collapse; margin: 0.3em 0 0.4em 0; font-size: 0.85em; }
+th, td { border-bottom: 1px solid #e2e2e2; padding: 3px 8px; text-align: right; }
+th { background: #f3f5f9; font-weight: 600; vertical-align: bottom; }
+td:first-child, th:first-child { text-align: left; }
+tbody tr:nth-child(even) { background: #fafafa; }
+caption { caption-side: bottom; text-align: left; color: #555; font-size: 0.95em;
+          padding: 4px 0 1.4em 0; max-width: 60em; }
+img { max-width: 100%; border: 1px solid #e2e2e2; }
+figure { margin: 1em 0 1.6em 0; }
+figcaption { color: #555; font-size: 0.9em; }
+details { margin: 2em 0; border: 1px solid #e2e2e2; border-radius: 4px; padding: 0.4em 1em; }
+summary { font-weight: 600; cursor: pointer; }
 code { background: #f4f4f4; }
 """
+
+
+def column_label(name) -> str:
+    """Words for a column name: ``COLUMN_LABELS``, else a snake_case name without its
+    underscores; other names (``r_ti``, ``P_f1``, ``S_X0``) as they are."""
+    name = str(name)
+    match = _SNAKE.fullmatch(name)
+    if name in COLUMN_LABELS:
+        return COLUMN_LABELS[name]
+    if match is None:
+        return name
+    base, rest = match.groups()
+    if base in COLUMN_LABELS:
+        return COLUMN_LABELS[base] + rest
+    words, parts = [], base.split("_")
+    while parts:
+        word = parts.pop(0)
+        if parts and f"{word}_{parts[0]}" in _INDEX_NAMES:  # the DAMADICS indices keep theirs
+            word = f"{word}_{parts.pop(0)}"
+        words.append(word)
+    return " ".join(words) + rest
 
 
 def format_value(v) -> str:
@@ -52,7 +119,7 @@ def format_value(v) -> str:
 
 
 def _cells(df: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
-    header = [str(c) for c in df.columns]
+    header = [column_label(c) for c in df.columns]
     rows = [[format_value(v) for v in row] for row in df.astype(object).itertuples(index=False)]
     return header, rows
 
@@ -81,6 +148,8 @@ def render_markdown(blocks: list) -> str:
             out.append("\n".join(lines))
         elif kind == "img":
             out.append(f"![{block[2]}]({block[1]})\n\n*{block[2]}*")
+        elif kind == "details":
+            out.append(f"## {block[1]}\n\n" + render_markdown(block[2]))
         else:
             raise ValueError(f"unknown block kind {kind!r}")
         out.append("")
@@ -89,6 +158,15 @@ def render_markdown(blocks: list) -> str:
 
 def render_html(blocks: list, title: str) -> str:
     """HTML page of the blocks: inline CSS, no script, no external resources."""
+    return (
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+        f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>\n"
+        + _html_body(blocks)
+        + "\n</body></html>\n"
+    )
+
+
+def _html_body(blocks: list) -> str:
     esc = html.escape
     body = []
     for block in blocks:
@@ -114,14 +192,13 @@ def render_html(blocks: list, title: str) -> str:
                 f'<figure><img src="{src}" alt="{esc(block[2])}">'
                 f"<figcaption>{esc(block[2])}</figcaption></figure>"
             )
+        elif kind == "details":
+            body.append(
+                f"<details><summary>{esc(block[1])}</summary>\n{_html_body(block[2])}</details>"
+            )
         else:
             raise ValueError(f"unknown block kind {kind!r}")
-    return (
-        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
-        f"<title>{esc(title)}</title><style>{_CSS}</style></head><body>\n"
-        + "\n".join(body)
-        + "\n</body></html>\n"
-    )
+    return "\n".join(body)
 
 
 def write_report(out_dir: Path, blocks: list, title: str) -> tuple[Path, Path]:

@@ -711,39 +711,32 @@ def _report_blocks(result: ReproductionResult, cache: StageCache, rows, extra, p
             "single-stage test); paper: 84 % / 63 % / 100 %",
         )
     )
+    if "table7_with_and_without_ps" in tables:
+        b.append(
+            (
+                "table",
+                tables["table7_with_and_without_ps"],
+                "Table 7 counts with noise, with and without the chamber pressure Ps' as a third "
+                "output (the last column: the most probable fault of f14's scenario)",
+            )
+        )
+    heat = next((p for p in result.figures if Path(p).name == "scenarios_heatmap.png"), None)
+    if heat is not None:
+        b.append(
+            (
+                "img",
+                _rel(heat, out),
+                "The 44 scenarios at a glance: true detection rate r_td and true isolation rate "
+                "r_ti per scenario, technique and noise setting (yellow: 1, dark: 0, grey: "
+                "undefined); dark r_ti cells are the misses",
+            )
+        )
     b.append(("table", tables["cf_big_abrupt"], "P and CF at the end of the big abrupt scenarios"))
     b.append(
         (
             "table",
             tables["false_detection"],
             "False detection rate r_fd on the fault-free zones [t_on, t_from) of the scenarios",
-        )
-    )
-    # settings and run times
-    b.append(("h2", "Settings (global, the same for every scenario)"))
-    b.append(("list", _flatten(s.to_dict())))
-    b.append(
-        (
-            "p",
-            "Showcase strengths and ramp times are our choice (the paper gives none). "
-            + (
-                "Scenario records are cut at "
-                f"{s.max_horizon_s:g} s in this preset: longer incipient scenarios are truncated "
-                "(their faults barely develop)."
-                if s.max_horizon_s
-                else "Scenario records cover the whole benchmark horizons."
-            ),
-        )
-    )
-    times = pd.DataFrame(
-        [{"stage": k, "seconds (this call)": v} for k, v in result.timings.items()]
-    )
-    b.append(("table", times, "Run time per stage"))
-    b.append(
-        (
-            "p",
-            f"Recomputed: {', '.join(cache.computed) or 'nothing'}; reused from the "
-            f"cache: {', '.join(cache.reused) or 'nothing'}.",
         )
     )
     # models
@@ -845,9 +838,6 @@ def _report_blocks(result: ReproductionResult, cache: StageCache, rows, extra, p
                 "probability method); '-' = undefined",
             )
         )
-    hm = next((p for p in result.figures if Path(p).name == "scenarios_heatmap.png"), None)
-    if hm is not None:
-        b.append(("img", _rel(hm, out), "Heat map of the scenario results"))
     _strength_blocks(b, result, tables, out)
     # misses
     b.append(("h2", "Misses and confusions, with the reason found"))
@@ -906,6 +896,35 @@ def _report_blocks(result: ReproductionResult, cache: StageCache, rows, extra, p
             ("table", tables["table7_with_and_without_ps"], "Table 7 counts with and without Ps'")
         )
         b.append(("table", tables[f"table7_{WITH_PS}"], "Table 7 with Ps' (noise-on)"))
+    # settings and run times: an appendix, folded in the HTML page
+    appendix: list = [("list", _flatten(s.to_dict()))]
+    appendix.append(
+        (
+            "p",
+            "Showcase strengths and ramp times are our choice (the paper gives none). "
+            + (
+                "Scenario records are cut at "
+                f"{s.max_horizon_s:g} s in this preset: longer incipient scenarios are truncated "
+                "(their faults barely develop)."
+                if s.max_horizon_s
+                else "Scenario records cover the whole benchmark horizons."
+            ),
+        )
+    )
+    times = pd.DataFrame(
+        [{"stage": k, "seconds (this call)": v} for k, v in result.timings.items()]
+    )
+    appendix.append(("table", times, "Run time per stage"))
+    appendix.append(
+        (
+            "p",
+            f"Recomputed: {', '.join(cache.computed) or 'nothing'}; reused from the "
+            f"cache: {', '.join(cache.reused) or 'nothing'}.",
+        )
+    )
+    b.append(
+        ("details", "Appendix: settings (the same for every scenario) and run times", appendix)
+    )
     b.append(("h2", "Files"))
     b.append(
         ("list", sorted(f"{k}.csv" for k in tables) + ["summary.json", "settings.json", "run.json"])
