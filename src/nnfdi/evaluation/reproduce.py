@@ -621,6 +621,12 @@ def _rel(path: Path, out: Path) -> str:
     return Path(path).relative_to(out).as_posix()
 
 
+def _figure(result, out: Path, name: str, caption: str) -> list:
+    """The image block of the run's figure ``name``, if the run made it."""
+    path = next((p for p in result.figures if Path(p).name == name), None)
+    return [] if path is None else [("img", _rel(path, out), caption)]
+
+
 def _strength_blocks(b: list, result, tables: dict, out: Path) -> None:
     """Report sections: fixed-strength models compared, isolation and size by strength."""
     s = result.settings
@@ -666,9 +672,7 @@ def _strength_blocks(b: list, result, tables: dict, out: Path) -> None:
             "at the end (columns), runs",
         )
     )
-    fig = next((p for p in result.figures if Path(p).name == "strength_sweep.png"), None)
-    if fig is not None:
-        b.append(("img", _rel(fig, out), "Estimated against true strength"))
+    b += _figure(result, out, "strength_sweep.png", "Estimated against true strength")
 
 
 def _report_blocks(result: ReproductionResult, cache: StageCache, rows, extra, ps) -> list:
@@ -720,17 +724,14 @@ def _report_blocks(result: ReproductionResult, cache: StageCache, rows, extra, p
                 "output (the last column: the most probable fault of f14's scenario)",
             )
         )
-    heat = next((p for p in result.figures if Path(p).name == "scenarios_heatmap.png"), None)
-    if heat is not None:
-        b.append(
-            (
-                "img",
-                _rel(heat, out),
-                "The 44 scenarios at a glance: true detection rate r_td and true isolation rate "
-                "r_ti per scenario, technique and noise setting (yellow: 1, dark: 0, grey: "
-                "undefined); dark r_ti cells are the misses",
-            )
-        )
+    b += _figure(
+        result,
+        out,
+        "scenarios_heatmap.png",
+        "The 44 scenarios at a glance: true detection rate r_td and true isolation rate r_ti per "
+        "scenario, technique and noise setting (yellow: 1, dark: 0, grey: undefined); dark r_ti "
+        "cells are the misses",
+    )
     b.append(("table", tables["cf_big_abrupt"], "P and CF at the end of the big abrupt scenarios"))
     b.append(
         (
