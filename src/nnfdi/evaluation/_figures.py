@@ -59,8 +59,46 @@ def validation_figure(table: pd.DataFrame, record: pd.DataFrame, path: Path) -> 
     return _save(fig, path)
 
 
+#: Line styles of the models in the showcase figures: the true fault and the diagnosis's
+#: winner stand out, NNFM(0) is black, every other model grey.
+_TRUE = {"color": "tab:blue", "lw": 1.8}
+_WINNER = {"color": "tab:orange", "lw": 1.5}
+_FREE = {"color": "k", "lw": 0.8}
+_OTHER = {"color": "0.72", "lw": 0.6}
+
+
+def _line_style(label, fault, winner):
+    """Style and legend label of a model's line (other models share one legend entry)."""
+    if label == fault:
+        return _TRUE, f"{label} (true fault)"
+    if label == winner:
+        return _WINNER, f"{label} (most probable at the end)"
+    if label == "fault-free":
+        return _FREE, label
+    return _OTHER, "other candidates"
+
+
+def _plot_models(ax, t, samples, keys_labels, fault, winner):
+    """Lines of the models, others first so that the highlighted ones are drawn on top."""
+    seen = set()
+    order = sorted(keys_labels, key=lambda kl: (kl[1] in (fault, winner, "fault-free"), kl[1]))
+    for key, lab in order:
+        if key not in samples:
+            continue
+        style, name = _line_style(lab, fault, winner)
+        ax.plot(t, samples[key].to_numpy(dtype=float), **style,
+                label=None if name in seen else name)  # fmt: skip
+        seen.add(name)
+
+
 def residual_figure(
-    samples: pd.DataFrame, labels: list[str], thresholds, title: str, path: Path
+    samples: pd.DataFrame,
+    labels: list[str],
+    thresholds,
+    title: str,
+    path: Path,
+    fault: str | None = None,
+    winner: str | None = None,
 ) -> Path:
     """Figures 8, 10, 13: residuals r_1i, r_2i of a group with the thresholds.
 
@@ -74,16 +112,15 @@ def residual_figure(
         S_X0, S_F0.
     title : str
     path : Path
+    fault, winner : str, optional
+        The true fault and the most probable one at the end, drawn in colour;
+        the other models are grey.
     """
     plt = _plt()
     fig, ax = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
     t = samples["t"].to_numpy()
     for k, (col, s) in enumerate(zip(("X", "F"), thresholds, strict=True)):
-        for lab in labels:
-            key = f"r{col}_{lab}"
-            if key in samples:
-                style = "k-" if lab == "fault-free" else "-"
-                ax[k].plot(t, samples[key].to_numpy(), style, lw=0.8, label=lab)
+        _plot_models(ax[k], t, samples, [(f"r{col}_{lab}", lab) for lab in labels], fault, winner)
         ax[k].axhline(s, color="r", ls="--", lw=1)
         ax[k].axhline(-s, color="r", ls="--", lw=1)
         ax[k].set_ylabel(f"r_{k + 1}i ({col})")
@@ -97,18 +134,27 @@ def residual_figure(
 
 
 def probability_figure(
-    samples: pd.DataFrame, labels: list[str], fault: str, title: str, path: Path
+    samples: pd.DataFrame,
+    labels: list[str],
+    fault: str,
+    title: str,
+    path: Path,
+    winner: str | None = None,
 ) -> Path:
-    """Figures 9, 12, 14: P_i(t, 50, tau) of the candidates and CF(t, 50, tau)."""
+    """Figures 9, 12, 14: P_i(t, 50, tau) of the candidates and CF(t, 50, tau).
+
+    The true fault and ``winner`` (the most probable at the end) are drawn in
+    colour, the other candidates grey.
+    """
     plt = _plt()
     fig, ax = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
     t = samples["t"].to_numpy()
-    for lab in labels:
-        key = f"P_{lab}"
-        if key in samples and np.isfinite(samples[key].to_numpy(dtype=float)).any():
-            ax[0].plot(
-                t, samples[key].to_numpy(dtype=float), lw=2 if lab == fault else 0.8, label=lab
-            )
+    shown = [
+        (f"P_{lab}", lab)
+        for lab in labels
+        if f"P_{lab}" in samples and np.isfinite(samples[f"P_{lab}"].to_numpy(dtype=float)).any()
+    ]
+    _plot_models(ax[0], t, samples, shown, fault, winner)
     ax[0].set_ylabel("probability")
     ax[0].set_ylim(-0.02, 1.02)
     if ax[0].get_legend_handles_labels()[0]:

@@ -567,6 +567,8 @@ def _build_figures(out, s, bank0, banks, rows, paths, tables, progress):
                 r["thresholds"],
                 "Residuals: " + title,
                 fdir / f"residuals_{stem}.png",
+                fault=r["fault"],
+                winner=r["most_probable"],
             )
         )
         if r["fault"] in table.undetectable_faults:
@@ -579,6 +581,7 @@ def _build_figures(out, s, bank0, banks, rows, paths, tables, progress):
                         r["fault"],
                         f"P and CF, {s.compare_scheme} scheme, T = {s.window_s:g} s: " + title,
                         fdir / f"probabilities-single-stage_{stem}.png",
+                        winner=r.get("ss_most_probable"),
                     )
                 )
         figs.append(
@@ -588,6 +591,7 @@ def _build_figures(out, s, bank0, banks, rows, paths, tables, progress):
                 r["fault"],
                 f"P and CF, T = {s.window_s:g} s: " + title,
                 fdir / f"probabilities_{stem}.png",
+                winner=r["most_probable"],
             )
         )
         figs.append(
