@@ -1,0 +1,167 @@
+"""Residuals of a bank one sample at a time: the streaming twins of ``ModelBank.residuals``."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["BankStreamer", "GradedBankStreamer"]
+
+
+class BankStreamer:
+    """Residuals of a bank computed one sample at a time.
+
+    Obtained from ``ModelBank.streamer``. The state holds, per stream, the
+    last inputs and measured outputs up to the largest lag and, per model,
+    the past outputs the model sees: memory proportional to
+    ``n_streams * n_models * max_lag``. Streamed residuals equal
+    ``ModelBank.residuals`` of the same record.
+
+    Attributes
+    ----------
+    parallel : bool
+        Free-run (True) or one-step-ahead (False).
+    n_streams : int or None
+        Number of streams, fixed by the first ``update`` (None before).
+    n_samples_seen : int
+        Samples processed since the last ``reset``.
+    """
+
+    def __init__(self, evaluator, parallel):
+        self._ev = evaluator
+        self.parallel = bool(parallel)
+        self.reset()
+
+    def reset(self):
+        """Forget all past samples (lags must be filled again)."""
+        self._state = None
+        self._fast = None
+        self.n_streams = None
+        self.n_samples_seen = 0
+
+    def resync(self):
+        """Restart the free run: set each model's past outputs to the measured ones.
+
+        In parallel mode, calling ``resync()`` before the sample with index
+        ``s`` gives the residuals of ``ModelBank.residuals(record, "parallel",
+        start=s)`` from ``s`` on. No effect in series-parallel mode.
+        """
+        if self._state is not None:
+            self._ev.resync(self._state)
+
+    def one_stream_kernel(self):
+        """Buffers of the compiled one-stream step, for callers that fuse it.
+
+        Returns
+        -------
+        fc, ic : ndarray
+            The flattened bank (read only).
+        state : ndarray of float64
+            A fresh state of one stream, with scratch space.
+        control : ndarray of int64
+            Samples seen, parallel flag and state length.
+
+        Notes
+        -----
+        ``nnfdi.nn._narx_kernels.bank_step(u, y, out, fc, ic, state, control)``
+        advances that state by one sample exactly as ``update`` would; the
+        streamer's own state is not used (the monitor of ``nnfdi.fdi`` calls it
+        from its fused kernel).
+        """
+        from ._narx_kernels import one_stream_buffers
+
+        state, control = one_stream_buffers(self._ev.ic, self.parallel)
+        return self._ev.fc, self._ev.ic, state, control
+
+    def update(self, u, y):
+        """Process one sample and return its residuals.
+
+        Parameters
+        ----------
+        u : array-like of shape (4,) or (n_streams, 4)
+            ``CV, P1, P2, T1`` at time t.
+        y : array-like of shape (n_outputs,) or (n_streams, n_outputs)
+            The measured outputs (X, F, ...) at time t.
+
+        Returns
+        -------
+        ndarray of shape (n_models, n_outputs) or (n_streams, n_models, n_outputs)
+            ``measured - estimate`` for each model; NaN while the lags are not
+            yet filled (the first ``max_lag`` samples).
+        """
+        ny = len(self._ev.outputs)
+        if (
+            self._fast is not None
+            and getattr(u, "shape", None) == (4,)
+            and getattr(y, "shape", None) == (ny,)
+        ):
+            # One stream, the monitor's case: reuse preallocated buffers.
+            U, Y, out = self._fast
+            U[0, 0] = u
+            Y[0, 0] = y
+            self._ev.run(U, Y, self._state, self.parallel, 0, out)
+            self.n_samples_seen += 1
+            return Y[0, 0][None, :] - out[0, 0]
+        u = np.asarray(u, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        single = u.ndim == 1
+        if single:
+            u = u[None, :]
+            y = y[None, :] if y.ndim == 1 else y
+        if u.ndim != 2 or u.shape[1] != 4 or y.shape != (u.shape[0], ny):
+            raise ValueError(
+                f"u must have shape (4,) or (n_streams, 4) and y ({ny},) or (n_streams, {ny}); "
+                f"got {u.shape} and {y.shape}"
+            )
+        S = u.shape[0]
+        if self._state is None:
+            self._state = self._ev.new_state(S)
+            self.n_streams = S
+            if single:
+                self._fast = (np.empty((1, 1, 4)), np.empty((1, 1, ny)),
+                              np.empty((1, 1, self._ev.n_models, ny)))  # fmt: skip
+        elif S != self.n_streams:
+            raise ValueError(f"this streamer has {self.n_streams} streams, got {S}; call reset()")
+        est = self._ev.run(u[None], y[None], self._state, self.parallel, 0)[0]
+        self.n_samples_seen += 1
+        res = y[:, None, :] - est
+        return res[0] if single else res
+
+
+class GradedBankStreamer:
+    """Residuals per model and strength of a bank with strength-aware models.
+
+    Obtained from ``ModelBank.streamer``; as ``BankStreamer``, but ``update``
+    returns an array of shape ``(n_models, n_grid, n_outputs)`` (or
+    ``(n_streams, n_models, n_grid, n_outputs)``) equal to ``ModelBank.grid_residuals`` sample by
+    sample.
+
+    Attributes
+    ----------
+    parallel : bool
+        Free-run (True) or one-step-ahead (False).
+    n_grid : int
+        Strengths of the grid.
+    """
+
+    def __init__(self, evaluator, parallel, columns):
+        self._inner = BankStreamer(evaluator, parallel)
+        self._columns = columns
+        self.parallel = self._inner.parallel
+        self.n_grid = int(columns.shape[1])
+
+    @property
+    def n_samples_seen(self) -> int:
+        """Samples processed since the last ``reset``."""
+        return self._inner.n_samples_seen
+
+    def reset(self):
+        """Forget all past samples (lags must be filled again)."""
+        self._inner.reset()
+
+    def resync(self):
+        """Restart the free run (see ``BankStreamer.resync``)."""
+        self._inner.resync()
+
+    def update(self, u, y):
+        """Process one sample; residuals of shape ``(n_models, n_grid, n_outputs)``."""
+        return self._inner.update(u, y)[..., self._columns, :]

@@ -1,0 +1,238 @@
+"""Training of a bank: NNFM(i) for each fault number, in worker processes."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from nnfdi import defaults as D
+
+from ._estimator import _is_int, _is_real
+from ._lm import LM_DEFAULTS
+from ._narx import (
+    OUTPUT_COLUMNS,
+    NARXModel,
+    _check_mode,
+    _check_taps,
+    check_outputs,
+    derive_seed,
+)
+from ._narx import split_records as _split_records
+from .bank import BankModel, ModelBank, _check_grid, fault_label
+
+__all__ = ["train_bank"]
+
+
+def _resolve_strengths(fault_numbers, strengths):
+    if strengths is None:
+        return [None] * len(fault_numbers)
+    if _is_real(strengths):
+        return [None if f == 0 else float(strengths) for f in fault_numbers]
+    if isinstance(strengths, dict):
+        return [None if strengths.get(f) is None else float(strengths[f]) for f in fault_numbers]
+    s = list(strengths)
+    if len(s) != len(fault_numbers):
+        raise ValueError(f"strengths has {len(s)} entries for {len(fault_numbers)} fault numbers")
+    return [None if v is None else float(v) for v in s]
+
+
+def _nan_to_none(v):
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _train_one(records_for, fault_number, narx_params, fractions):
+    """Train NNFM(fault_number); returns plain data (runs in worker processes)."""
+    records = records_for(fault_number)
+    if hasattr(records, "columns"):
+        records = [records]
+    records = list(records)
+    if not records:
+        raise ValueError(f"records_for({fault_number}) returned no records")
+    train, val, test = _split_records(records, fractions)
+    model = NARXModel(**narx_params).fit(train, val or None)
+    data_settings = {
+        "fractions": [float(f) for f in fractions],
+        "n_records": len(records),
+        "n_samples": [len(r) for r in records],
+        "train_mse": _nan_to_none(model.mse(train)),
+        "val_mse": _nan_to_none(model.mse(val)) if val else None,
+        "test_mse": _nan_to_none(model.mse(test)) if test else None,
+        "random_state": narx_params["random_state"],
+    }
+    return fault_number, model.to_dict(), data_settings
+
+
+def train_bank(
+    records_for,
+    fault_numbers,
+    strengths=None,
+    hidden_layer_sizes=D.HIDDEN_LAYER_SIZES,
+    outputs=OUTPUT_COLUMNS,
+    feedback_outputs=None,
+    input_lags=D.INPUT_LAGS,
+    output_lags=D.OUTPUT_LAGS,
+    separate_outputs=D.SEPARATE_OUTPUTS,
+    flow_from_position=D.FLOW_FROM_POSITION,
+    pressure_taps=D.PRESSURE_TAPS,
+    n_restarts=D.N_RESTARTS,
+    combine_restarts=D.COMBINE_RESTARTS,
+    strength_input=False,
+    strength_grid=None,
+    fractions=(0.7, 0.15, 0.15),
+    lm_params=None,
+    residual_mode="series-parallel",
+    settings=None,
+    jobs=1,
+    random_state=0,
+    progress=None,
+) -> ModelBank:
+    """Train NNFM(i) for each fault number and assemble a bank.
+
+    Parameters
+    ----------
+    records_for : callable
+        ``records_for(fault_number) -> list of DataFrame`` (columns ``CV, P1,
+        P2, T1`` and the outputs): the training records of that model, with the fault
+        present from t = 0. Must be picklable when ``jobs > 1`` (a top-level
+        function or a ``functools.partial`` of one).
+    fault_numbers : sequence of int >= 0
+        Models to train, 0 for fault-free; bank order follows this sequence.
+    strengths : None, float, dict or sequence, default None
+        Fault strength of each model's data (metadata only): one value for all
+        faulty models, a dict by fault number or one entry per fault number.
+    hidden_layer_sizes, outputs, feedback_outputs, input_lags, output_lags
+        ``NARXModel`` structure (defaults: ``nnfdi.defaults``, as ``NARXModel``).
+    separate_outputs, flow_from_position, pressure_taps
+        ``NARXModel`` structure.
+    n_restarts : int >= 1
+        Networks trained per output of each model (``NARXModel``).
+    combine_restarts : {"best", "mean"}
+        Keep the restart with the lowest validation MSE, or the mean of all
+        restarts as one network (``NARXModel``).
+    strength_input : bool, default False
+        Strength-aware faulty models (``NARXModel(strength_input=True)``):
+        ``records_for(i)`` must then give records with a ``strength``
+        column. NNFM(0) is never strength-aware.
+    strength_grid : sequence of float or None
+        Strengths at which the bank evaluates the strength-aware models
+        (needed with ``strength_input``).
+    fractions : sequence of float, default (0.7, 0.15, 0.15)
+        Contiguous train / validation / test split of each record.
+    lm_params : dict or None
+        Levenberg-Marquardt parameters (keys of ``nnfdi.nn.LM_DEFAULTS``).
+    residual_mode : {"series-parallel", "parallel"}
+        Default mode of the bank.
+    settings : dict or None
+        Extra JSON-able bank settings; the training settings are stored under
+        ``settings["training"]``.
+    jobs : int, default 1
+        Worker processes (``ProcessPoolExecutor`` with the spawn start method).
+    random_state : int >= 0, default 0
+        Model ``i`` is seeded with ``derive_seed(random_state, i)``, so results
+        do not depend on ``jobs``.
+    progress : callable or None
+        ``progress(done, total, label)`` after each model.
+
+    Returns
+    -------
+    ModelBank
+    """
+    fault_numbers = [int(f) for f in fault_numbers]
+    if not fault_numbers:
+        raise ValueError("fault_numbers must not be empty")
+    for f in fault_numbers:
+        fault_label(f)
+    if len(set(fault_numbers)) != len(fault_numbers):
+        raise ValueError(f"fault_numbers must be distinct, got {fault_numbers}")
+    if not _is_int(jobs) or jobs < 1:
+        raise ValueError(f"parameter 'jobs' must be an int >= 1, got {jobs!r}")
+    if not _is_int(random_state) or random_state < 0:
+        raise ValueError(f"parameter 'random_state' must be an int >= 0, got {random_state!r}")
+    _check_mode(residual_mode)
+    strengths = _resolve_strengths(fault_numbers, strengths)
+    lm = dict(LM_DEFAULTS)
+    if lm_params:
+        unknown = set(lm_params) - set(LM_DEFAULTS)
+        if unknown:
+            raise ValueError(f"unknown lm_params {sorted(unknown)}")
+        lm.update(lm_params)
+    outputs, n_feedback = check_outputs(outputs, feedback_outputs)
+    base = {
+        "hidden_layer_sizes": tuple(int(h) for h in hidden_layer_sizes),
+        "outputs": outputs,
+        "feedback_outputs": outputs[:n_feedback],
+        "input_lags": tuple(int(v) for v in input_lags),
+        "output_lags": tuple(int(v) for v in output_lags),
+        "separate_outputs": bool(separate_outputs),
+        "flow_from_position": bool(flow_from_position),
+        "pressure_taps": _check_taps(pressure_taps),
+        "n_restarts": n_restarts,
+        "combine_restarts": combine_restarts,
+        **lm,
+    }
+    NARXModel(**base)._validate_params()
+    base["n_restarts"] = int(base["n_restarts"])  # numpy ints are not JSON
+    if not isinstance(strength_input, (bool, np.bool_)):
+        raise ValueError(f"parameter 'strength_input' must be a bool, got {strength_input!r}")
+    strength_grid = _check_grid(strength_grid)
+    if strength_input and strength_grid is None:
+        raise ValueError("strength_input=True needs a strength_grid")
+    tasks = [
+        (
+            f,
+            {
+                **base,
+                "strength_input": bool(strength_input and f != 0),
+                "random_state": derive_seed(random_state, f),
+            },
+            tuple(fractions),
+        )
+        for f in fault_numbers
+    ]
+    total = len(tasks)
+    results = {}
+    if jobs == 1 or total == 1:
+        for done, (f, params, fr) in enumerate(tasks, start=1):
+            results[f] = _train_one(records_for, f, params, fr)
+            if progress is not None:
+                progress(done, total, fault_label(f))
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(jobs, total), mp_context=ctx) as ex:
+            futs = {ex.submit(_train_one, records_for, f, params, fr): f for f, params, fr in tasks}
+            for done, fut in enumerate(as_completed(futs), start=1):
+                f = futs[fut]
+                results[f] = fut.result()
+                if progress is not None:
+                    progress(done, total, fault_label(f))
+    models = []
+    for f, s in zip(fault_numbers, strengths, strict=True):
+        _, mdict, ds = results[f]
+        models.append(
+            BankModel(
+                fault_number=f,
+                model=NARXModel.from_dict(mdict),
+                strength=s,
+                data_settings=ds,
+            )
+        )
+    training = {
+        **{k: (list(v) if isinstance(v, tuple) else v) for k, v in base.items()},
+        "strength_input": bool(strength_input),
+        "fractions": [float(x) for x in fractions],
+        "random_state": int(random_state),
+        "seeds": {str(f): derive_seed(random_state, f) for f in fault_numbers},
+    }
+    bank_settings = dict(settings or {})
+    bank_settings["training"] = training
+    return ModelBank(
+        models,
+        residual_mode=residual_mode,
+        settings=bank_settings,
+        strength_grid=strength_grid if strength_input else None,
+    )
