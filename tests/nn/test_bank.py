@@ -153,7 +153,7 @@ def test_save_load_exact_round_trip(bank, tmp_path):
     b = ModelBank(bank.models, "parallel", calibration=CALIBRATION, settings={"note": "x"})
     b.save(tmp_path / "bank")
     doc = json.loads((tmp_path / "bank" / "bank.json").read_text())
-    assert doc["format"] == "nnfdi-model-bank" and doc["format_version"] == 2
+    assert doc["format"] == "nnfdi-model-bank" and doc["format_version"] == 3
     assert all(len(v["sha256"]) == 64 for v in doc["arrays"].values())
     b2 = ModelBank.load(tmp_path / "bank")
     assert b2.fault_numbers == b.fault_numbers and b2.residual_mode == "parallel"
@@ -353,3 +353,16 @@ def test_bank_of_three_outputs_streams_saves_and_refuses_mixed_outputs(tmp_path)
         ModelBank([b.models[0], BankModel(2, two)])
     with pytest.raises(ValueError, match="missing columns"):
         b.residuals(rec.drop(columns="Ps"))
+
+
+def test_version_2_files_without_outputs_still_load(bank, tmp_path):
+    bank.save(tmp_path / "b")
+    doc = json.loads((tmp_path / "b" / "bank.json").read_text())
+    doc["format_version"] = 2
+    for m in doc["models"]:
+        del m["model"]["params"]["outputs"], m["model"]["params"]["feedback_outputs"]
+    (tmp_path / "b" / "bank.json").write_text(json.dumps(doc))
+    old = ModelBank.load(tmp_path / "b")
+    assert old.outputs == ("X", "F")
+    rec = toy_record(60, seed=93)
+    np.testing.assert_array_equal(old.residuals(rec), bank.residuals(rec))

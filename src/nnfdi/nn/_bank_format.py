@@ -25,9 +25,10 @@ __all__ = ["BANK_FORMAT", "BANK_FORMAT_VERSION", "BankFormatError", "read_bank",
 
 #: Name written in ``bank.json`` to identify the format.
 BANK_FORMAT = "nnfdi-model-bank"
-#: Version of the bank format written by this code (2: strength-aware models and
-#: their ``strength_grid``; version 1 files are still read).
-BANK_FORMAT_VERSION = 2
+#: Version of the bank format written by this code (2: strength-aware models and their
+#: ``strength_grid``; 3: models of any outputs, ``outputs`` and ``feedback_outputs`` in
+#: their parameters). Files of versions 1 and 2 are still read (models of X and F).
+BANK_FORMAT_VERSION = 3
 
 _JSON_NAME = "bank.json"
 _NPZ_NAME = "arrays.npz"
