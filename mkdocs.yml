@@ -15,6 +15,7 @@ nav:
   - Models of behaviour: models.md
   - Fault detection and isolation: fdi.md
   - Isolation at every fault size: strength.md
+  - Architecture: architecture.md
   - Development: development.md
   - API reference:
       - The main chain: api/chain.md
