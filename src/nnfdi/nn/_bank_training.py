@@ -128,7 +128,9 @@ def train_bank(
         Extra JSON-able bank settings; the training settings are stored under
         ``settings["training"]``.
     jobs : int, default 1
-        Worker processes (``ProcessPoolExecutor`` with the spawn start method).
+        Worker processes (``ProcessPoolExecutor`` with the spawn start method:
+        each worker imports the main module, so a script that trains with
+        ``jobs > 1`` guards its entry point with ``if __name__ == "__main__":``).
     random_state : int >= 0, default 0
         Model ``i`` is seeded with ``derive_seed(random_state, i)``, so results
         do not depend on ``jobs``.
