@@ -2,9 +2,9 @@
 
 Sections (``--sections``, default all):
 
-- ``train``: trains (or reuses, from ``--out``) two 20-model banks with the
-  CLI's defaults ((6, 3) networks per output, 20 pressure taps, one network
-  per output, one noisy 12000 s DGen record per model): ``strength`` (each
+- ``train``: trains (or reuses, from ``--out``) two 20-model banks of the
+  CLI's former defaults ((6, 3) networks per output, 20 pressure taps, one
+  noisy 12000 s DGen record per model): ``strength`` (each
   NNFM(i) takes the fault strength as an input, records at every strength of
   ``STRENGTH_GRID`` and a ramp) and ``fixed`` (the paper's models at 0.75,
   or 1.0); calibrates both; prints the training times.
@@ -66,7 +66,8 @@ from nnfdi.workflows import (
 )
 
 SECTIONS = ("train", "models", "sweep", "speed")
-#: The CLI's model defaults (``nnfdi train``).
+#: The bank of this benchmark: (6, 3) networks, the CLI's defaults before ``nnfdi.defaults``
+#: (kept so that its figures compare with the earlier runs; the defaults are (10, 8)).
 CLI_MODEL = {"hidden_layer_sizes": (6, 3), "pressure_taps": 20, "n_restarts": 1,
              "combine_restarts": "best"}  # fmt: skip
 CLI_RECORDS = RecordSettings(duration_s=12000.0, excitations=("dgen",), noise=True)
