@@ -69,3 +69,12 @@ def test_cli_version_quiet_and_short_options(tmp_path):
     quiet = runner.invoke(app, ["-q", "simulate", "--duration", "5", "-o", str(tmp_path / "b.csv")])
     assert quiet.exit_code == 0 and "wrote" not in quiet.output
     assert (tmp_path / "b.csv").is_file()
+
+
+def test_cli_errors_keep_their_quotes(tmp_path):
+    # a message that ends in a quoted name keeps its closing quote
+    runner = CliRunner()
+    args = ["train", "-o", str(tmp_path / "b"), "--fault-models", "bogus"]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 2
+    assert result.output.replace("\n", "").rstrip().endswith("'bogus'"), result.output

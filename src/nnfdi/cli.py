@@ -93,8 +93,11 @@ def handle_errors(func: Callable) -> Callable:
     def wrapper(*args, **kwargs):
         try:
             return func(*args, **kwargs)
-        except (ValueError, FileNotFoundError, KeyError) as exc:
-            _fail(str(exc).strip("'\""))
+        except KeyError as exc:
+            # str(KeyError) quotes its argument; the message is the argument itself
+            _fail(str(exc.args[0]) if exc.args else str(exc))
+        except (ValueError, FileNotFoundError) as exc:
+            _fail(str(exc))
 
     return wrapper
 
