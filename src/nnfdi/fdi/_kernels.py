@@ -499,6 +499,24 @@ INT_FIELDS = (
 )
 
 
+def field_positions(float_fields, int_fields):
+    """Position in ``offsets`` (of :func:`pack_fields`) of each field's start; its end is the
+    next entry. Kernels read their arrays at these positions, named, not by hand."""
+    pos = {name: k for k, name in enumerate(float_fields)}
+    pos.update({name: len(float_fields) + 1 + k for k, name in enumerate(int_fields)})
+    return pos
+
+
+# positions of the fields in ``offsets`` (compile-time constants of the packed kernel)
+_P = field_positions(FLOAT_FIELDS, INT_FIELDS)
+_THRESHOLDS, _FPARAMS, _SUMS, _RING = _P["thresholds"], _P["fparams"], _P["sums"], _P["ring"]
+_OUT_P, _OUT_D, _OUT_RHO, _OUT_CF = _P["out_p"], _P["out_d"], _P["out_rho"], _P["out_cf"]
+_SIG_MASKS, _SIG_MODEL, _SIG_GROUP = _P["sig_masks"], _P["sig_model"], _P["sig_group"]
+_GROUP_SIZE, _SS_MODELS, _IPARAMS = _P["group_size"], _P["ss_models"], _P["iparams"]
+_ISTATE, _ELIM, _OUT_I, _OUT_TV = _P["istate"], _P["elim"], _P["out_i"], _P["out_tv"]
+_OUT_CAND = _P["out_cand"]
+
+
 def pack(arrays):
     """Pack named arrays into a float64 and an int64 buffer, with views.
 
@@ -543,30 +561,28 @@ def pack_fields(arrays, float_fields, int_fields):
 def _diagnose_sample_packed(r, fbuf, ibuf, offsets):
     """Main body of `Monitor.update`: `_diagnose_sample` on packed buffers."""
     n_models, n_out = r.shape
-    nf = 8  # len(FLOAT_FIELDS)
     o = offsets
-    i = nf + 1
-    window_rows = (o[4] - o[3]) // (n_models * n_out)
+    window_rows = (o[_RING + 1] - o[_RING]) // (n_models * n_out)
     _diagnose_sample(
         r,
-        fbuf[o[0] : o[1]],
-        ibuf[o[i + 0] : o[i + 1]],
-        ibuf[o[i + 1] : o[i + 2]],
-        ibuf[o[i + 2] : o[i + 3]],
-        ibuf[o[i + 3] : o[i + 4]],
-        ibuf[o[i + 4] : o[i + 5]],
-        ibuf[o[i + 5] : o[i + 6]],
-        fbuf[o[1] : o[2]],
-        ibuf[o[i + 6] : o[i + 7]],
-        ibuf[o[i + 7] : o[i + 8]],
-        fbuf[o[2] : o[3]].reshape((4, n_models, n_out)),
-        fbuf[o[3] : o[4]].reshape((window_rows, n_models, n_out)),
-        fbuf[o[4] : o[5]].reshape((1, n_models)),
-        fbuf[o[5] : o[6]].reshape((1, n_models)),
-        fbuf[o[6] : o[7]].reshape((1, n_models, n_out)),
-        fbuf[o[7] : o[8]],
-        ibuf[o[i + 8] : o[i + 9]].reshape((1, o[i + 9] - o[i + 8])),
-        ibuf[o[i + 9] : o[i + 10]].reshape((1, n_out)),
-        ibuf[o[i + 10] : o[i + 11]].reshape((1, n_models)),
+        fbuf[o[_THRESHOLDS] : o[_THRESHOLDS + 1]],
+        ibuf[o[_SIG_MASKS] : o[_SIG_MASKS + 1]],
+        ibuf[o[_SIG_MODEL] : o[_SIG_MODEL + 1]],
+        ibuf[o[_SIG_GROUP] : o[_SIG_GROUP + 1]],
+        ibuf[o[_GROUP_SIZE] : o[_GROUP_SIZE + 1]],
+        ibuf[o[_SS_MODELS] : o[_SS_MODELS + 1]],
+        ibuf[o[_IPARAMS] : o[_IPARAMS + 1]],
+        fbuf[o[_FPARAMS] : o[_FPARAMS + 1]],
+        ibuf[o[_ISTATE] : o[_ISTATE + 1]],
+        ibuf[o[_ELIM] : o[_ELIM + 1]],
+        fbuf[o[_SUMS] : o[_SUMS + 1]].reshape((4, n_models, n_out)),
+        fbuf[o[_RING] : o[_RING + 1]].reshape((window_rows, n_models, n_out)),
+        fbuf[o[_OUT_P] : o[_OUT_P + 1]].reshape((1, n_models)),
+        fbuf[o[_OUT_D] : o[_OUT_D + 1]].reshape((1, n_models)),
+        fbuf[o[_OUT_RHO] : o[_OUT_RHO + 1]].reshape((1, n_models, n_out)),
+        fbuf[o[_OUT_CF] : o[_OUT_CF + 1]],
+        ibuf[o[_OUT_I] : o[_OUT_I + 1]].reshape((1, o[_OUT_I + 1] - o[_OUT_I])),
+        ibuf[o[_OUT_TV] : o[_OUT_TV + 1]].reshape((1, n_out)),
+        ibuf[o[_OUT_CAND] : o[_OUT_CAND + 1]].reshape((1, n_models)),
         0,
     )

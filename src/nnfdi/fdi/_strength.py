@@ -26,7 +26,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ._kernels import pack_fields
+from ._kernels import field_positions, pack_fields
 
 __all__ = ["StrengthEstimator", "StrengthStream", "StrengthTrack", "StrengthSample"]
 
@@ -556,6 +556,10 @@ FLOAT_FIELDS = (
     "out_f",
 )
 INT_FIELDS = ("graded", "iparams", "istate", "valid", "gdef", "out_i")
+_P = field_positions(FLOAT_FIELDS, INT_FIELDS)
+_GRID, _SCALE, _FPARAMS, _SUMS, _RING = (_P[n] for n in FLOAT_FIELDS[:5])
+_GSUMS, _GRING, _SCRATCH, _OUT_RES, _OUT_F = (_P[n] for n in FLOAT_FIELDS[5:])
+_GRADED, _IPARAMS, _ISTATE, _VALID, _GDEF, _OUT_I = (_P[n] for n in INT_FIELDS)
 
 
 @njit(cache=True)
@@ -563,27 +567,26 @@ def _strength_sample_packed(r, fbuf, ibuf, offsets, growth_on):
     """Main body of `StrengthStream.update`: `_strength_sample` on packed buffers."""
     n_models, n_grid, n_out = r.shape
     o = offsets
-    i = 11  # len(FLOAT_FIELDS) + 1: start of the INT_FIELDS offsets
-    rows = (o[5] - o[4]) // (n_models * n_grid)
-    growth = (o[7] - o[6]) // n_models
+    rows = (o[_RING + 1] - o[_RING]) // (n_models * n_grid)
+    growth = (o[_GRING + 1] - o[_GRING]) // n_models
     _strength_sample(
         r,
-        fbuf[o[0] : o[1]],
-        fbuf[o[1] : o[2]],
-        ibuf[o[i + 0] : o[i + 1]],
-        ibuf[o[i + 1] : o[i + 2]],
-        fbuf[o[2] : o[3]],
-        ibuf[o[i + 2] : o[i + 3]],
-        fbuf[o[3] : o[4]].reshape((2, n_models, n_grid)),
-        fbuf[o[4] : o[5]].reshape((rows, n_models, n_grid)),
-        ibuf[o[i + 3] : o[i + 4]].reshape((rows, n_models)),
-        fbuf[o[5] : o[6]].reshape((N_GSUMS, n_models)),
-        fbuf[o[6] : o[7]].reshape((growth, n_models)),
-        ibuf[o[i + 4] : o[i + 5]].reshape((growth, n_models)),
-        fbuf[o[7] : o[8]].reshape((2, n_grid)),
-        fbuf[o[8] : o[9]].reshape((1, n_models, n_out)),
-        fbuf[o[9] : o[10]].reshape((N_OUT_F, 1, n_models)),
-        ibuf[o[i + 5] : o[i + 6]].reshape((N_OUT_I, 1, n_models)),
+        fbuf[o[_GRID] : o[_GRID + 1]],
+        fbuf[o[_SCALE] : o[_SCALE + 1]],
+        ibuf[o[_GRADED] : o[_GRADED + 1]],
+        ibuf[o[_IPARAMS] : o[_IPARAMS + 1]],
+        fbuf[o[_FPARAMS] : o[_FPARAMS + 1]],
+        ibuf[o[_ISTATE] : o[_ISTATE + 1]],
+        fbuf[o[_SUMS] : o[_SUMS + 1]].reshape((2, n_models, n_grid)),
+        fbuf[o[_RING] : o[_RING + 1]].reshape((rows, n_models, n_grid)),
+        ibuf[o[_VALID] : o[_VALID + 1]].reshape((rows, n_models)),
+        fbuf[o[_GSUMS] : o[_GSUMS + 1]].reshape((N_GSUMS, n_models)),
+        fbuf[o[_GRING] : o[_GRING + 1]].reshape((growth, n_models)),
+        ibuf[o[_GDEF] : o[_GDEF + 1]].reshape((growth, n_models)),
+        fbuf[o[_SCRATCH] : o[_SCRATCH + 1]].reshape((2, n_grid)),
+        fbuf[o[_OUT_RES] : o[_OUT_RES + 1]].reshape((1, n_models, n_out)),
+        fbuf[o[_OUT_F] : o[_OUT_F + 1]].reshape((N_OUT_F, 1, n_models)),
+        ibuf[o[_OUT_I] : o[_OUT_I + 1]].reshape((N_OUT_I, 1, n_models)),
         0,
         growth_on,
     )
