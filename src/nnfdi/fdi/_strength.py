@@ -26,7 +26,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ._kernels import field_positions, pack_fields
+from ._kernels import _compensated_add, field_positions, pack_fields
 
 __all__ = ["StrengthEstimator", "StrengthStream", "StrengthTrack", "StrengthSample"]
 
@@ -118,18 +118,6 @@ def new_state(n_models, n_grid, window, growth):
 
 
 @njit(cache=True)
-def _compensated_add(sums, m, g, x):
-    """Neumaier compensated ``sums[SUM_S, m, g] += x``."""
-    s = sums[SUM_S, m, g]
-    t = s + x
-    if abs(s) >= abs(x):
-        sums[SUM_C, m, g] += (s - t) + x
-    else:
-        sums[SUM_C, m, g] += (x - t) + s
-    sums[SUM_S, m, g] = t
-
-
-@njit(cache=True)
 def _recompute_window(ring, sums, graded):
     """Exact window sums from the ring buffer (guard against drift of running sums)."""
     window, n_models, n_grid = ring.shape
@@ -143,7 +131,7 @@ def _recompute_window(ring, sums, graded):
         for m in range(n_models):
             if graded[m]:
                 for g in range(n_grid):
-                    _compensated_add(sums, m, g, ring[j, m, g])
+                    _compensated_add(sums, SUM_S, SUM_C, m, g, ring[j, m, g])
 
 
 @njit(cache=True)
@@ -299,11 +287,11 @@ def _strength_sample(
         # ---- running window sums S(m, g) and n_valid(m) ----
         if leaving >= 0 and valid[pos, m] != 0:
             for g in range(n_grid):
-                _compensated_add(sums, m, g, -ring[pos, m, g])
+                _compensated_add(sums, SUM_S, SUM_C, m, g, -ring[pos, m, g])
             istate[i_valid + m] -= 1
         if ok:
             for g in range(n_grid):
-                _compensated_add(sums, m, g, e[g])
+                _compensated_add(sums, SUM_S, SUM_C, m, g, e[g])
             istate[i_valid + m] += 1
         if window > 0:
             for g in range(n_grid):

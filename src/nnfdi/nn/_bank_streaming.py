@@ -28,6 +28,7 @@ class BankStreamer:
 
     def __init__(self, evaluator, parallel):
         self._ev = evaluator
+        self._ny = len(evaluator.outputs)
         self.parallel = bool(parallel)
         self.reset()
 
@@ -88,7 +89,7 @@ class BankStreamer:
             ``measured - estimate`` for each model; NaN while the lags are not
             yet filled (the first ``max_lag`` samples).
         """
-        ny = len(self._ev.outputs)
+        ny = self._ny
         if (
             self._fast is not None
             and getattr(u, "shape", None) == (4,)
