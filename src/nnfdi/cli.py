@@ -405,13 +405,11 @@ def _structure(text: str) -> tuple[int, ...]:
     return sizes
 
 
-def _load_bank(path: Path):
-    """A bank folder: a ComposedBank when it holds a composed bank's manifest, else a ModelBank."""
-    from nnfdi.nn import ComposedBank, ModelBank
+def load_bank(path: Path):
+    """The bank in folder ``path`` (``nnfdi.nn.load_bank``, imported when first needed)."""
+    from nnfdi.nn import load_bank as load
 
-    if ComposedBank.is_composed(path):
-        return ComposedBank.load(path)
-    return ModelBank.load(path)
+    return load(path)
 
 
 @app.command()
@@ -631,7 +629,7 @@ def bank_info(
     from nnfdi.nn import ComposedBank
     from nnfdi.workflows import bank_summary
 
-    b = _load_bank(bank)
+    b = load_bank(bank)
     if isinstance(b, ComposedBank):
         if as_json:
             print(json.dumps(_composed_info(b), indent=2, default=_json_default))
@@ -778,7 +776,7 @@ def residuals(
     if mode is not None and mode not in ("series-parallel", "parallel"):
         raise ValueError(f"--mode must be series-parallel or parallel, got {mode!r}")
     _writable(out_path)
-    b = _load_bank(bank)
+    b = load_bank(bank)
     record = read_table(data)
     missing = [c for c in record_columns(b.outputs) if c not in record.columns]
     if missing:
@@ -834,7 +832,7 @@ def calibrate(
 
     if not kappa > 0:
         raise ValueError(f"--kappa must be positive, got {kappa:g}")
-    b = _load_bank(bank)
+    b = load_bank(bank)
     composed = isinstance(b, ComposedBank)
     if not composed and (holdout is not None or synthetic_strengths is not None):
         raise ValueError("--holdout and --synthetic-strengths apply to a composed bank")
@@ -872,7 +870,7 @@ def signatures(
     from nnfdi.fdi import read_calibration
 
     _writable(csv)
-    detector, table, _ = read_calibration(_load_bank(bank))
+    detector, table, _ = read_calibration(load_bank(bank))
     if table is None:
         raise ValueError(f"{bank} has no signature table: run `nnfdi calibrate --bank {bank}`")
     out.print(
@@ -955,7 +953,7 @@ def diagnose(
         raise ValueError(f"--scheme must be hierarchical, single-stage or combined, not {scheme!r}")
     _check_window(window)
     _writable(out_path)
-    b = _load_bank(bank)
+    b = load_bank(bank)
     if mapping is None:
         record = read_table(data)
     else:
@@ -1091,7 +1089,7 @@ def monitor(
     previous = signal.signal(signal.SIGTERM, stop)
     try:
         lines = monitor_stream(
-            _load_bank(bank), stream, window=window, scheme=scheme, start_s=start,
+            load_bank(bank), stream, window=window, scheme=scheme, start_s=start,
             on_problem=warn, summary=summary, valve=valve, events=events, state=state,
             checkpoint_every=checkpoint_every, alarm_settings=alarm_settings or None,
         )  # fmt: skip
@@ -1126,6 +1124,84 @@ def _open_input(path: str):
             raise IsADirectoryError(21, "Is a directory", path)
         stream = open(path, encoding="utf-8-sig", errors="replace")  # noqa: SIM115
     return stream, stream.close
+
+
+@app.command()
+@handle_errors
+def serve(
+    config: Annotated[
+        Path | None,
+        typer.Option("--config", "-c", help="Plant configuration (TOML): valves, banks, sources."),
+    ] = None,
+    demo: Annotated[
+        int | None,
+        typer.Option("--demo", min=1, help="Instead: this many simulated valves, some faulty."),
+    ] = None,
+    bank: Annotated[
+        Path | None,
+        typer.Option(
+            "--bank",
+            "-b",
+            help="The demo's calibrated bank [default: trained once, cached in ~/.cache/nnfdi].",
+        ),
+    ] = None,
+    host: Annotated[str, typer.Option("--host", help="Address of the page.")] = "127.0.0.1",
+    port: Annotated[
+        int | None,
+        typer.Option("--port", help=f"Port of the page [default: {D.SERVICE_PORT}].", min=0),
+    ] = None,
+    speed: Annotated[
+        float | None,
+        typer.Option(
+            "--speed",
+            min=0,
+            help="Simulated or replayed time per wall time; 0: as "
+            f"fast as possible [default: {D.DEMO_SPEED:g} for a demo, else 1].",
+        ),
+    ] = None,
+    duration: Annotated[
+        float | None, typer.Option("--duration", help="Stop after this much plant time [s].")
+    ] = None,
+    events: Annotated[
+        Path | None, typer.Option("--events", help="SQLite event store (overrides the config).")
+    ] = None,
+    state: Annotated[
+        Path | None,
+        typer.Option("--state", help="Folder of restartable valve states (overrides the config)."),
+    ] = None,
+    seed: SeedOpt = 0,
+    jobs: Annotated[
+        int | None, typer.Option("--jobs", "-j", min=1, help="Demo: simulation threads.")
+    ] = None,
+) -> None:
+    """Monitor many valves with a live operator page, health and Prometheus metrics.
+
+    With --config the plant's valves, banks, signal sources (OPC UA, CSV replay, the
+    simulator) and alarm settings come from a TOML file; with --demo N, N simulated
+    valves, some with faults at random times and sizes. The page is at
+    http://HOST:PORT/, health at /healthz, metrics at /metrics. Alarm events are
+    printed as they happen. Ctrl-C or SIGTERM stops the service and saves the states.
+    """
+    from nnfdi.service.runner import demo_bank
+    from nnfdi.service.runner import serve as run
+
+    if demo is not None and config is None and bank is None:
+        with stage_progress() as progress:
+            _, bank, trained = demo_bank(jobs=jobs, progress=progress)
+        if trained:
+            note(f"the demo's bank is trained and cached in {escape(str(bank))}")
+
+    def started(service):
+        err.print(f"serving {len(service.plant.valves)} valves at {service.url} "
+                  "(/healthz, /metrics); Ctrl-C stops", highlight=False, markup=False)  # fmt: skip
+
+    summary = run(config=config, demo=demo, bank=bank, host=host, port=port, speed=speed,
+                  duration_s=duration, events=events, state=state, seed=seed, jobs=jobs,
+                  on_event=lambda e: print(f"t={e.t:g} s: {e.message}", flush=True),
+                  on_start=started)  # fmt: skip
+    line = (f"stopped: {summary['cycles']} cycles, {summary['late_cycles']} late, "
+            f"{summary['alarms_active']} alarms active")  # fmt: skip
+    err.print(line, highlight=False, markup=False)
 
 
 @app.command()

@@ -11,6 +11,10 @@ CLI can build its options from it.
 
 __all__ = [
     "CHECKPOINT_EVERY",
+    "DEMO_DURATION_S",
+    "DEMO_FAULTY_SHARE",
+    "DEMO_SPEED",
+    "SERVICE_PORT",
     "PLANT_HOLDOUT",
     "SYNTHETIC_STRENGTHS",
     "COMBINE_RESTARTS",
@@ -70,3 +74,13 @@ CHECKPOINT_EVERY = 300
 PLANT_HOLDOUT = 0.25
 #: Constant strengths of the synthetic faulty plant runs that calibrate a composed bank.
 SYNTHETIC_STRENGTHS = (0.25, 0.5, 0.75, 1.0)
+
+# ---- the monitoring service
+#: Port of ``nnfdi serve``'s page, health and metrics.
+SERVICE_PORT = 8050
+#: Simulated time per wall time of ``nnfdi serve --demo`` (a config's sources run at 1).
+DEMO_SPEED = 10.0
+#: Length of each demo valve's simulated record [s].
+DEMO_DURATION_S = 3600.0
+#: Share of the demo's valves given a fault at a random time and size.
+DEMO_FAULTY_SHARE = 0.25

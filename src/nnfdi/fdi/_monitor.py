@@ -248,6 +248,7 @@ class Monitor:
         self._streamer = None
         self._fused = None
         self._last_strength = None
+        self._last_r = None
         if self._strength_stream is not None:
             self._strength_stream.reset()
 
@@ -255,6 +256,35 @@ class Monitor:
     def n_samples(self):
         """int: samples processed since the last reset (filled gaps included)."""
         return self._n
+
+    @property
+    def signal_columns(self):
+        """list of str: the signals of a sample after ``t`` (``CV, P1, P2, T1``, the outputs)."""
+        return list(self._plan.signal_columns)
+
+    @property
+    def labels(self):
+        """list of str: the bank's labels, the fault-free model first."""
+        return list(self._plan.labels)
+
+    @property
+    def thresholds(self):
+        """ndarray of shape (n_outputs,): the detection thresholds S_k0 of NNFM(0)'s residuals."""
+        return np.array(self._plan.thresholds, dtype=np.float64)
+
+    @property
+    def reference_residuals(self):
+        """ndarray of shape (n_outputs,): NNFM(0)'s residuals at the last sample of :meth:`update`.
+
+        ``measured - estimate`` of the fault-free model for each output (X, F,
+        ...), so the model's estimate is the measured value minus it; NaN while
+        the model's lags fill and for a sample whose decision is suspended (its
+        data quality is not ``"ok"``), and before the first sample.
+        """
+        r = self._last_r
+        if r is None:
+            return np.full(self._plan.n_outputs, np.nan)
+        return np.array(r[0, 0] if r.ndim == 3 else r[0], dtype=np.float64)
 
     @property
     def last_t(self):
@@ -498,6 +528,7 @@ class Monitor:
                 if gap_decisions is not None:
                     gap_decisions.append(d)
             _fused_kernel(np.array(values, dtype=np.float64), suspended, fc, ic, nst, ctl, r, *bufs)
+            self._last_r = r
             return self._decision(t, quality)
         for j, (gap_values, gap_state) in enumerate(gap):
             self._streamer_update(gap_values)
@@ -507,6 +538,7 @@ class Monitor:
         r = self._streamer_update(values)
         if suspended:
             r = self._nan_streamed
+        self._last_r = r
         return self._step(r, t, quality)
 
     def update_residuals(self, residuals, t=None):

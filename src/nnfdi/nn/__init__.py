@@ -81,7 +81,7 @@ NotFittedError
     Raised when a model is used before ``fit``.
 """
 
-from ._composed import ComposedBank
+from ._composed import ComposedBank, load_bank
 from ._estimator import MLPRegressorLM, NotFittedError, mean_network
 from ._lm import LM_DEFAULTS, STOP_MESSAGES, LMResult, TrainingRecord, train_lm
 from ._mlp import (
@@ -156,6 +156,7 @@ __all__ = [
     "derive_seed",
     "fit_pressure_predictor",
     "fault_label",
+    "load_bank",
     "mean_network",
     "mlp_forward",
     "mlp_jacobian",

@@ -745,3 +745,28 @@ def _file_sha(path) -> str | None:
         return hashlib.sha256(Path(path).read_bytes()).hexdigest()
     except OSError:
         return None
+
+
+def load_bank(path):
+    """Load the bank in folder ``path``: a :class:`ComposedBank` or a :class:`ModelBank`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A folder written by ``ModelBank.save`` or ``ComposedBank.save``.
+
+    Returns
+    -------
+    ModelBank or ComposedBank
+        The composed bank when the folder holds a composed bank's manifest.
+
+    Raises
+    ------
+    BankFormatError
+        One line naming the file, for a missing, damaged or foreign bank.
+    """
+    from .bank import ModelBank
+
+    if ComposedBank.is_composed(path):
+        return ComposedBank.load(path)
+    return ModelBank.load(path)

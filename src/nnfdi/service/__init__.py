@@ -55,6 +55,16 @@ EventStore, EventStoreError
 MonitoringSession
     A valve's monitor, alarms, event store and state file, chained so that a
     killed and restarted monitor ends with the events of an uninterrupted run.
+Plant, PlantConfig, demo_plant
+    Many valves monitored together, one decision step per sample period; a
+    TOML configuration of valves, banks, sources and alarms; a demo plant of
+    simulated valves.
+PlantService
+    The service ``nnfdi serve`` runs: a clock, the signal sources, the plant
+    and the operator page (:mod:`nnfdi.service.web`) in one asyncio loop.
+CsvReplaySource, SimulatorSource, OpcUaSource
+    Where the samples come from: replayed files, simulated valves, an OPC UA
+    server (:mod:`nnfdi.service.opcua`).
 
 Example::
 
@@ -79,8 +89,23 @@ from .alarms import (
 )
 from .events import SCHEMA_VERSION, EventStore, EventStoreError
 from .monitoring import DEFAULT_CHECKPOINT_EVERY, MonitoringSession
+from .plant import VALVE_STATES, Plant, PlantConfig, PlantConfigError, demo_plant
+from .runner import PlantService, ServiceError
+from .sources import CsvReplaySource, SignalSource, SimulatorSource, SourceError, ValveConfig
 
 __all__ = [
+    "Plant",
+    "PlantConfig",
+    "PlantConfigError",
+    "PlantService",
+    "ServiceError",
+    "VALVE_STATES",
+    "demo_plant",
+    "SignalSource",
+    "CsvReplaySource",
+    "SimulatorSource",
+    "SourceError",
+    "ValveConfig",
     "MonitoringSession",
     "DEFAULT_CHECKPOINT_EVERY",
     "AlarmBoard",

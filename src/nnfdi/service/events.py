@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import sqlite3
+import threading
 from pathlib import Path
 
 from .alarms import AlarmEvent
@@ -121,6 +122,9 @@ class EventStore:
         Open an existing store for reading only.
     timeout : float, default 5.0
         Seconds to wait for another process's write to end.
+    check_same_thread : bool, default True
+        As :func:`sqlite3.connect`: False lets other threads use the store,
+        which then serialises its calls with a lock.
 
     Raises
     ------
@@ -135,10 +139,11 @@ class EventStore:
     ...     store.events(valve="V1", since=900.0, frame=True)
     """
 
-    def __init__(self, path, read_only=False, timeout=5.0):
+    def __init__(self, path, read_only=False, timeout=5.0, check_same_thread=True):
         self.path = Path(path)
         self.read_only = bool(read_only)
         self._conn = None
+        self._lock = threading.Lock()
         if self.path.is_dir():
             raise EventStoreError(f"{self.path}: is a folder, not an nnfdi event store")
         if self.read_only and not self.path.is_file():
@@ -148,7 +153,10 @@ class EventStore:
                 target, uri = self.path.resolve().as_uri() + "?mode=ro", True
             else:
                 target, uri = str(self.path), False
-            conn = sqlite3.connect(target, timeout=timeout, isolation_level=None, uri=uri)
+            conn = sqlite3.connect(
+                target, timeout=timeout, isolation_level=None, uri=uri,
+                check_same_thread=bool(check_same_thread),
+            )  # fmt: skip
         except sqlite3.Error as e:
             raise EventStoreError(f"{self.path}: cannot open ({e})") from e
         try:
@@ -243,6 +251,10 @@ class EventStore:
             raise EventStoreError(f"{self.path}: opened read-only")
         if not rows:
             return 0
+        with self._lock:
+            return self._insert(conn, rows, acks, shelving)
+
+    def _insert(self, conn, rows, acks, shelving):
         columns = ", ".join(_EVENT_COLUMNS)
         marks = ", ".join("?" * len(_EVENT_COLUMNS))
         try:
@@ -272,8 +284,9 @@ class EventStore:
     # ---- reading
 
     def events(
-        self, valve=None, since=None, until=None, alarm=None, kind=None, frame=False
-    ) -> list[AlarmEvent]:
+        self, valve=None, since=None, until=None, alarm=None, kind=None, frame=False,
+        newest_first=False, limit=None,
+    ) -> list[AlarmEvent]:  # fmt: skip
         """Stored events in time order (then in the order stored).
 
         Parameters
@@ -285,6 +298,10 @@ class EventStore:
         frame : bool, default False
             A pandas DataFrame (one column per :class:`AlarmEvent` field)
             rather than a list.
+        newest_first : bool, default False
+            The reverse order: the latest event first.
+        limit : int, optional
+            At most this many (the first of the order).
 
         Returns
         -------
@@ -300,7 +317,10 @@ class EventStore:
                 where.append(f"e.t {op} ?")
                 params.append(float(value))
         sql = _SELECT_EVENTS + (" WHERE " + " AND ".join(where) if where else "")
-        rows = self._query(sql + " ORDER BY e.t, e.id", params)
+        order = " ORDER BY e.t DESC, e.id DESC" if newest_first else " ORDER BY e.t, e.id"
+        if limit is not None:
+            order += f" LIMIT {max(0, int(limit))}"
+        rows = self._query(sql + order, params)
         names = (*_EVENT_COLUMNS, "user", "comment", "until_t")
         dicts = [dict(zip(names, r, strict=True)) for r in rows]
         if frame:
@@ -371,7 +391,8 @@ class EventStore:
     def _query(self, sql, params=()):
         conn = self._connection()
         try:
-            return conn.execute(sql, params).fetchall()
+            with self._lock:
+                return conn.execute(sql, params).fetchall()
         except sqlite3.Error as e:
             raise EventStoreError(f"{self.path}: cannot read events ({e})") from e
 
