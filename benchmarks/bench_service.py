@@ -1,0 +1,192 @@
+"""The monitoring service: cycle time of a whole plant, the largest plant one core holds, a soak.
+
+Sections (``--sections``, default ``cycle,largest,soak``):
+
+- ``cycle``: ``--valves`` simulated valves (default 1000) on one bank, one
+  decision step of all of them per sample (:meth:`nnfdi.service.Plant.step`,
+  size estimation included with a strength-aware bank), over ``--cycles``
+  samples after a warm-up of ``--warmup``; prints the median, p99 and max of
+  the cycle time and its time per valve. The target: p99 below 200 ms for
+  1,000 valves at 1 Hz on one core.
+- ``largest``: the largest plant one core holds at 1 Hz: the per-valve cost of
+  ``cycle`` extrapolated to a p99 of 1 s, then checked by a run of that size.
+- ``soak``: ``--soak-valves`` simulated valves (default 200) over
+  ``--soak-s`` seconds (default 7200 s, 2 hours) in accelerated time, a share
+  of them with a fault at a random time and size. Counts the injected faults
+  detected after their onset (and isolated: the right fault most probable at
+  the end), the fault-free valves with any alarm (false alarms), the faulty
+  valves alarmed before their onset, and the process's resident memory every
+  ``--soak-s / 12`` s (the history ring and the monitors are allocated once,
+  so it must stay flat).
+
+"One core": the process is pinned to one CPU (``os.sched_setaffinity``) and
+numba to one thread, unless ``--cores`` says otherwise.
+
+Run::
+
+    python benchmarks/bench_service.py --bank BANK [--valves 1000] [--cycles 300]
+        [--sections cycle,largest,soak] [--soak-valves 200] [--soak-s 7200]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+
+def _pin(cores):
+    if cores and hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, set(range(cores)))
+    os.environ.setdefault("NUMBA_NUM_THREADS", str(cores or os.cpu_count()))
+
+
+def _rss_mb():
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def _plant(bank, n, duration_s, seed, faulty_share, jobs):
+    from nnfdi.service import demo_plant
+
+    plant, source = demo_plant(bank, n, duration_s=duration_s, seed=seed,
+                               faulty_share=faulty_share, jobs=jobs)  # fmt: skip
+    t0 = time.perf_counter()
+    source.simulate()
+    return plant, source, time.perf_counter() - t0
+
+
+def _cycles(plant, source, n_cycles, warmup):
+    t = source.first_t
+    times = []
+    for k in range(warmup + n_cycles):
+        values = source.read(t)
+        start = time.perf_counter()
+        plant.step(t, values)
+        if k >= warmup:
+            times.append(time.perf_counter() - start)
+        t += 1.0
+    return np.array(times)
+
+
+def bench_cycle(bank, n, n_cycles, warmup, jobs):
+    """Cycle time of ``n`` valves: median, p99, max [s] and per valve."""
+    plant, source, sim_s = _plant(bank, n, warmup + n_cycles + 30.0, 1, 0.25, jobs)
+    rss0 = _rss_mb()
+    times = _cycles(plant, source, n_cycles, warmup)
+    plant.close()
+    return {
+        "valves": n,
+        "cycles": n_cycles,
+        "median_s": float(np.median(times)),
+        "p99_s": float(np.percentile(times, 99)),
+        "max_s": float(times.max()),
+        "per_valve_us": float(np.median(times) / n * 1e6),
+        "simulation_s": sim_s,
+        "rss_mb": rss0,
+    }
+
+
+def bench_soak(bank, n, duration_s, jobs, seed=7):
+    """A soak of ``n`` valves over ``duration_s``: faults found, false alarms, memory."""
+    from nnfdi.service import AlarmEvent  # noqa: F401  (the events' type)
+
+    plant, source, sim_s = _plant(bank, n, duration_s, seed, 0.25, jobs)
+    first_alarm = {}
+    rss = []
+    t = source.first_t
+    checkpoints = set(np.linspace(t, duration_s - 1.0, 13).round().tolist())
+    start = time.perf_counter()
+    while not source.exhausted:
+        for e in plant.step(t, source.read(t)):
+            if e.kind == "raised":
+                first_alarm.setdefault(e.valve, e.t)
+        if t in checkpoints:
+            rss.append((t, _rss_mb()))
+        t += 1.0
+    wall = time.perf_counter() - start
+    found = isolated = faulty = false_valves = early = 0
+    missed = []
+    for valve, faults in source.injected.items():
+        session = plant.sessions[valve]
+        diagnosis = session.monitor.diagnosis
+        if not faults:
+            false_valves += valve in first_alarm or diagnosis.detected
+            continue
+        faulty += 1
+        f = faults[0]
+        if valve in first_alarm and first_alarm[valve] < f.onset_s:
+            early += 1
+        if diagnosis.detected and diagnosis.detection_time >= f.onset_s:
+            found += 1
+            isolated += diagnosis.most_probable == f.fault
+        else:
+            ramp = f" ramp {f.ramp_s:g} s" if f.ramp_s else ""
+            missed.append(f"{valve}: {f.fault} {f.strength:.2f} from {f.onset_s:g} s{ramp}")
+    plant.close()
+    growth = rss[-1][1] - rss[1][1] if len(rss) > 2 else float("nan")
+    return {
+        "valves": n, "duration_s": duration_s, "wall_s": wall, "simulation_s": sim_s,
+        "faulty": faulty, "found": found, "isolated": isolated, "missed": missed,
+        "fault_free": n - faulty, "false_alarm_valves": false_valves, "early_alarms": early,
+        "rss_mb": rss, "rss_growth_mb": growth,
+    }  # fmt: skip
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--bank", required=True, help="calibrated bank folder")
+    p.add_argument("--sections", default="cycle,largest,soak")
+    p.add_argument("--valves", type=int, default=1000)
+    p.add_argument("--cycles", type=int, default=300)
+    p.add_argument("--warmup", type=int, default=60)
+    p.add_argument("--soak-valves", type=int, default=200)
+    p.add_argument("--soak-s", type=float, default=7200.0)
+    p.add_argument("--cores", type=int, default=1, help="CPUs to pin to (0: all)")
+    p.add_argument("--jobs", type=int, default=2, help="simulation threads")
+    a = p.parse_args(argv)
+    _pin(a.cores)
+    from nnfdi.nn import load_bank
+
+    bank = load_bank(a.bank)
+    sections = a.sections.split(",")
+    print(f"bank {a.bank}: {len(bank)} models; pinned to {a.cores or os.cpu_count()} core(s)")
+    cycle = None
+    if "cycle" in sections or "largest" in sections:
+        cycle = bench_cycle(bank, a.valves, a.cycles, a.warmup, a.jobs)
+        print(f"cycle, {cycle['valves']} valves, {cycle['cycles']} cycles: median "
+              f"{cycle['median_s'] * 1e3:.1f} ms, p99 {cycle['p99_s'] * 1e3:.1f} ms, max "
+              f"{cycle['max_s'] * 1e3:.1f} ms; {cycle['per_valve_us']:.0f} us per valve; RSS "
+              f"{cycle['rss_mb']:.0f} MB")  # fmt: skip
+    if "largest" in sections:
+        n = int(cycle["valves"] * 1.0 / cycle["p99_s"] * 0.9)
+        check = bench_cycle(bank, n, max(60, a.cycles // 3), a.warmup, a.jobs)
+        print(f"largest at 1 Hz: about {n} valves (from p99 per valve); checked: {n} valves, "
+              f"median {check['median_s'] * 1e3:.0f} ms, p99 {check['p99_s'] * 1e3:.0f} ms, "
+              f"RSS {check['rss_mb']:.0f} MB")  # fmt: skip
+    if "soak" in sections:
+        s = bench_soak(bank, a.soak_valves, a.soak_s, a.jobs)
+        print(f"soak, {s['valves']} valves x {s['duration_s']:g} s in {s['wall_s']:.0f} s "
+              f"({s['duration_s'] / s['wall_s']:.0f}x real time; simulation "
+              f"{s['simulation_s']:.0f} s)")  # fmt: skip
+        print(
+            f"  injected faults found after their onset: {s['found']}/{s['faulty']} "
+            f"(isolated, right fault most probable at the end: {s['isolated']})"
+        )
+        for m in s["missed"]:
+            print(f"    missed {m}")
+        print(
+            f"  fault-free valves with an alarm or a detection: {s['false_alarm_valves']}/"
+            f"{s['fault_free']}; faulty valves alarmed before the onset: {s['early_alarms']}"
+        )
+        mem = ", ".join(f"{t:g} s {m:.0f} MB" for t, m in s["rss_mb"])
+        print(f"  RSS: {mem}; growth after the first period {s['rss_growth_mb']:+.1f} MB")
+
+
+if __name__ == "__main__":
+    main()
