@@ -218,3 +218,14 @@ def test_envelope_novelty_round_trip_and_errors():
     assert TrainingEnvelope.from_dict(kept.to_dict()).excluded_ == {"P1": ["f17"]}
     with pytest.raises(ValueError, match="lacks column"):
         TrainingEnvelope(signals=("Q",)).fit([frame])
+
+
+def test_a_sample_without_any_value_is_absent_in_batch_and_streaming():
+    values = np.full((6, 3), 0.5) + np.arange(6)[:, None] * 1e-3
+    values[2] = np.nan  # a disconnected source: no value at all
+    values[4, 1] = np.nan  # one signal missing: invalid
+    state, flags = assess_quality(values, np.zeros(6, dtype=bool), refill_samples=0)
+    names = [QUALITY_STATES[s] for s in state]
+    assert names == ["ok", "ok", "absent", "ok", "invalid", "ok"]
+    tracker = QualityTracker(3, refill_samples=0)
+    assert [QUALITY_STATES[tracker.update(list(row))[0]] for row in values] == names

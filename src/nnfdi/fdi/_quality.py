@@ -5,7 +5,8 @@ signal of it a set of data-quality *flags*, before the residuals reach the
 decision. The rules, the same in batch (:func:`assess_quality`) and in streaming
 (:class:`QualityTracker`):
 
-- **absent**: no sample at this time of the grid (a time gap, filled);
+- **absent**: no sample at this time of the grid (a time gap, filled), or a
+  sample without a single value (every signal NaN: a disconnected source);
 - **invalid**: some signal is NaN or infinite, or a finite value lies outside
   ``[-range_tolerance, 1 + range_tolerance]`` (normalised transducer outputs);
   the models receive that signal's last valid value instead;
@@ -154,7 +155,8 @@ def assess_quality(
     values = np.asarray(values, dtype=np.float64)
     n, s = values.shape
     flags = np.zeros((n, s), dtype=np.uint8)
-    absent = np.asarray(absent, dtype=bool)
+    # a sample without a single value is no sample (a source that is disconnected)
+    absent = np.asarray(absent, dtype=bool) | (np.isnan(values).all(axis=1) if s else False)
     flags[absent] |= FLAG_ABSENT
     not_finite = ~np.isfinite(values) & ~absent[:, None]
     flags[not_finite] |= FLAG_NOT_FINITE
@@ -269,6 +271,8 @@ class QualityTracker:
         flags : list of int
             ``FLAG_*`` bits per signal.
         """
+        if all(v != v for v in row):  # no value at all: an absent sample
+            return self.absent()
         lo, hi = -self.range_tolerance, 1.0 + self.range_tolerance
         flags = [0] * self.n_signals
         invalid = frozen = False
