@@ -1204,6 +1204,48 @@ def serve(
     err.print(line, highlight=False, markup=False)
 
 
+@app.command("opcua-server")
+@handle_errors
+def opcua_server(
+    demo: Annotated[int, typer.Option("--demo", min=1, help="Simulated valves to publish.")],
+    port: Annotated[int, typer.Option("--port", min=0, help="TCP port (0: a free one).")] = 4840,
+    host: Annotated[str, typer.Option("--host", help="Address (no security: keep local).")] = (
+        "127.0.0.1"
+    ),
+    speed: Annotated[float, typer.Option("--speed", min=0.01, help="Simulated s per s.")] = 1.0,
+    duration: Annotated[
+        float, typer.Option("--duration", min=1, help="Simulated duration [s].")
+    ] = D.DEMO_DURATION_S,
+    seed: SeedOpt = 0,
+    bank: Annotated[
+        Path | None,
+        typer.Option("--bank", "-b", help="Publish this bank's signals and draw its faults."),
+    ] = None,
+    write_config: Annotated[
+        Path | None,
+        typer.Option("--write-config", help="Write a plant.toml that monitors these valves."),
+    ] = None,
+) -> None:
+    """An OPC UA server of simulated valves, to try `nnfdi serve` on OPC UA without a plant.
+
+    Valve V001's signal X is the node ns=2;s=V001.X, and so on; some valves get a fault at a
+    random time and size (listed at the start). With --write-config, `nnfdi serve --config
+    FILE` then monitors them.
+    """
+    from nnfdi.service.opcua import DEMO_FAULTS, run_demo_server
+    from nnfdi.service.sources import demo_faults
+
+    columns, faults, bank_name = ("CV", "P1", "P2", "T1", "X", "F"), DEMO_FAULTS, "bank"
+    if bank is not None:
+        b = load_bank(bank)
+        columns = ("CV", "P1", "P2", "T1", *b.outputs)
+        faults = demo_faults([str(x) for x in b.fault_labels])
+        bank_name = str(bank.resolve())
+    run_demo_server(demo, columns, port=port, speed=speed, duration_s=duration, seed=seed,
+                    host=host, faults=faults, config_path=write_config, bank=bank_name,
+                    announce=lambda line: print(line, flush=True))  # fmt: skip
+
+
 @app.command()
 @handle_errors
 def events(
