@@ -89,6 +89,7 @@ from .alarms import (
 )
 from .events import SCHEMA_VERSION, EventStore, EventStoreError
 from .monitoring import DEFAULT_CHECKPOINT_EVERY, MonitoringSession
+from .opcua import OpcUaSource, ValveServer
 from .plant import VALVE_STATES, Plant, PlantConfig, PlantConfigError, demo_plant
 from .runner import PlantService, ServiceError
 from .sources import CsvReplaySource, SignalSource, SimulatorSource, SourceError, ValveConfig
@@ -103,6 +104,8 @@ __all__ = [
     "demo_plant",
     "SignalSource",
     "CsvReplaySource",
+    "OpcUaSource",
+    "ValveServer",
     "SimulatorSource",
     "SourceError",
     "ValveConfig",
