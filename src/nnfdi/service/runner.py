@@ -21,6 +21,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
 import time
 
@@ -31,6 +32,18 @@ __all__ = ["PlantService", "ServiceError"]
 
 class ServiceError(ValueError):
     """The service cannot run with these settings (one line)."""
+
+
+def _quiet_server(config):
+    """A uvicorn server that leaves SIGINT and SIGTERM to the service (``PlantService.stop``)."""
+    import uvicorn
+
+    class QuietServer(uvicorn.Server):
+        @contextlib.contextmanager
+        def capture_signals(self):
+            yield
+
+    return QuietServer(config)
 
 
 class PlantService:
@@ -130,11 +143,12 @@ class PlantService:
             with socket.socket() as s:
                 s.bind((self.host, 0))
                 self.port = s.getsockname()[1]
-        app = create_app(self.plant, demo=self.plant.demo)
+        period = self.plant.dt / self.speed if self.speed else None
+        app = create_app(self.plant, demo=self.plant.demo, sample_period_s=period)
+        self._app = app
         config = uvicorn.Config(app, host=self.host, port=self.port, log_level="warning",
                                 lifespan="off", access_log=False)  # fmt: skip
-        self._server = uvicorn.Server(config)
-        self._server.install_signal_handlers = lambda: None  # the caller owns the signals
+        self._server = _quiet_server(config)
         task = asyncio.create_task(self._server.serve())
         while not self._server.started:
             if task.done():
@@ -166,6 +180,8 @@ class PlantService:
             for s in self.sources:
                 await s.stop()
             if web_task is not None:
+                # open event streams would hold the server's shutdown until the pages close
+                await self._app.state.close_streams()
                 self._server.should_exit = True
                 await web_task
 
