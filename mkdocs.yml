@@ -20,6 +20,7 @@ nav:
   - Models of a plant without faulty data: plant-data-models.md
   - The real Lublin faults: real-data.md
   - Alarms and events: alarms.md
+  - The monitoring service: service.md
   - Architecture: architecture.md
   - Development: development.md
   - API reference:
