@@ -1,6 +1,6 @@
 """The monitoring service: cycle time of a whole plant, the largest plant one core holds, a soak.
 
-Sections (``--sections``, default ``cycle,largest,soak``):
+Sections (``--sections``, default ``cycle,largest,page,soak``):
 
 - ``cycle``: ``--valves`` simulated valves (default 1000) on one bank, one
   decision step of all of them per sample (:meth:`nnfdi.service.Plant.step`,
@@ -10,6 +10,11 @@ Sections (``--sections``, default ``cycle,largest,soak``):
   1,000 valves at 1 Hz on one core.
 - ``largest``: the largest plant one core holds at 1 Hz: the per-valve cost of
   ``cycle`` extrapolated to a p99 of 1 s, then checked by a run of that size.
+- ``page``: ``--page-valves`` simulated valves (default 200) served at real time
+  for ``--page-s`` seconds with the overview and a valve page open in headless
+  Chromium (Debian's ``/usr/bin/chromium``, driven by Playwright): the time from
+  a cycle's start (its samples read) to the page showing that cycle's decision,
+  median, p99 and max. The target: within 2 s.
 - ``soak``: ``--soak-valves`` simulated valves (default 200) over
   ``--soak-s`` seconds (default 7200 s, 2 hours) in accelerated time, a share
   of them with a fault at a random time and size. Counts the injected faults
@@ -138,13 +143,91 @@ def bench_soak(bank, n, duration_s, jobs, seed=7):
     }  # fmt: skip
 
 
+_WATCH_CYCLES = """() => {
+  window.__shown = [];
+  new MutationObserver(() => {
+    window.__shown.push([Number(document.body.getAttribute('data-cycle')), Date.now() / 1000]);
+  }).observe(document.body, {attributes: true, attributeFilter: ['data-cycle']});
+}"""
+
+
+def bench_page(bank, n, seconds, jobs):
+    """Latency from a cycle's samples to the page showing its decision [s], two pages."""
+    import asyncio
+    import threading
+
+    from playwright.sync_api import sync_playwright
+
+    from nnfdi.service import PlantService
+
+    plant, source, _ = _plant(bank, n, seconds + 600.0, 3, 0.25, jobs)
+    service = PlantService(plant, [source], port=0, speed=1.0, duration_s=seconds + 20.0)
+    read_at = {}
+    read = service.read
+
+    def timed_read(t):
+        read_at[plant.cycle + 1] = time.time()
+        return read(t)
+
+    service.read = timed_read
+    service.started = None
+    loop = asyncio.new_event_loop()
+    ready = threading.Event()
+
+    def run():
+        asyncio.set_event_loop(loop)
+        service.started = asyncio.Event()
+
+        async def main():
+            task = asyncio.create_task(service.run())
+            await service.started.wait()
+            ready.set()
+            await task
+
+        loop.run_until_complete(main())
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    ready.wait(120)
+    args = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+            "--disable-background-networking", "--disable-component-update",
+            "--disable-sync"]  # fmt: skip
+    latencies = {}
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path="/usr/bin/chromium", args=args)
+        pages = {"overview": service.url, "valve": service.url + "valve/" + plant.valves[0]}
+        opened = {}
+        for name, url in pages.items():
+            page = browser.new_page()
+            page.goto(url)
+            page.evaluate(_WATCH_CYCLES)
+            opened[name] = page
+        time.sleep(seconds)
+        for name, page in opened.items():
+            shown = page.evaluate("window.__shown")
+            latencies[name] = np.array(
+                [at - read_at[c] for c, at in shown if c in read_at], dtype=float
+            )
+        browser.close()
+    service.stop()
+    thread.join(60)
+    plant.close()
+    return {
+        name: {"updates": len(v), "median_s": float(np.median(v)),
+               "p99_s": float(np.percentile(v, 99)), "max_s": float(v.max())}
+        for name, v in latencies.items()
+    }  # fmt: skip
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--bank", required=True, help="calibrated bank folder")
-    p.add_argument("--sections", default="cycle,largest,soak")
+    p.add_argument("--sections", default="cycle,largest,page,soak")
     p.add_argument("--valves", type=int, default=1000)
     p.add_argument("--cycles", type=int, default=300)
     p.add_argument("--warmup", type=int, default=60)
+    p.add_argument("--page-valves", type=int, default=200)
+    p.add_argument("--page-s", type=float, default=60.0)
     p.add_argument("--soak-valves", type=int, default=200)
     p.add_argument("--soak-s", type=float, default=7200.0)
     p.add_argument("--cores", type=int, default=1, help="CPUs to pin to (0: all)")
@@ -169,6 +252,12 @@ def main(argv=None):
         print(f"largest at 1 Hz: about {n} valves (from p99 per valve); checked: {n} valves, "
               f"median {check['median_s'] * 1e3:.0f} ms, p99 {check['p99_s'] * 1e3:.0f} ms, "
               f"RSS {check['rss_mb']:.0f} MB")  # fmt: skip
+    if "page" in sections:
+        pages = bench_page(bank, a.page_valves, a.page_s, a.jobs)
+        for name, r in pages.items():
+            print(f"page latency, {name} page, {a.page_valves} valves at 1 Hz: {r['updates']} "
+                  f"updates, median {r['median_s']:.2f} s, p99 {r['p99_s']:.2f} s, max "
+                  f"{r['max_s']:.2f} s")  # fmt: skip
     if "soak" in sections:
         s = bench_soak(bank, a.soak_valves, a.soak_s, a.jobs)
         print(f"soak, {s['valves']} valves x {s['duration_s']:g} s in {s['wall_s']:.0f} s "
