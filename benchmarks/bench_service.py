@@ -84,6 +84,13 @@ def bench_cycle(bank, n, n_cycles, warmup, jobs):
     plant, source, sim_s = _plant(bank, n, warmup + n_cycles + 30.0, 1, 0.25, jobs)
     rss0 = _rss_mb()
     times = _cycles(plant, source, n_cycles, warmup)
+    start = time.perf_counter()
+    for _ in range(5):
+        plant.overview()
+    overview_s = (time.perf_counter() - start) / 5
+    start = time.perf_counter()
+    plant.valve_detail(plant.valves[0])
+    detail_s = time.perf_counter() - start
     plant.close()
     return {
         "valves": n,
@@ -94,6 +101,8 @@ def bench_cycle(bank, n, n_cycles, warmup, jobs):
         "per_valve_us": float(np.median(times) / n * 1e6),
         "simulation_s": sim_s,
         "rss_mb": rss0,
+        "overview_s": overview_s,
+        "valve_detail_s": detail_s,
     }
 
 
@@ -245,7 +254,8 @@ def main(argv=None):
         print(f"cycle, {cycle['valves']} valves, {cycle['cycles']} cycles: median "
               f"{cycle['median_s'] * 1e3:.1f} ms, p99 {cycle['p99_s'] * 1e3:.1f} ms, max "
               f"{cycle['max_s'] * 1e3:.1f} ms; {cycle['per_valve_us']:.0f} us per valve; RSS "
-              f"{cycle['rss_mb']:.0f} MB")  # fmt: skip
+              f"{cycle['rss_mb']:.0f} MB; overview {cycle['overview_s'] * 1e3:.0f} ms, a valve's "
+              f"hour {cycle['valve_detail_s'] * 1e3:.0f} ms")  # fmt: skip
     if "largest" in sections:
         n = int(cycle["valves"] * 1.0 / cycle["p99_s"] * 0.9)
         check = bench_cycle(bank, n, max(60, a.cycles // 3), a.warmup, a.jobs)
