@@ -486,12 +486,9 @@ class Plant:
         self._hbest = np.full((n, h), -1, np.int16)
         self._hq = np.zeros((n, h), np.int8)
         self._hp = np.full((n, h, len(labels)), np.nan, np.float16)
-        self._sy = np.empty((n, ny))
-        self._sr = np.empty((n, ny))
-        self._ss = np.empty((n, 4))
-        self._sbest = np.empty(n, np.int16)
-        self._sq = np.empty(n, np.int8)
         self._sp = np.empty((n, len(labels)))
+        self._nan_outputs = np.full(ny, np.nan)
+        self._candidate_index = {}
 
     # ---- the decision step
 
@@ -524,42 +521,47 @@ class Plant:
             row = np.empty(1 + shape[1])
             row[0] = t
             label_index = self._label_index
+            n = len(self._sessions)
+            nan = math.nan
+            skipped = []
+            residuals, scalars, best, quality = [], [], [], []
+            sp = self._sp
+            sp.fill(nan)
+            candidate_index = self._candidate_index
             for i, session in enumerate(self._sessions):
                 row[1:] = values[i]
                 decisions, ev = session.update(row)
                 if ev:
                     events.extend(ev)
-                sy, sr, ss, sp = self._sy[i], self._sr[i], self._ss[i], self._sp[i]
-                sp.fill(np.nan)
                 if not decisions:  # a resumed valve skips the samples it had done
-                    sy.fill(np.nan)
-                    sr.fill(np.nan)
-                    ss.fill(np.nan)
-                    self._sbest[i] = -1
-                    self._sq[i] = 6
+                    skipped.append(i)
+                    residuals.append(self._nan_outputs)
+                    scalars.append((nan, nan, nan, nan))
+                    best.append(-1)
+                    quality.append(6)
                     continue
                 d = decisions[-1]
                 self._last[i] = d
-                sy[:] = values[i, 4:]
-                sr[:] = self._monitors[i].reference_residuals
-                ss[0] = d.confidence
-                ss[1] = d.strength
-                ss[2] = d.strength_low
-                ss[3] = d.strength_high
-                for lab, p in zip(d.candidates, d.candidate_probabilities, strict=True):
-                    sp[label_index[lab]] = p
-                self._sbest[i] = label_index.get(d.most_probable, -1)
-                self._sq[i] = _quality_code(d.quality)
+                residuals.append(self._monitors[i].reference_residuals)
+                scalars.append((d.confidence, d.strength, d.strength_low, d.strength_high))
+                idx = candidate_index.get(d.candidates)
+                if idx is None:
+                    idx = candidate_index[d.candidates] = [label_index[c] for c in d.candidates]
+                sp[i, idx] = d.candidate_probabilities
+                best.append(label_index.get(d.most_probable, -1))
+                quality.append(_quality_code(d.quality))
             if events:
                 self.store.append(events)
             k = self.cycle % self._h
             self._ht[k] = t
-            self._hy[:, k] = self._sy
-            self._hr[:, k] = self._sr
-            self._hs[:, k] = self._ss
-            self._hbest[:, k] = self._sbest
-            self._hq[:, k] = self._sq
-            self._hp[:, k] = self._sp
+            self._hy[:, k] = values[:, 4:]
+            if skipped:
+                self._hy[skipped, k] = nan
+            self._hr[:, k] = residuals if n else self._hr[:, k]
+            self._hs[:, k] = scalars
+            self._hbest[:, k] = best
+            self._hq[:, k] = quality
+            self._hp[:, k] = sp
             self.cycle += 1
             self.t = t
             self.wall_time = time.time()
