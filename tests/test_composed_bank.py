@@ -9,11 +9,11 @@ import pytest
 from typer.testing import CliRunner
 
 from _banks import CALIBRATION, SHORT, SMALL, small_bank
-from nnfdi.cli import _load_bank, app
+from nnfdi.cli import app
 from nnfdi.damadics import FaultProfile, simulate
 from nnfdi.damadics.records import RecordSettings, fault_records
 from nnfdi.fdi import Diagnoser
-from nnfdi.nn import BankFormatError, BankModel, ComposedBank, ModelBank, record_arrays
+from nnfdi.nn import BankFormatError, BankModel, ComposedBank, ModelBank, load_bank, record_arrays
 from nnfdi.workflows import (
     calibrate_damadics_bank,
     held_out_residuals,
@@ -166,9 +166,9 @@ def test_save_and_load_round_trip(plant, sim, record, tmp_path):
     np.testing.assert_array_equal(loaded.grid_residuals(record), bank.grid_residuals(record))
     assert loaded.streamer().fingerprint() == bank.streamer().fingerprint()
     # the CLI loads either kind
-    assert isinstance(_load_bank(tmp_path / "b"), ComposedBank)
+    assert isinstance(load_bank(tmp_path / "b"), ComposedBank)
     sim.save(tmp_path / "m")
-    assert isinstance(_load_bank(tmp_path / "m"), ModelBank)
+    assert isinstance(load_bank(tmp_path / "m"), ModelBank)
 
 
 def test_damaged_or_foreign_folders_raise_one_line(plant, sim, tmp_path):
@@ -283,12 +283,12 @@ def test_cli_train_calibrate_diagnose(sim, free_folder, tmp_path):
     assert json.loads(runner.invoke(app, ["bank-info", str(plant), "--json"]).output)["calibrated"]
     # a plain model bank written over it replaces it
     sim.save(plant)
-    assert isinstance(_load_bank(plant), ComposedBank)  # the library leaves the manifest ...
+    assert isinstance(load_bank(plant), ComposedBank)  # the library leaves the manifest ...
     args = ["train", "--out", str(plant), "--faults", "none", "--data", str(free_folder),
             "--structure", "3", "--pressure-taps", "0"]  # fmt: skip
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
-    assert isinstance(_load_bank(plant), ModelBank)  # ... the CLI removes it
+    assert isinstance(load_bank(plant), ModelBank)  # ... the CLI removes it
 
 
 def test_cli_errors_are_one_line(free_folder, calibrated, tmp_path):
@@ -342,7 +342,7 @@ def test_cli_mapping_reads_the_plant_s_own_files(sim, free_folder, tmp_path):
                                  "2", *common])  # fmt: skip
     assert result.exit_code == 0, result.output
     assert "held-out last 25% of 2 records (590 samples)" in result.output
-    assert "test plant" in _load_bank(plant).plant_bank.settings["data"]["mapping"]
+    assert "test plant" in load_bank(plant).plant_bank.settings["data"]["mapping"]
     result = runner.invoke(app, ["calibrate", "--bank", str(plant), *common])
     assert result.exit_code == 0, result.output
     faulty = simulate(700, FaultProfile("f1", 0.6, onset_s=400), seed=12)
