@@ -21,6 +21,7 @@ nav:
   - The real Lublin faults: real-data.md
   - Alarms and events: alarms.md
   - The monitoring service: service.md
+  - Campaigns beyond one machine: campaigns.md
   - Architecture: architecture.md
   - Development: development.md
   - API reference:
@@ -30,6 +31,7 @@ nav:
       - Decision (nnfdi.fdi): api/fdi.md
       - Evaluation (nnfdi.evaluation): api/evaluation.md
       - Service (nnfdi.service): api/service.md
+      - Campaigns (nnfdi.campaign): api/campaign.md
       - Plant records (nnfdi.plant_records): api/plant_records.md
       - Defaults and schema: api/defaults.md
 plugins:

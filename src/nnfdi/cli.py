@@ -379,6 +379,29 @@ MappingOpt = Annotated[
     ),
 ]
 JobsOpt = Annotated[int, typer.Option("--jobs", "-j", help="Worker processes.", min=1)]
+SchedulerOpt = Annotated[
+    str,
+    typer.Option(
+        "--scheduler",
+        help="Where the tasks run: local (a Dask LocalCluster of --jobs processes; in this "
+        "process for --jobs 1), pool (the former process pool and threads), or the address "
+        "of a running Dask scheduler, tcp://HOST:8786 (docs/campaigns.md).",
+    ),
+]
+
+
+def _campaign(jobs: int | None, scheduler: str):
+    """The Dask client of a command, or None for the pool and the in-process path.
+
+    The dashboard's link goes to stderr (silenced by --quiet); an unreachable address is
+    one line.
+    """
+    from nnfdi.campaign import IN_PROCESS, open_client
+
+    where = IN_PROCESS if scheduler.strip().lower() == "pool" else scheduler
+    return open_client(jobs, where, announce=note)
+
+
 FaultModelsOpt = Annotated[
     str | None,
     typer.Option(
@@ -430,6 +453,7 @@ def train(
     noise: NoiseOpt = True,
     seed: SeedOpt = 0,
     jobs: JobsOpt = 1,
+    scheduler: SchedulerOpt = "local",
     data: Annotated[
         Path | None,
         typer.Option("--data", "-d", help="Folder of records to train on instead of simulating."),
@@ -578,12 +602,15 @@ def train(
     )
     if fault_effects is not None:
         n_models = 1  # at most: NNFM(0) and the faults of --data are trained, the rest composed
-    with progress_bar(f"training {n_models} models") as update:
+    with (
+        _campaign(jobs, scheduler) as client,
+        progress_bar(f"training {n_models} models") as update,
+    ):
         bank = train_damadics_bank(
             faults, model, records, data=data, jobs=jobs, random_state=seed,
             progress=lambda done, total, label: update(done, total),
             fault_effects=fault_effects, mapping=mapping, effect_reference=effect_reference,
-            **({} if holdout is None else {"holdout": holdout}),
+            scheduler=client, **({} if holdout is None else {"holdout": holdout}),
         )  # fmt: skip
     _save_bank(bank, out_path)
     if fault_effects is None:
@@ -1248,6 +1275,72 @@ def opcua_server(
 
 @app.command()
 @handle_errors
+def sweep(
+    bank: Annotated[Path, typer.Option("--bank", "-b", help="Calibrated bank directory.")],
+    out_dir: Annotated[
+        Path, typer.Option("--out", "-o", help="Output folder (runs.parquet, summary, figures).")
+    ],
+    faults: Annotated[
+        str, typer.Option("--faults", help="Faults to run: all (the bank's) or a list f1,f7,...")
+    ] = "all",
+    strengths: Annotated[
+        str,
+        typer.Option("--strengths", help="Fault strengths: a list 0.2,0.5 or start:stop:step."),
+    ] = "0.1:1:0.1",
+    onsets: Annotated[
+        str, typer.Option("--onsets", help="Abrupt fault onsets (s): a list or start:stop:step.")
+    ] = "900",
+    seeds: Annotated[
+        int, typer.Option("--seeds", min=1, help="Noise seeds per grid point (the intervals).")
+    ] = 3,
+    noise: Annotated[str, typer.Option("--noise", help="Transducer noise: on, off or both.")] = (
+        "on"
+    ),
+    after: Annotated[
+        float, typer.Option("--after", help="Length of each run after its onset (s).")
+    ] = 600.0,
+    window: WindowOpt = DEFAULT_WINDOW_S,
+    start: StartOpt = DEFAULT_START_S,
+    jobs: JobsOpt = 1,
+    scheduler: SchedulerOpt = "local",
+    cache: Annotated[
+        str | None,
+        typer.Option(
+            "--cache", help="Finished runs: a folder or an fsspec URL (default OUT/cache)."
+        ),
+    ] = None,
+    no_cache: Annotated[bool, typer.Option("--no-cache", help="Run every run again.")] = False,
+    retries: Annotated[
+        int, typer.Option("--retries", min=0, help="Further attempts of a failed run.")
+    ] = 1,
+    seed: SeedOpt = 0,
+) -> None:
+    """Evaluate a calibrated bank on a grid of faults x strengths x onsets x seeds x noise.
+
+    Writes OUT/runs.parquet (one row per run: detection, isolation, delays, the size
+    estimate, the DAMADICS indices), a summary with confidence intervals over seeds, and
+    figures. A rerun reuses the finished runs; a failed run is retried, then reported.
+    """
+    from nnfdi.evaluation.sweep import run_sweep
+
+    _check_window(window)
+    _writable(out_dir, directory=True)
+    with _campaign(jobs, scheduler) as client, progress_bar("sweep") as update:
+        res = run_sweep(
+            bank, faults, strengths, onsets, seeds, noise, out_dir, jobs=1, scheduler=client,
+            cache=False if no_cache else cache, after_s=after, window_s=window, start_s=start,
+            retries=retries, random_state=seed, progress=update,
+        )  # fmt: skip
+    note(escape(res.campaign.report()))
+    figures = ", ".join(p.name for p in res.figures)
+    out.print(escape(f"runs: {res.paths['runs']}; summary: {res.paths['summary_csv']}; "
+                     f"figures: {figures}"), highlight=False)  # fmt: skip
+    if res.failures:
+        raise typer.Exit(code=1)
+
+
+@app.command()
+@handle_errors
 def events(
     store: Annotated[
         Path, typer.Argument(help="SQLite event store (written by `nnfdi monitor --events`).")
@@ -1332,15 +1425,17 @@ def reproduce(
         Path | None, typer.Option("--bank", "-b", help="Use this trained bank instead of training.")
     ] = None,
     force: Annotated[bool, typer.Option("--force", help="Recompute every cached stage.")] = False,
+    scheduler: SchedulerOpt = "local",
 ) -> None:
     """Reproduce the seed paper on our simulator and models; score the 44 scenarios."""
+    from nnfdi.evaluation import full_settings, quick_settings
     from nnfdi.evaluation import reproduce as run_reproduction
 
     _writable(out_dir, directory=True)
-    with stage_progress() as update:
-        result = run_reproduction(
-            out_dir, quick=quick, jobs=jobs, bank=bank, force=force, progress=update
-        )
+    jobs = jobs or (quick_settings() if quick else full_settings()).jobs
+    with _campaign(jobs, scheduler) as client, stage_progress() as update:
+        result = run_reproduction(out_dir, quick=quick, jobs=jobs, bank=bank, force=force,
+                                  progress=update, scheduler=client)  # fmt: skip
     out.print(escape(f"report: {result.report_html} (and {result.report_md.name}, "
                      f"{result.summary_json.name})"), highlight=False)  # fmt: skip
     table = Table("noise", "detected (thresholds)", "isolated (thresholds)",

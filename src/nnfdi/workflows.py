@@ -418,6 +418,7 @@ def train_damadics_bank(
     holdout: float = PLANT_HOLDOUT,
     mapping=None,
     effect_reference: str = "zero-strength",
+    scheduler=None,
 ):
     """Train the bank NNFM(0), NNFM(i) for the chosen faults.
 
@@ -453,6 +454,10 @@ def train_damadics_bank(
     effect_reference : {"zero-strength", "fault-free"}
         With ``fault_effects``: what the fault effects are taken against
         (:class:`~nnfdi.nn.ComposedBank`'s ``reference``).
+    scheduler : None, "local", address or distributed.Client, optional
+        Train the models as Dask tasks (``nnfdi.nn.train_bank``'s
+        ``scheduler``): ``"local"`` a LocalCluster of ``jobs`` processes, an
+        address an existing cluster. None: the process pool.
 
     Returns
     -------
@@ -507,11 +512,11 @@ def train_damadics_bank(
     else:
         used = {f: strengths.get(f, FAULTS[f"f{f}"].training_strength) for f in numbers if f}
     return _train_models(records_for, numbers, model, used, data_settings, jobs, random_state,
-                         progress)  # fmt: skip
+                         progress, scheduler)  # fmt: skip
 
 
 def _train_models(records_for, numbers, model, used, data_settings, jobs, random_state,
-                  progress):  # fmt: skip
+                  progress, scheduler=None):  # fmt: skip
     """``train_bank`` with the structure and training of ``model``."""
     from nnfdi.nn.bank import train_bank
 
@@ -541,6 +546,7 @@ def _train_models(records_for, numbers, model, used, data_settings, jobs, random
         jobs=jobs,
         random_state=random_state,
         progress=progress,
+        scheduler=scheduler,
     )
 
 
@@ -730,6 +736,7 @@ def calibrate_damadics_bank(
     holdout: float = PLANT_HOLDOUT,
     synthetic_strengths: Iterable[float] = SYNTHETIC_STRENGTHS,
     mapping=None,
+    scheduler=None,
 ):
     """Learn thresholds and the signature table of a bank and store them in it.
 
@@ -752,6 +759,9 @@ def calibrate_damadics_bank(
         For a ComposedBank, see :func:`calibrate_plant_bank`.
     mapping : path or PlantMapping, optional
         The files of ``data`` are the plant's own (see :func:`read_records`).
+    scheduler : None, "local", address or distributed.Client, optional
+        Simulate the faulty runs as Dask tasks (``simulate_many``'s
+        ``scheduler``; ``jobs`` then counts worker processes). None: threads.
 
     Returns
     -------
@@ -806,7 +816,8 @@ def calibrate_damadics_bank(
         strengths = {m.fault_number: m.strength for m in bank.models if m.fault_number}
         graded = getattr(bank, "strength_grid", None) is not None
         runs = calibration_runs(faulty_numbers, strengths, settings, noise, graded)
-        records = simulate_many([cfg for _, cfg in runs], n_jobs=jobs, progress=progress)
+        records = simulate_many([cfg for _, cfg in runs], n_jobs=jobs, progress=progress,
+                                scheduler=scheduler)  # fmt: skip
         faulty: dict[str, list] = {}
         constant = []  # runs at one known strength, for the size intervals
         for (label, cfg), rec in zip(runs, records, strict=True):
@@ -1176,7 +1187,7 @@ train = train_damadics_bank
 
 
 def calibrate(bank, settings: CalibrationSettings | None = None, data: str | Path | None = None,
-              jobs: int | None = None, mapping=None):  # fmt: skip
+              jobs: int | None = None, mapping=None, scheduler=None):  # fmt: skip
     """A calibrated copy of a bank: thresholds, signatures and tolerances (``nnfdi calibrate``).
 
     Parameters
@@ -1193,6 +1204,8 @@ def calibrate(bank, settings: CalibrationSettings | None = None, data: str | Pat
         Simulation threads (default all cores).
     mapping : path or PlantMapping, optional
         The files of ``data`` are the plant's own (see :func:`read_records`).
+    scheduler : None, "local", address or distributed.Client, optional
+        Where the calibration runs are simulated (:func:`calibrate_damadics_bank`).
 
     Returns
     -------
@@ -1209,7 +1222,8 @@ def calibrate(bank, settings: CalibrationSettings | None = None, data: str | Pat
     if not isinstance(bank, ModelBank | ComposedBank):
         raise TypeError(f"calibrate needs a ModelBank or ComposedBank, got {type(bank).__name__}")
     calibrated = copy.deepcopy(bank)
-    calibrate_damadics_bank(calibrated, settings, data=data, jobs=jobs, mapping=mapping)
+    calibrate_damadics_bank(calibrated, settings, data=data, jobs=jobs, mapping=mapping,
+                            scheduler=scheduler)  # fmt: skip
     return calibrated
 
 

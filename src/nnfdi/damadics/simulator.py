@@ -434,6 +434,7 @@ def simulate_many(
     configs: Sequence[SimulationConfig],
     n_jobs: int | None = None,
     progress: Callable[[int, int], None] | None = None,
+    scheduler=None,
 ) -> list[pd.DataFrame]:
     """Run several simulations in parallel threads (the kernel releases the GIL).
 
@@ -442,9 +443,15 @@ def simulate_many(
     configs : sequence of SimulationConfig
         One per run.
     n_jobs : int, optional
-        Number of threads (default: all cores).
+        Number of threads (default: all cores), or with ``scheduler`` the
+        worker processes of a local Dask cluster.
     progress : callable, optional
         Called as ``progress(done, total)`` whenever a run finishes.
+    scheduler : None, "local", address or distributed.Client, optional
+        Run each simulation as a task of :func:`nnfdi.campaign.run_tasks`
+        instead of in threads: ``"local"`` a ``LocalCluster`` of ``n_jobs``
+        processes, an address (``tcp://host:8786``) or a client an existing
+        cluster. None (default): threads. Same records either way.
 
     Returns
     -------
@@ -461,6 +468,14 @@ def simulate_many(
 
     if not configs:
         return []
+    if scheduler is not None:
+        from nnfdi.campaign import Task, run_tasks
+
+        tasks = [Task(run_config, {"config": c}, label=c.name or f"run {i}")
+                 for i, c in enumerate(configs)]  # fmt: skip
+        done = run_tasks(tasks, jobs=n_jobs, scheduler=scheduler, progress=progress)
+        done.raise_for_failures("simulations")
+        return done.results
     # Compile (or load from cache) once before the threads start.
     simulate(2, noise=False)
     results: list[pd.DataFrame | None] = [None] * len(configs)

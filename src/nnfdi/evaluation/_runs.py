@@ -173,6 +173,7 @@ def bank_stage(
     jobs: int,
     cache: StageCache,
     progress: Progress,
+    scheduler=None,
 ):
     """Train NNFM(0..19) on records of one noise setting into ``out/bank-<noise>``.
 
@@ -215,6 +216,7 @@ def bank_stage(
         jobs=jobs,
         random_state=s.random_state,
         progress=lambda done, total, label: progress(stage, done, total),
+        scheduler=scheduler,
     )
     trained.save(target)
     cache.mark(name, fp, seconds=time.perf_counter() - t0)
@@ -231,6 +233,7 @@ def calibration_stage(
     jobs: int,
     cache: StageCache,
     progress: Progress,
+    scheduler=None,
 ):
     """Thresholds and signatures for one noise setting into ``out/bank-<noise>``.
 
@@ -255,8 +258,9 @@ def calibration_stage(
     t0 = time.perf_counter()
     bank = ModelBank.load(out / f"bank-{noise_name}")
     summary = calibrate_damadics_bank(
-        bank, cal, jobs=jobs, progress=lambda d, t: progress(f"calibrate ({noise_name})", d, t)
-    )
+        bank, cal, jobs=jobs, progress=lambda d, t: progress(f"calibrate ({noise_name})", d, t),
+        scheduler=scheduler,
+    )  # fmt: skip
     bank.save(target)
     summary_dict = summary.to_dict()
     for key in ("single_stage_ratio", "outlier_tolerance", "strength_interval_scale"):
@@ -402,8 +406,14 @@ def records_stage(
     jobs: int,
     cache: StageCache,
     progress: Progress,
+    scheduler=None,
 ) -> dict[str, Path]:
-    """Simulate the runs of one noise setting into ``out/records/<noise>/*.parquet``."""
+    """Simulate the runs of one noise setting into ``out/records/<noise>/*.parquet``.
+
+    With ``scheduler`` (``nnfdi.campaign``), each run is a task that writes its
+    record where the workers see ``out`` (a shared folder on a remote cluster);
+    the runs finished before a failure stay cached.
+    """
     folder = out / "records" / noise_name
     folder.mkdir(parents=True, exist_ok=True)
     name = f"records-{noise_name}"
@@ -430,6 +440,21 @@ def records_stage(
     ]
     total = len(configs)
     progress(f"simulate ({noise_name})", 0, total)
+    if scheduler is not None:
+        from nnfdi.campaign import Task, run_tasks
+
+        tasks = [Task(simulate_record_file, {"config": c, "path": str(paths[sp.id])}, label=sp.id)
+                 for sp, c in zip(todo, configs, strict=True)]  # fmt: skip
+        stage = f"simulate ({noise_name})"
+        done = run_tasks(tasks, jobs=jobs, scheduler=scheduler,
+                         progress=lambda d, t: progress(stage, d, t))  # fmt: skip
+        for i, sp in enumerate(todo):
+            if done.results[i] is not None:
+                old[sp.id] = fps[sp.id]
+        cache.mark(name, fingerprint(name, sorted(old.items())), runs=old,
+                   seconds=time.perf_counter() - t0)  # fmt: skip
+        done.raise_for_failures(f"simulations ({noise_name})")
+        return paths
     # in bounded batches, so that memory stays small and progress moves
     batch = max(1, 2 * max(jobs, 1))
     done = 0
@@ -445,6 +470,14 @@ def records_stage(
         name, fingerprint(name, sorted(fps.items())), runs=old, seconds=time.perf_counter() - t0
     )
     return paths
+
+
+def simulate_record_file(config: SimulationConfig, path: str) -> str:
+    """Simulate one run and write it (with Ps') to ``path``: a task of the records stage."""
+    from nnfdi.damadics.simulator import run_config
+
+    write_table(with_pressure(run_config(config)), Path(path))
+    return path
 
 
 def read_record(path: Path, discard_s: float = 0.0) -> pd.DataFrame:
@@ -661,11 +694,16 @@ def results_stage(
     cache: StageCache,
     progress: Progress,
     records_name: str | None = None,
+    jobs: int = 1,
+    scheduler=None,
 ) -> list[dict]:
     """Diagnose every faulty run of one noise setting (cached per run).
 
     ``records_name`` names the records' noise setting when it is not
-    ``noise_name`` (a second bank diagnosing the same records).
+    ``noise_name`` (a second bank diagnosing the same records). With
+    ``scheduler`` (``nnfdi.campaign``), each run is a task that reads the
+    calibrated bank from ``out/bank-<noise_name>-calibrated`` and its record,
+    and writes its summary; without, the runs are diagnosed here in turn.
     """
     folder = out / "results" / noise_name
     folder.mkdir(parents=True, exist_ok=True)
@@ -682,10 +720,11 @@ def results_stage(
     rec_info = cache.info(f"records-{records_name or noise_name}").get("runs", {})
     old = cache.info(name).get("runs", {}) if not cache.force else {}
     faulty = [sp for sp in specs if sp.kind in ("scenario", "showcase")]
-    rows, new = [], {}
+    new, todo = {}, []
     t0 = time.perf_counter()
-    progress(f"diagnose ({noise_name})", 0, len(faulty))
-    for k, sp in enumerate(faulty):
+    stage = f"diagnose ({noise_name})"
+    progress(stage, 0, len(faulty))
+    for sp in faulty:
         fp = fingerprint(
             "result",
             RESULT_VERSION,
@@ -695,25 +734,43 @@ def results_stage(
             diag_settings,
             effects.get(sp.id),
         )
-        target = folder / f"{sp.id}.json"
-        samples = folder / f"{sp.id}-samples.parquet"
-        samples_cmp = folder / f"{sp.id}-samples-compare.parquet"
-        need = [target]
+        need = [folder / f"{sp.id}.json"]
         if sp.kind == "showcase":
-            need += [samples] + ([samples_cmp] if s.compare_scheme else [])
-        if old.get(sp.id) == fp and all(p.exists() for p in need):
-            rows.append(json.loads(target.read_text()))
-        else:
-            record = read_record(paths[sp.id], s.discard_s)
-            row, result, other = evaluate_run(bank, record, sp, s, noise_name, effects.get(sp.id))
-            write_json(row, target)
-            if sp.kind == "showcase":
-                write_table(sample_frame(result), samples)
-                if other is not None:
-                    write_table(sample_frame(other), samples_cmp)
-            rows.append(json.loads(target.read_text()))
+            need += [folder / f"{sp.id}-samples.parquet"]
+            need += [folder / f"{sp.id}-samples-compare.parquet"] if s.compare_scheme else []
+        if old.get(sp.id) != fp or not all(p.exists() for p in need):
+            todo.append(sp)
         new[sp.id] = fp
-        progress(f"diagnose ({noise_name})", k + 1, len(faulty))
+    done = len(faulty) - len(todo)
+    progress(stage, done, len(faulty))
+    args = [
+        {"record_path": str(paths[sp.id]), "spec": sp, "s": s, "noise_name": noise_name,
+         "effect": effects.get(sp.id), "folder": str(folder)}
+        for sp in todo
+    ]  # fmt: skip
+    if scheduler is None:
+        for a in args:
+            diagnose_run_file(bank, **a)
+            done += 1
+            progress(stage, done, len(faulty))
+    else:
+        from nnfdi.campaign import Task, run_tasks
+
+        bank_path = str(out / f"bank-{noise_name}-calibrated")
+        tasks = [Task(diagnose_run_file, {"bank": bank_path, **a}, label=a["spec"].id)
+                 for a in args]  # fmt: skip
+        finished = run_tasks(
+            tasks, jobs=jobs, scheduler=scheduler,
+            progress=lambda d, t: progress(stage, done + d, len(faulty)),
+        )  # fmt: skip
+        if not finished.ok:  # keep what finished for the rerun, then say what is missing
+            for a, result in zip(args, finished.results, strict=True):
+                if result is None:
+                    new.pop(a["spec"].id)
+            cache.mark(name, fingerprint(name, sorted(new.items())), runs=new,
+                       seconds=time.perf_counter() - t0)  # fmt: skip
+            finished.raise_for_failures(f"diagnoses ({noise_name})")
+    rows = [json.loads((folder / f"{sp.id}.json").read_text()) for sp in faulty]
     if new == old:
         cache.reused.append(name)
     else:
@@ -721,6 +778,48 @@ def results_stage(
             name, fingerprint(name, sorted(new.items())), runs=new, seconds=time.perf_counter() - t0
         )
     return rows
+
+
+def diagnose_run_file(bank, record_path: str, spec: RunSpec, s: ReproductionSettings,
+                      noise_name: str, effect: dict | None, folder: str) -> str:  # fmt: skip
+    """Diagnose one stored run and write its summary (and samples): a task of the results stage.
+
+    ``bank`` is a calibrated bank or the path of its folder (read once per process).
+    Returns the path of the summary ``<folder>/<spec.id>.json``.
+    """
+    if isinstance(bank, str | Path):
+        bank = cached_bank(bank)
+    folder = Path(folder)
+    record = read_record(Path(record_path), s.discard_s)
+    row, result, other = evaluate_run(bank, record, spec, s, noise_name, effect)
+    target = folder / f"{spec.id}.json"
+    write_json(row, target)
+    if spec.kind == "showcase":
+        write_table(sample_frame(result), folder / f"{spec.id}-samples.parquet")
+        if other is not None:
+            write_table(sample_frame(other), folder / f"{spec.id}-samples-compare.parquet")
+    return str(target)
+
+
+_BANKS: dict = {}
+
+
+def cached_bank(path: str | Path):
+    """The bank of a folder (``nnfdi.nn.load_bank``), kept for the next task of this process
+    while its files are unchanged (the last four folders)."""
+    from nnfdi.nn import load_bank
+
+    folder = Path(path)
+    try:
+        stamp = tuple((p.stat().st_mtime_ns, p.stat().st_size) for p in sorted(folder.iterdir()))
+    except OSError:
+        stamp = None
+    key = (str(folder.resolve()), stamp)
+    if key not in _BANKS:
+        if len(_BANKS) >= 4:
+            _BANKS.pop(next(iter(_BANKS)))
+        _BANKS[key] = load_bank(folder)
+    return _BANKS[key]
 
 
 def effects_of(specs: list[RunSpec], paths: dict[str, Path]) -> dict[str, dict]:
@@ -769,8 +868,13 @@ def sweep_stage(
     jobs: int,
     cache: StageCache,
     progress: Progress,
+    scheduler=None,
+    bank_path: Path | None = None,
 ) -> pd.DataFrame:
-    """Isolation and size by strength with one calibrated bank (noise on), cached."""
+    """Isolation and size by strength with one calibrated bank (noise on), cached.
+
+    ``bank_path``, the calibrated bank's folder, lets each run be a task of ``scheduler``.
+    """
     from ._strength_sweep import strength_sweep
 
     name = f"sweep-{kind}"
@@ -802,6 +906,8 @@ def sweep_stage(
             random_state=s.random_state,
             jobs=jobs,
             progress=lambda done, total: progress(stage, done, total),
+            scheduler=scheduler,
+            bank_path=bank_path,
         )
         write_table(df, target)
         cache.mark(name, fp, seconds=time.perf_counter() - t0)

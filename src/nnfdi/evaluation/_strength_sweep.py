@@ -134,6 +134,8 @@ def strength_sweep(
     random_state: int = 0,
     jobs: int | None = None,
     progress: Callable[[int, int], None] | None = None,
+    scheduler=None,
+    bank_path=None,
 ) -> pd.DataFrame:
     """Diagnose abrupt faults over a grid of strengths and seeds.
 
@@ -161,6 +163,13 @@ def strength_sweep(
         Simulation threads.
     progress : callable, optional
         ``progress(done, total)`` after each diagnosed run.
+    scheduler : None, "local", address or distributed.Client, optional
+        With ``bank_path``: each run (simulation and diagnosis) is a task of
+        :func:`nnfdi.campaign.run_tasks` there (``jobs`` worker processes of
+        a ``"local"`` cluster). Without ``bank_path``, only the simulations
+        run there. None: simulations in threads, diagnoses here. Same rows.
+    bank_path : str or Path, optional
+        The folder ``bank`` was read from, for the workers.
 
     Returns
     -------
@@ -175,8 +184,6 @@ def strength_sweep(
         most probable fault is reported at the end; the sweep's faults are
         abrupt, so any is false).
     """
-    from nnfdi.workflows import diagnose_record
-
     labels = [f for f in bank.fault_labels[1:]] if faults is None else list(faults)
     levels = [float(s) for s in strengths]
     configs, keys = [], []
@@ -188,17 +195,47 @@ def strength_sweep(
                 name = f"{label}@{s:g}#{seed}"
                 configs.append(_fault_run(label, s, onset_s, duration_s, noise, run_seed, name))
                 keys.append((label, s, int(seed)))
-    records = simulate_many(configs, n_jobs=jobs)
+    if scheduler is not None and bank_path is not None:
+        from nnfdi.campaign import Task, run_tasks
+
+        tasks = [
+            Task(_sweep_run, {"bank": str(bank_path), "config": c, "label": label, "strength": s,
+                              "seed": seed, "window_s": window_s, "start_s": start_s},
+                 label=c.name)
+            for c, (label, s, seed) in zip(configs, keys, strict=True)
+        ]  # fmt: skip
+        done = run_tasks(tasks, jobs=jobs, scheduler=scheduler, progress=progress)
+        done.raise_for_failures("sweep runs")
+        return pd.DataFrame(done.results)
+    records = simulate_many(configs, n_jobs=jobs, scheduler=scheduler)
     rows = []
     for done, ((label, s, seed), record) in enumerate(zip(keys, records, strict=True), start=1):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            record = with_pressure(record)  # for a bank with Ps'
-            result = diagnose_record(bank, record, window=window_s, start_s=start_s)
-        rows.append(_run_row(result, label, s, seed))
+        rows.append(_diagnosed_row(bank, record, label, s, seed, window_s, start_s))
         if progress is not None:
             progress(done, len(keys))
     return pd.DataFrame(rows)
+
+
+def _diagnosed_row(bank, record, label, strength, seed, window_s, start_s) -> dict:
+    """Diagnose one run of :func:`strength_sweep` and tabulate it."""
+    from nnfdi.workflows import diagnose_record
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        record = with_pressure(record)  # for a bank with Ps'
+        result = diagnose_record(bank, record, window=window_s, start_s=start_s)
+    return _run_row(result, label, strength, seed)
+
+
+def _sweep_run(bank, config, label, strength, seed, window_s, start_s) -> dict:
+    """Simulate and diagnose one run of :func:`strength_sweep` (a campaign task; ``bank`` is
+    the path of its folder, read once per worker process)."""
+    from nnfdi.damadics.simulator import run_config
+
+    from ._runs import cached_bank
+
+    record = run_config(config)
+    return _diagnosed_row(cached_bank(bank), record, label, strength, seed, window_s, start_s)
 
 
 def _run_row(result, label, strength, seed):

@@ -112,6 +112,7 @@ def reproduce(
     force: bool = False,
     progress: Callable[[str, int, int], None] | None = None,
     settings: ReproductionSettings | None = None,
+    scheduler=None,
 ) -> ReproductionResult:
     """Reproduce the paper's evaluation on the simulator: tables, figures, report.
 
@@ -136,6 +137,14 @@ def reproduce(
         ``"figures"``, ``"report"``.
     settings : ReproductionSettings, optional
         Overrides the preset chosen by ``quick``.
+    scheduler : None, "local", address or distributed.Client, optional
+        Run the stages' tasks (training the models, simulating the records,
+        diagnosing the runs) with :mod:`nnfdi.campaign`: ``"local"`` on one
+        Dask ``LocalCluster`` of ``jobs`` processes for the whole call (in
+        this process for ``jobs=1``), an address (``tcp://host:8786``) on an
+        existing cluster whose workers see ``out_dir`` (docs/campaigns.md).
+        None (default): the process pool and threads of each stage. The
+        results are the same.
 
     Returns
     -------
@@ -151,6 +160,11 @@ def reproduce(
     """
     s = settings or (quick_settings() if quick else full_settings())
     jobs = int(jobs or s.jobs)
+    if scheduler is not None and type(scheduler).__name__ != "Client":
+        from nnfdi.campaign import open_client
+
+        with open_client(jobs, scheduler) as client:  # one cluster for every stage
+            return reproduce(out_dir, quick, jobs, bank, force, progress, s, scheduler=client)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     progress = progress or _noop
@@ -174,15 +188,18 @@ def reproduce(
     for noise_name, noise in NOISE_SETTINGS:
         with stage(f"training the bank ({noise_name})"):
             trained[noise_name], bank_fp = bank_stage(
-                out, s, bank, noise_name, noise, jobs, cache, progress
+                out, s, bank, noise_name, noise, jobs, cache, progress, scheduler
             )
         with stage(f"calibration ({noise_name})"):
             banks[noise_name], cal_fps[noise_name], cal_summaries[noise_name] = calibration_stage(
-                out, s, trained[noise_name], bank_fp, noise_name, noise, jobs, cache, progress
-            )
+                out, s, trained[noise_name], bank_fp, noise_name, noise, jobs, cache, progress,
+                scheduler,
+            )  # fmt: skip
         with stage(f"simulation ({noise_name})"):
             use = [sp for sp in specs if noise_name == "noise-off" or sp.kind != "reference"]
-            paths[noise_name] = records_stage(out, use, noise_name, noise, jobs, cache, progress)
+            paths[noise_name] = records_stage(
+                out, use, noise_name, noise, jobs, cache, progress, scheduler
+            )
     effects = effects_of(specs, paths["noise-off"])
     rows: list[dict] = []
     for noise_name, _ in NOISE_SETTINGS:
@@ -198,20 +215,24 @@ def reproduce(
                 noise_name,
                 cache,
                 progress,
+                jobs=jobs,
+                scheduler=scheduler,
             )
 
     def noise_on_variant(variant, name, label):
         """Train, calibrate and diagnose a second bank on the noise-on records."""
         with stage(f"training the {label} bank (noise-on)"):
-            trained_v, fp_v = bank_stage(out, variant, None, name, True, jobs, cache, progress)
+            trained_v, fp_v = bank_stage(
+                out, variant, None, name, True, jobs, cache, progress, scheduler
+            )
         with stage(f"calibration ({label}, noise-on)"):
             bank_v, cal_fp_v, _ = calibration_stage(
-                out, variant, trained_v, fp_v, name, True, jobs, cache, progress
+                out, variant, trained_v, fp_v, name, True, jobs, cache, progress, scheduler
             )
         with stage(f"diagnosis ({label}, noise-on)"):
             rows_v = results_stage(
                 out, variant, bank_v, cal_fp_v, specs, paths["noise-on"], effects, name, cache,
-                progress, records_name="noise-on",
+                progress, records_name="noise-on", jobs=jobs, scheduler=scheduler,
             )  # fmt: skip
         return bank_v, cal_fp_v, rows_v
 
@@ -229,12 +250,13 @@ def reproduce(
             separability = separability_stage(out, s, jobs, cache)
             sweeps[s.model.fault_models] = sweep_stage(
                 out, s, s.model.fault_models, banks["noise-on"], cal_fps["noise-on"], jobs,
-                cache, progress,
+                cache, progress, scheduler, out / "bank-noise-on-calibrated",
             )  # fmt: skip
             if fixed_bank is not None:
                 sweeps["fixed"] = sweep_stage(
-                    out, s, "fixed", fixed_bank, fixed_cal_fp, jobs, cache, progress
-                )
+                    out, s, "fixed", fixed_bank, fixed_cal_fp, jobs, cache, progress, scheduler,
+                    out / f"bank-{FIXED}-calibrated",
+                )  # fmt: skip
     with stage("observability of f14 (Ps')"):
         progress("observability", 0, 2)
         ps = {}

@@ -64,6 +64,32 @@ def _train_one(records_for, fault_number, narx_params, fractions):
     return fault_number, model.to_dict(), data_settings
 
 
+def _train_on_campaign(records_for, tasks, jobs, scheduler, cache, progress):
+    """The models of a bank as tasks of a campaign (``nnfdi.campaign``)."""
+    from nnfdi.campaign import Task, run_tasks
+
+    campaign = [
+        Task(
+            _train_one,
+            {"records_for": records_for, "fault_number": f, "narx_params": p, "fractions": fr},
+            label=fault_label(f),
+        )
+        for f, p, fr in tasks
+    ]
+    count = 0
+
+    def on_task(index, task, ok):
+        nonlocal count
+        count += 1
+        if progress is not None and ok:
+            progress(count, len(campaign), task.label)
+
+    done = run_tasks(campaign, jobs=min(jobs, len(campaign)), scheduler=scheduler, cache=cache,
+                     on_task=on_task, description="training")  # fmt: skip
+    done.raise_for_failures("models")
+    return {f: result for (f, _, _), result in zip(tasks, done.results, strict=True)}
+
+
 def train_bank(
     records_for,
     fault_numbers,
@@ -87,6 +113,8 @@ def train_bank(
     jobs=1,
     random_state=0,
     progress=None,
+    scheduler=None,
+    cache=None,
 ) -> ModelBank:
     """Train NNFM(i) for each fault number and assemble a bank.
 
@@ -136,6 +164,15 @@ def train_bank(
         do not depend on ``jobs``.
     progress : callable or None
         ``progress(done, total, label)`` after each model.
+    scheduler : None, "local", address or distributed.Client, optional
+        Train each model as a task of :func:`nnfdi.campaign.run_tasks`:
+        ``"local"`` on a Dask ``LocalCluster`` of ``jobs`` processes (in this
+        process for ``jobs=1``), an address (``tcp://host:8786``) or a client
+        on an existing cluster. None (default): the process pool above. The
+        models are the same bit for bit on every path.
+    cache : path or fsspec URL, optional
+        Keep each finished model there (implies the campaign path, by
+        default on a local cluster): a rerun trains only the missing ones.
 
     Returns
     -------
@@ -195,7 +232,11 @@ def train_bank(
     ]
     total = len(tasks)
     results = {}
-    if jobs == 1 or total == 1:
+    if scheduler is not None or cache is not None:
+        results = _train_on_campaign(
+            records_for, tasks, jobs, scheduler or "local", cache, progress
+        )
+    elif jobs == 1 or total == 1:
         for done, (f, params, fr) in enumerate(tasks, start=1):
             results[f] = _train_one(records_for, f, params, fr)
             if progress is not None:
