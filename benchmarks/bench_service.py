@@ -43,8 +43,10 @@ import numpy as np
 
 
 def _pin(cores):
+    # the last cores: the first one also serves most of the machine's interrupts
     if cores and hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, set(range(cores)))
+        n = os.cpu_count() or cores
+        os.sched_setaffinity(0, set(range(max(0, n - cores), n)))
     os.environ.setdefault("NUMBA_NUM_THREADS", str(cores or os.cpu_count()))
 
 
