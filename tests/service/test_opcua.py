@@ -25,6 +25,9 @@ from nnfdi.service.plant import Plant, PlantConfig
 from nnfdi.service.runner import PlantService
 from nnfdi.service.sources import SourceError, ValveConfig
 
+# about 30 s of real servers: in CI's slow step, so that the default suite stays near 3 minutes
+pytestmark = pytest.mark.slow
+
 COLUMNS = ["CV", "P1", "P2", "T1", "X", "F"]
 FAST = {"backoff_initial_s": 0.2, "backoff_max_s": 1.0, "subscription_period_ms": 50}
 

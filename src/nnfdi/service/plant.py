@@ -546,7 +546,9 @@ class Plant:
                 scalars.append((d.confidence, d.strength, d.strength_low, d.strength_high))
                 idx = candidate_index.get(d.candidates)
                 if idx is None:
-                    idx = candidate_index[d.candidates] = [label_index[c] for c in d.candidates]
+                    idx = [label_index[c] for c in d.candidates]
+                    if len(candidate_index) < 4096:  # bounded, as the monitor's own cache
+                        candidate_index[d.candidates] = idx
                 sp[i, idx] = d.candidate_probabilities
                 best.append(label_index.get(d.most_probable, -1))
                 quality.append(_quality_code(d.quality))
