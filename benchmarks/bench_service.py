@@ -110,8 +110,6 @@ def bench_cycle(bank, n, n_cycles, warmup, jobs):
 
 def bench_soak(bank, n, duration_s, jobs, seed=7):
     """A soak of ``n`` valves over ``duration_s``: faults found, false alarms, memory."""
-    from nnfdi.service import AlarmEvent  # noqa: F401  (the events' type)
-
     plant, source, sim_s = _plant(bank, n, duration_s, seed, 0.25, jobs)
     first_alarm = {}
     rss = []

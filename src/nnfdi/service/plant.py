@@ -50,7 +50,7 @@ import numpy as np
 
 from nnfdi.defaults import CHECKPOINT_EVERY, DEFAULT_SCHEME, DEFAULT_WINDOW_S
 
-from .alarms import AlarmSettings
+from .alarms import AlarmError, AlarmSettings
 from .events import EventStore
 from .monitoring import MonitoringSession
 from .sources import CsvReplaySource, SimulatorSource, SourceError, ValveConfig, demo_faults
@@ -462,17 +462,17 @@ class Plant:
         self.late_cycles = 0
         self.behind_s = 0.0
         self._last = [None] * len(names)
-        self._init_history(history_s, diagnosers)
+        self._init_history(history_s)
         self.metrics = PlantMetrics(self)
 
     # ---- history
 
-    def _init_history(self, history_s, diagnosers):
+    def _init_history(self, history_s):
         n, ny = len(self.valves), len(self.signal_columns) - 4
         self._h = h = max(1, int(round(history_s / self.dt)))
         labels = []
-        for d in diagnosers.values():
-            for lab in d.monitor().labels:
+        for m in self._monitors:
+            for lab in m.labels:
                 if lab not in labels:
                     labels.append(lab)
         self.labels = labels
@@ -730,10 +730,7 @@ class Plant:
     def _scenario(self, valve):
         if self.demo is None or valve not in self.demo.injected:
             return None
-        return [
-            {"fault": f.fault, "strength": f.strength, "onset_s": f.onset_s, "ramp_s": f.ramp_s}
-            for f in self.demo.injected[valve]
-        ]
+        return self.demo.faults_of(valve)
 
     def alarms(self, valve):
         """list of dict: the valve's alarms not in NORMAL (``alarm``, ``state``, ``active``...)."""
@@ -757,11 +754,14 @@ class Plant:
 
     # ---- operator actions
 
-    def _operator(self, valve, action, *args, **kwargs):
+    def _now(self):
+        """The plant's current time [s]: the last step's (0 before any)."""
+        return 0.0 if self.t is None else self.t
+
+    def _operator(self, valve, action, alarm, **kwargs):
         i = self._index(valve)
         with self._lock:
-            t = self.t if self.t is not None else 0.0
-            events = getattr(self._handlers[i], action)(*args[:1], t, *args[1:], **kwargs)
+            events = getattr(self._handlers[i], action)(alarm, self._now(), **kwargs)
             if events:
                 self.store.append(events)
             return events
@@ -784,10 +784,8 @@ class Plant:
             until = None
             if duration_s is not None:
                 if not float(duration_s) > 0:
-                    from .alarms import AlarmError
-
                     raise AlarmError(f"duration_s must be > 0; got {duration_s!r}")
-                until = (self.t or 0.0) + float(duration_s)
+                until = self._now() + float(duration_s)
             return self._operator(valve, "shelve", alarm, until_t=until, user=user,
                                   reason=reason)  # fmt: skip
 

@@ -428,6 +428,10 @@ class SimulatorSource:
     def status(self):
         return {"connected": self._simulated, "reconnects": 0, "last_error": None}
 
+    def faults_of(self, valve):
+        """list of dict: a valve's faults (``fault``, ``strength``, ``onset_s``, ``ramp_s``)."""
+        return [asdict(f) for f in self.injected[valve]]
+
     def scenario(self):
         """list of dict: every valve's injected faults (for the page and the soak's scoring)."""
-        return [{"valve": v, "faults": [asdict(f) for f in self.injected[v]]} for v in self.valves]
+        return [{"valve": v, "faults": self.faults_of(v)} for v in self.valves]
