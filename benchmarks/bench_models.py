@@ -61,7 +61,7 @@ from nnfdi.nn import (
     regressor_names,
     split_records,
 )
-from nnfdi.nn._narx import _predicted_pressures
+from nnfdi.nn._regressors import _predicted_pressures
 from nnfdi.workflows import ModelSettings
 
 SIGMA = 1.4142e-3

@@ -36,7 +36,8 @@ from ._bank_format import (
     read_manifest,
 )
 from ._estimator import _is_int
-from ._narx import INPUT_COLUMNS, _check_mode, record_arrays
+from ._evaluator import _check_mode
+from ._regressors import INPUT_COLUMNS, record_arrays
 from .bank import BankModel, ModelBank, fault_label
 
 __all__ = [

@@ -8,12 +8,8 @@ import numpy as np
 
 from ._estimator import MLPRegressorLM, _is_real
 from ._mlp import unpack_weights
-from ._narx import (
-    NARXModel,
-    _as_record_list,
-    _network_inputs,
-    _remove_hidden_unit,
-)
+from ._narx import NARXModel, _remove_hidden_unit
+from ._regressors import _as_record_list, _network_inputs
 
 __all__ = [
     "DEFAULT_CANDIDATES",

@@ -1,0 +1,7 @@
+"""``python -m nnfdi.cli``: the ``nnfdi`` command line."""
+
+import sys
+
+from nnfdi.cli import main
+
+sys.exit(main())
