@@ -29,9 +29,9 @@ from nnfdi.schema import OUTPUT_COLUMNS
 from nnfdi.workflows import (
     CalibrationSettings,
     ModelSettings,
+    _bank_arguments,
     _calibrate_with,
     _records_from_table,
-    _train_models,
     diagnose_record,
     parse_faults,
     read_records,
@@ -94,6 +94,9 @@ def _plant_records(fault_number: int, table: dict, holdout: float, graded: bool,
     if fault_number:
         return records
     return [split_holdout(r, holdout)[0] for r in records]
+
+
+_plant_records.reads_own_entry = True  # a model's task carries table[its fault] only
 
 
 def _residual_stats(blocks: list) -> dict:
@@ -204,6 +207,8 @@ def train_plant_bank(
     progress: Callable[[int, int, str], None] | None = None,
     mapping=None,
     reference: str = "zero-strength",
+    scheduler=None,
+    cache=None,
 ):
     """A plant's bank: NNFM(0) from its fault-free history, faulty models composed.
 
@@ -235,13 +240,36 @@ def train_plant_bank(
     reference : {"zero-strength", "fault-free"}
         What the simulator's fault effects are taken against
         (:class:`~nnfdi.nn.ComposedBank`).
+    scheduler : None, "local", address or distributed.Client, optional
+        Train the plant's models as tasks of :func:`nnfdi.campaign.run_tasks`
+        (``nnfdi.nn.train_bank``'s ``scheduler``): each task carries the
+        records of its own model only. None: the process pool of ``jobs``
+        processes. The bank is the same on every path.
+    cache : path or fsspec URL, optional
+        Keep each finished model there: a rerun trains only the missing ones.
 
     Returns
     -------
     ComposedBank
     """
-    from nnfdi.nn import ComposedBank
+    from nnfdi.nn import train_bank
 
+    arguments, finish = _plant_plan(data, fault_effects, faults, model, holdout, random_state,
+                                    mapping, reference)  # fmt: skip
+    plant = train_bank(**arguments, jobs=jobs, progress=progress, scheduler=scheduler,
+                       cache=cache)  # fmt: skip
+    return finish(plant)
+
+
+def _plant_plan(data, fault_effects, faults, model, holdout, random_state, mapping, reference):
+    """The plant bank's ``nnfdi.nn.train_bank`` settings, and what makes the ComposedBank of it.
+
+    Returns
+    -------
+    (dict, callable)
+        The settings, and ``finish(plant_bank) -> ComposedBank`` (run where
+        the bank is assembled, never a task).
+    """
     model = model or ModelSettings()
     holdout = _check_holdout(holdout)
     effects = _load_effect_bank(fault_effects)
@@ -275,9 +303,18 @@ def train_plant_bank(
         data_settings["mapping"] = mapping.to_toml()  # the bank knows how its data were read
     numbers = [0, *own]
     used = {} if graded else {f: None for f in own}
-    plant = _train_models(records_for, numbers, model, used, data_settings, jobs, random_state,
-                          progress)  # fmt: skip
-    free = _free_records(table, model.outputs)
+    arguments = _bank_arguments(records_for, numbers, model, used, data_settings, random_state)
+    finish = functools.partial(_compose, free=_free_records(table, model.outputs),
+                               holdout=holdout, effects=effects, data=data, own=own,
+                               composed=composed, fault_effects=fault_effects,
+                               reference=reference)  # fmt: skip
+    return arguments, finish
+
+
+def _compose(plant, free, holdout, effects, data, own, composed, fault_effects, reference):
+    """The ComposedBank of a trained plant bank, with its held-out residual figures."""
+    from nnfdi.nn import ComposedBank
+
     figures = held_out_residuals(plant, free, holdout) if holdout > 0 else None
     plant.settings["held_out_residuals"] = figures
     source = fault_effects if isinstance(fault_effects, str | Path) else "given"

@@ -174,7 +174,7 @@ class ModelSettings:
 
     def __post_init__(self):
         from nnfdi.nn import COMBINE_RESTARTS
-        from nnfdi.nn._narx import check_outputs
+        from nnfdi.nn._regressors import check_outputs
 
         outputs = parse_outputs(self.outputs)
         object.__setattr__(self, "outputs", outputs)
@@ -392,6 +392,9 @@ def _records_from_table(
     return out
 
 
+_records_from_table.reads_own_entry = True  # a model's task carries table[its fault] only
+
+
 def _simulated_records(fault_number: int, settings: RecordSettings, strengths: dict) -> list:
     """``records_for`` that simulates (a top-level function, so it pickles)."""
     return fault_records(fault_number, settings, strength=strengths.get(fault_number))
@@ -419,6 +422,7 @@ def train_damadics_bank(
     mapping=None,
     effect_reference: str = "zero-strength",
     scheduler=None,
+    cache=None,
 ):
     """Train the bank NNFM(0), NNFM(i) for the chosen faults.
 
@@ -458,22 +462,38 @@ def train_damadics_bank(
         Train the models as Dask tasks (``nnfdi.nn.train_bank``'s
         ``scheduler``): ``"local"`` a LocalCluster of ``jobs`` processes, an
         address an existing cluster. None: the process pool.
+    cache : path or fsspec URL, optional
+        Keep each finished model there (``nnfdi.nn.train_bank``'s ``cache``):
+        a rerun trains only the missing ones.
 
     Returns
     -------
     ModelBank or ComposedBank
+
+    See Also
+    --------
+    nnfdi.campaign.train_banks : several banks as one campaign.
     """
-    model = model or ModelSettings()
+    from nnfdi.nn import train_bank
+
+    running = {"jobs": jobs, "progress": progress, "scheduler": scheduler, "cache": cache}
     if fault_effects is not None:
+        from nnfdi.plant_bank import train_plant_bank
+
         if data is None:
             raise ValueError(
                 "fault effects compose the plant's own NNFM(0): give the plant's records (data)"
             )
-        from nnfdi.plant_bank import train_plant_bank
+        return train_plant_bank(data, fault_effects, faults, model, holdout=holdout,
+                                random_state=random_state, mapping=mapping,
+                                reference=effect_reference, **running)  # fmt: skip
+    arguments = _damadics_arguments(faults, model, records, strengths, data, random_state, mapping)
+    return train_bank(**arguments, **running)
 
-        return train_plant_bank(data, fault_effects, faults, model, holdout=holdout, jobs=jobs,
-                                random_state=random_state, progress=progress,
-                                mapping=mapping, reference=effect_reference)  # fmt: skip
+
+def _damadics_arguments(faults, model, records, strengths, data, random_state, mapping) -> dict:
+    """``nnfdi.nn.train_bank``'s settings of a bank of :func:`train_damadics_bank`."""
+    model = model or ModelSettings()
     numbers = [0, *parse_faults(faults)]
     graded = model.fault_models == "strength"
     strengths = dict(strengths or {})
@@ -511,21 +531,17 @@ def train_damadics_bank(
         used = {}
     else:
         used = {f: strengths.get(f, FAULTS[f"f{f}"].training_strength) for f in numbers if f}
-    return _train_models(records_for, numbers, model, used, data_settings, jobs, random_state,
-                         progress, scheduler)  # fmt: skip
+    return _bank_arguments(records_for, numbers, model, used, data_settings, random_state)
 
 
-def _train_models(records_for, numbers, model, used, data_settings, jobs, random_state,
-                  progress, scheduler=None):  # fmt: skip
-    """``train_bank`` with the structure and training of ``model``."""
-    from nnfdi.nn.bank import train_bank
-
+def _bank_arguments(records_for, numbers, model, used, data_settings, random_state) -> dict:
+    """``nnfdi.nn.train_bank``'s settings for the structure and training of ``model``."""
     graded = model.fault_models == "strength"
     if graded:
         data_settings["strengths"] = list(STRENGTH_GRID)
-    return train_bank(
-        records_for,
-        numbers,
+    return dict(
+        records_for=records_for,
+        fault_numbers=numbers,
         strengths=[used.get(f) for f in numbers],
         hidden_layer_sizes=model.hidden_layer_sizes,
         outputs=model.outputs,
@@ -543,10 +559,7 @@ def _train_models(records_for, numbers, model, used, data_settings, jobs, random
         lm_params={"epochs": model.epochs, "max_fail": model.max_fail},
         residual_mode=model.residual_mode,
         settings={"model": model.to_dict(), "data": data_settings},
-        jobs=jobs,
         random_state=random_state,
-        progress=progress,
-        scheduler=scheduler,
     )
 
 
@@ -556,8 +569,42 @@ def structure_selection_table(
     records: RecordSettings | None = None,
     tol: float = 0.05,
     random_state: int = 0,
+    jobs: int = 1,
+    scheduler=None,
+    cache=None,
+    progress: Callable[[int, int], None] | None = None,
 ):
     """Train the candidate structures of NNFM(0) on simulated records: Table 3.
+
+    Parameters
+    ----------
+    structures : iterable of tuple of int
+        Candidate hidden layer sizes (repeats are tried once).
+    model : ModelSettings, optional
+        The rest of the models' structure and training (its
+        ``hidden_layer_sizes`` is not used).
+    records : RecordSettings, optional
+        The fault-free records (default: the simulator's, seeded with
+        ``random_state``), split by ``model.fractions``.
+    tol : float
+        ``nnfdi.nn.select_structure``'s rule: the structure with the fewest
+        weights whose validation MSE is within ``(1 + tol)`` of the best.
+    random_state : int
+        Seed of every candidate's training.
+    jobs : int
+        Worker processes of a local Dask cluster when the candidates are
+        tasks; with ``scheduler`` None, ``jobs=1`` and no ``cache``, the
+        candidates are trained here one after the other.
+    scheduler : None, "local", "in-process", address or distributed.Client
+        Train each candidate as a task of :func:`nnfdi.campaign.run_tasks`:
+        the task simulates the records from their settings on the worker,
+        trains one structure and returns its row of the table and its model
+        as plain arrays. The table and the models are the same on every path.
+    cache : path or fsspec URL, optional
+        Keep each finished candidate there (implies tasks): a rerun trains
+        only the candidates that are not there.
+    progress : callable, optional
+        ``progress(done, total)`` after each candidate trained as a task.
 
     Returns
     -------
@@ -570,16 +617,60 @@ def structure_selection_table(
 
     model = model or ModelSettings()
     records = records or RecordSettings(random_state=random_state)
-    train, val, test = split_records(fault_records(0, records), model.fractions)
-    return select_structure(
-        train,
-        val,
-        test,
-        candidates=[tuple(s) for s in structures],
-        tol=tol,
-        **{k: v for k, v in model.narx_params().items() if k != "hidden_layer_sizes"},
-        random_state=random_state,
-    )
+    candidates = list(dict.fromkeys(tuple(int(h) for h in s) for s in structures))
+    params = {k: v for k, v in model.narx_params().items() if k != "hidden_layer_sizes"}
+    params["random_state"] = random_state
+    if scheduler is None and cache is None and int(jobs) == 1:
+        train, val, test = split_records(fault_records(0, records), model.fractions)
+        return select_structure(train, val, test, candidates=candidates, tol=tol, **params)
+    if not candidates:
+        raise ValueError("no candidate structures given")
+    if not float(tol) >= 0:
+        raise ValueError(f"parameter 'tol' must be a real >= 0, got {tol!r}")
+    from nnfdi.campaign import Task, run_tasks
+
+    tasks = [
+        Task(_fit_structure, {"records": records, "fractions": tuple(model.fractions),
+                              "hidden_layer_sizes": c, "narx_params": params},
+             label=str((*c, 2)))
+        for c in candidates
+    ]  # fmt: skip
+    done = run_tasks(tasks, jobs=jobs, scheduler=scheduler, cache=cache, progress=progress,
+                     description="structures")  # fmt: skip
+    done.raise_for_failures("structures")
+    return _chosen_structure([r["row"] for r in done.results],
+                             [r["model"] for r in done.results], float(tol))  # fmt: skip
+
+
+def _fit_structure(records: RecordSettings, fractions, hidden_layer_sizes, narx_params) -> dict:
+    """Train one candidate structure on NNFM(0)'s records: a task of
+    :func:`structure_selection_table` (``select_structure`` of that one candidate).
+
+    Returns ``{"row": its row of the table, "model": NARXModel.to_dict()}``.
+    """
+    from nnfdi.nn import select_structure, split_records
+
+    train, val, test = split_records(fault_records(0, records), fractions)
+    one = select_structure(train, val, test, candidates=[tuple(hidden_layer_sizes)],
+                           **narx_params)  # fmt: skip
+    row = one.table.drop(columns=["selected"]).to_dict("records")[0]
+    return {"row": row, "model": one.model.to_dict()}
+
+
+def _chosen_structure(rows: list, models: list, tol: float):
+    """The StructureSelection of candidates trained one by one: the rule of
+    ``nnfdi.nn.select_structure`` over their rows."""
+    from nnfdi.nn import NARXModel, StructureSelection
+
+    table = pd.DataFrame(rows)
+    fitted = {tuple(r["hidden_layer_sizes"]): NARXModel.from_dict(m)
+              for r, m in zip(rows, models, strict=True)}  # fmt: skip
+    ok = table[table["val_mse"] <= (1.0 + tol) * table["val_mse"].min()]
+    chosen = ok.sort_values(["n_weights", "val_mse"], kind="stable").iloc[0]
+    selected = tuple(chosen["hidden_layer_sizes"])
+    table["selected"] = [tuple(h) == selected for h in table["hidden_layer_sizes"]]
+    return StructureSelection(table=table, selected=selected, model=fitted[selected],
+                              models=fitted)  # fmt: skip
 
 
 def bank_summary(bank) -> pd.DataFrame:
@@ -680,7 +771,7 @@ class CalibrationSettings:
     random_state : int
     """
 
-    kappa: float = 10.0
+    kappa: float = D.THRESHOLD_KAPPA
     fault_free: RecordSettings = field(
         default_factory=lambda: RecordSettings(duration_s=1500.0, excitations=("dgen", "dgen"))
     )
@@ -737,6 +828,7 @@ def calibrate_damadics_bank(
     synthetic_strengths: Iterable[float] = SYNTHETIC_STRENGTHS,
     mapping=None,
     scheduler=None,
+    records: str | Path | None = None,
 ):
     """Learn thresholds and the signature table of a bank and store them in it.
 
@@ -762,6 +854,14 @@ def calibrate_damadics_bank(
     scheduler : None, "local", address or distributed.Client, optional
         Simulate the faulty runs as Dask tasks (``simulate_many``'s
         ``scheduler``; ``jobs`` then counts worker processes). None: threads.
+    records : folder or fsspec URL, optional
+        The tasks write the faulty runs' records there as Parquet
+        (:func:`nnfdi.campaign.simulate_records`) and return their
+        addresses; they are read back from there. A folder the workers share,
+        or an object store (``s3://bucket/prefix``). The runs are then tasks
+        (``scheduler``; None: in this process, or a local cluster of ``jobs``
+        processes). None: the records come back from the simulations.
+        The calibration is the same either way.
 
     Returns
     -------
@@ -816,11 +916,18 @@ def calibrate_damadics_bank(
         strengths = {m.fault_number: m.strength for m in bank.models if m.fault_number}
         graded = getattr(bank, "strength_grid", None) is not None
         runs = calibration_runs(faulty_numbers, strengths, settings, noise, graded)
-        records = simulate_many([cfg for _, cfg in runs], n_jobs=jobs, progress=progress,
-                                scheduler=scheduler)  # fmt: skip
+        configs = [cfg for _, cfg in runs]
+        if records is None:
+            frames = simulate_many(configs, n_jobs=jobs, progress=progress, scheduler=scheduler)
+        else:
+            from nnfdi.campaign import read_record, simulate_records
+
+            urls = simulate_records(configs, records, jobs=jobs, scheduler=scheduler,
+                                    progress=progress)  # fmt: skip
+            frames = [read_record(url) for url in urls]
         faulty: dict[str, list] = {}
         constant = []  # runs at one known strength, for the size intervals
-        for (label, cfg), rec in zip(runs, records, strict=True):
+        for (label, cfg), rec in zip(runs, frames, strict=True):
             rec = record_frame(rec, bank_outputs(bank))
             faulty.setdefault(label, []).append((rec, cfg.faults[0].onset_s))
             if cfg.faults[0].ramp_s == 0:
@@ -1187,7 +1294,8 @@ train = train_damadics_bank
 
 
 def calibrate(bank, settings: CalibrationSettings | None = None, data: str | Path | None = None,
-              jobs: int | None = None, mapping=None, scheduler=None):  # fmt: skip
+              jobs: int | None = None, mapping=None, scheduler=None,
+              records: str | Path | None = None):  # fmt: skip
     """A calibrated copy of a bank: thresholds, signatures and tolerances (``nnfdi calibrate``).
 
     Parameters
@@ -1206,6 +1314,8 @@ def calibrate(bank, settings: CalibrationSettings | None = None, data: str | Pat
         The files of ``data`` are the plant's own (see :func:`read_records`).
     scheduler : None, "local", address or distributed.Client, optional
         Where the calibration runs are simulated (:func:`calibrate_damadics_bank`).
+    records : folder or fsspec URL, optional
+        Where those runs' tasks write their records (:func:`calibrate_damadics_bank`).
 
     Returns
     -------
@@ -1223,7 +1333,7 @@ def calibrate(bank, settings: CalibrationSettings | None = None, data: str | Pat
         raise TypeError(f"calibrate needs a ModelBank or ComposedBank, got {type(bank).__name__}")
     calibrated = copy.deepcopy(bank)
     calibrate_damadics_bank(calibrated, settings, data=data, jobs=jobs, mapping=mapping,
-                            scheduler=scheduler)  # fmt: skip
+                            scheduler=scheduler, records=records)  # fmt: skip
     return calibrated
 
 

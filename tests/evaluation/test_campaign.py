@@ -54,10 +54,14 @@ def fails_for(x: int, bad: int) -> dict:
     return {"x": x, "values": np.arange(x, dtype=float)}
 
 
+#: The lines open_client announced (the dashboard's link, or why there is none).
+ANNOUNCED: list[str] = []
+
+
 @pytest.fixture(scope="module")
 def client():
     """One LocalCluster of 2 worker processes (1 thread each) for the tests of this module."""
-    with open_client(jobs=2, announce=lambda line: None) as c:
+    with open_client(jobs=2, announce=ANNOUNCED.append) as c:
         yield c
 
 
@@ -241,6 +245,206 @@ def test_progress_reaches_the_total(client):
               progress=lambda done, total: calls.append((done, total)))  # fmt: skip
     assert calls[0] == (0, 3) and calls[-1] == (3, 3)
     assert [d for d, _ in calls] == sorted(d for d, _ in calls)
+
+
+# --------------------------------------------------------------------------- many banks
+def _tiny(**changes):
+    """Model settings that train in a fraction of a second (not meant to be accurate)."""
+    from nnfdi.workflows import ModelSettings
+
+    base = {"hidden_layer_sizes": (3,), "epochs": 5, "pressure_taps": 0, "fault_models": "fixed"}
+    return ModelSettings(**{**base, **changes})
+
+
+def _records(seed: int, **changes):
+    from nnfdi.damadics.records import RecordSettings
+
+    return RecordSettings(**{"duration_s": 300.0, "excitations": ("dgen",), "random_state": seed,
+                             **changes})  # fmt: skip
+
+
+def _assert_same_bank(a, b):
+    """The same models bit for bit, with the same metadata and settings."""
+    assert a.fault_numbers == b.fault_numbers and a.settings == b.settings
+    assert a.residual_mode == b.residual_mode
+    for ma, mb in zip(a.models, b.models, strict=True):
+        assert ma.data_settings == mb.data_settings and ma.strength == mb.strength
+        assert ma.model.outputs == mb.model.outputs
+        for na, nb in zip(ma.model.networks_, mb.model.networks_, strict=True):
+            np.testing.assert_array_equal(na.weights_, nb.weights_)
+
+
+def test_many_banks_are_one_campaign_and_each_equals_the_bank_trained_alone(client, tmp_path):
+    from nnfdi.campaign import train_banks
+    from nnfdi.nn import ModelBank
+    from nnfdi.workflows import train_damadics_bank
+
+    banks = {
+        "f1": {"faults": "f1", "model": _tiny(), "records": _records(3), "random_state": 3},
+        "ps": {"faults": "f7", "model": _tiny(hidden_layer_sizes=(2, 2), outputs=("X", "F", "Ps")),
+               "records": _records(4), "random_state": 4},
+        "quiet": {"faults": "none", "model": _tiny(), "records": _records(5, noise=False),
+                  "random_state": 6},
+    }  # fmt: skip
+    calls = []
+    res = train_banks(banks, out=tmp_path, scheduler=client, cache=False,
+                      progress=lambda done, total: calls.append((done, total)))  # fmt: skip
+    assert res.ok and res.campaign.backend == "LocalCluster (2 workers)"
+    assert [t.label for t in res.campaign.tasks] == [
+        "f1/fault-free", "f1/f1", "ps/fault-free", "ps/f7", "quiet/fault-free"]  # fmt: skip
+    assert calls[-1] == (5, 5)  # one campaign of the five models
+    for name, settings in banks.items():
+        alone = train_damadics_bank(**settings)
+        assert res.paths[name] == tmp_path / name
+        _assert_same_bank(alone, res.banks[name])
+        _assert_same_bank(alone, ModelBank.load(tmp_path / name))
+    assert not list(tmp_path.rglob("*.pkl")) and not (tmp_path / "cache").exists()
+
+
+def test_a_failed_model_names_its_bank_and_a_rerun_takes_the_rest_from_the_cache(tmp_path):
+    from nnfdi.campaign import train_banks
+
+    good = {"faults": "f1", "model": _tiny(), "records": _records(3), "random_state": 3}
+    bad = {"faults": "none", "model": _tiny(), "records": _records(3, duration_s=24.0)}
+    banks = [("good", good), ("short", bad)]  # 4 s of record: nothing to learn from
+    first = train_banks(banks, out=tmp_path, retries=1)
+    assert not first.ok and first.missing == ["short"] and list(first.paths) == ["good"]
+    (failure,) = first.failures
+    assert failure.label == "short/fault-free" and failure.attempts == 2
+    assert "constant" in failure.error and '"duration_s": 24.0' in first.report()
+    assert (tmp_path / "good" / "bank.json").is_file() and not (tmp_path / "short").exists()
+    with pytest.raises(CampaignError, match=r"short/fault-free"):
+        first.raise_for_failures()
+    files = sorted((tmp_path / "cache").rglob("*.json"))
+    stamps = [f.stat().st_mtime_ns for f in files]
+    again = train_banks(banks, out=tmp_path)
+    assert sorted(again.campaign.cached) == [0, 1] and again.missing == ["short"]
+    assert [f.stat().st_mtime_ns for f in files] == stamps  # nothing trained again
+    _assert_same_bank(first.banks["good"], again.banks["good"])
+    with pytest.raises(ValueError, match="bank good: unknown setting"):
+        train_banks([("good", {**good, "jobs": 2})], out=tmp_path)
+    with pytest.raises(ValueError, match="share the folder"):
+        train_banks([("a", good), (tmp_path / "a", good)], out=tmp_path)
+
+
+def test_banks_are_read_from_a_toml_file(tmp_path):
+    from nnfdi.campaign import read_bank_specs
+    from nnfdi.workflows import training_settings
+
+    spec = tmp_path / "banks.toml"
+    spec.write_text(
+        '[defaults]\nfaults = "f1,f7"\nseed = 2\nduration_s = 300.0\n\n'
+        '[banks.noise-on]\nhidden_layer_sizes = [6, 3]\noutputs = "X,F,Ps"\n\n'
+        '[banks.noise-off]\nnoise = false\nseed = 3\nfault_models = "fixed"\n'
+        "[banks.noise-off.strengths]\nf7 = 0.5\n\n"
+        '[banks.plant]\ndata = "records"\nfault_effects = "/banks/sim"\nfaults = "all"\n'
+    )
+    (on, a), (off, b), (plant, c) = read_bank_specs(spec)
+    assert (on, off, plant) == ("noise-on", "noise-off", "plant")
+    assert (a["model"], a["records"]) == training_settings(
+        noise=True, random_state=2, duration_s=300.0, hidden_layer_sizes=(6, 3),
+        outputs=("X", "F", "Ps"))  # fmt: skip
+    assert a["faults"] == "f1,f7" and a["random_state"] == 2
+    assert not b["records"].noise and b["random_state"] == 3 and b["strengths"] == {7: 0.5}
+    assert c["data"] == tmp_path / "records" and c["fault_effects"] == Path("/banks/sim")
+    with pytest.raises(ValueError, match="bank x: unknown settings"):
+        read_bank_specs({"banks": {"x": {"hidden": 3}}})
+
+
+def test_a_plant_bank_trains_as_tasks_with_the_same_models(client, tmp_path):
+    from nnfdi.damadics import FaultProfile, simulate
+    from nnfdi.damadics.records import fault_records
+    from nnfdi.nn import ComposedBank, plan_bank
+    from nnfdi.plant_bank import _plant_plan, train_plant_bank
+    from nnfdi.workflows import train_damadics_bank
+
+    sim = train_damadics_bank("f1,f7", _tiny(), _records(2), random_state=2)
+    data = tmp_path / "plant"
+    data.mkdir()
+    free = fault_records(0, _records(21, duration_s=400.0, excitations=("dgen", "dgen")))
+    for i, record in enumerate(free):
+        record[["t", "CV", "P1", "P2", "T1", "X", "F"]].to_csv(data / f"free{i}.csv", index=False)
+    simulate(400, FaultProfile("f7", 0.5, onset_s=100), seed=9).to_csv(data / "f7.csv",
+                                                                        index=False)  # fmt: skip
+    today = train_plant_bank(data, sim, "all", _tiny(), holdout=0.2, random_state=3)
+    tasks = train_plant_bank(data, sim, "all", _tiny(), holdout=0.2, random_state=3,
+                             scheduler=client)  # fmt: skip
+    assert isinstance(tasks, ComposedBank) and tasks.composed_faults == today.composed_faults == [1]
+    assert tasks.settings == today.settings  # with the held-out residual figures
+    _assert_same_bank(today.plant_bank, tasks.plant_bank)
+    # each model's task carries its own records only: NNFM(0) the fault-free ones, NNFM(7) f7's
+    arguments, _ = _plant_plan(data, sim, "all", _tiny(), 0.2, 3, None, "zero-strength")
+    carried = [set(t.kwargs["records_for"].keywords["table"])
+               for t in plan_bank(**arguments).campaign_tasks()]  # fmt: skip
+    assert carried == [{0}, {7}]
+
+
+def test_structure_candidates_are_tasks_with_the_serial_table(client):
+    from nnfdi.workflows import structure_selection_table
+
+    args = ([(2,), (3, 2), (2,)], _tiny(epochs=8), _records(7), 0.05, 1)
+    serial = structure_selection_table(*args)
+    tasks = structure_selection_table(*args, scheduler=client)
+    pd.testing.assert_frame_equal(serial.table, tasks.table)
+    assert serial.selected == tasks.selected and list(tasks.models) == [(2,), (3, 2)]
+    for c, model in serial.models.items():
+        for na, nb in zip(model.networks_, tasks.models[c].networks_, strict=True):
+            np.testing.assert_array_equal(na.weights_, nb.weights_)
+
+
+# --------------------------------------------------------------------------- records in a store
+def test_records_written_to_a_store_are_the_simulated_records(client, tmp_path):
+    import uuid
+
+    from nnfdi.campaign import read_record, simulate_records
+
+    configs = _configs()
+    frames = simulate_many(configs, n_jobs=2)
+    memory = simulate_records(configs, f"memory://nnfdi-test-{uuid.uuid4().hex}/runs")  # here
+    shared = simulate_records(configs, f"{tmp_path.as_uri()}/runs", scheduler=client)
+    assert all(url.startswith("memory://") for url in memory)
+    assert [Path(u).name for u in memory] == [Path(u).name for u in shared]
+    assert Path(shared[0]).name.startswith("f1-") and shared[0].endswith(".parquet")
+    for frame, a, b in zip(frames, memory, shared, strict=True):
+        for back in (read_record(a), read_record(b)):
+            pd.testing.assert_frame_equal(frame, back)
+            assert back.attrs == frame.attrs
+    assert len(list((tmp_path / "runs").glob("*.parquet"))) == 3  # no temporary files left
+
+
+def test_a_calibration_that_reads_its_runs_from_a_store_is_the_same(tmp_path):
+    import warnings
+
+    from nnfdi.workflows import CalibrationSettings, calibrate, train_damadics_bank
+
+    bank = train_damadics_bank("f1,f7", _tiny(), _records(2), random_state=2)
+    settings = CalibrationSettings(fault_free=_records(8, duration_s=400.0), run_duration_s=300.0,
+                                   onset_s=100.0, modes=False, strengths=(0.5,))  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        returned = calibrate(bank, settings, jobs=1)
+        stored = calibrate(bank, settings, jobs=1, records=tmp_path / "records")
+    returned.save(tmp_path / "a")
+    stored.save(tmp_path / "b")
+    # bank.json holds the SHA-256 of every array: equal text, equal calibration
+    assert (tmp_path / "a" / "bank.json").read_text() == (tmp_path / "b" / "bank.json").read_text()
+    assert len(list((tmp_path / "records").glob("f*-run0-*.parquet"))) == 2
+
+
+# --------------------------------------------------------------------------- dashboard
+def test_the_announced_line_links_the_dashboard_or_says_why_not(client):
+    import importlib.util
+
+    from nnfdi.campaign._runner import dashboard_problem
+
+    line = next(x for x in ANNOUNCED if x.startswith("Dask LocalCluster of 2 workers; "))
+    if importlib.util.find_spec("bokeh") is not None:
+        assert "; dashboard: http://" in line and line.endswith("/status")
+    else:
+        assert "dashboard unavailable: bokeh is not installed where the scheduler runs" in line
+    assert dashboard_problem("3.9.2") is None
+    assert "nnfdi[dashboard]" in dashboard_problem(None)
+    assert dashboard_problem("2.4.3").startswith("the scheduler has bokeh 2.4.3; the dashboard")
 
 
 # --------------------------------------------------------------------------- reproduction

@@ -23,14 +23,22 @@ Task, run_tasks, CampaignResult, TaskFailure, CampaignError
     The tasks, running them, and what came of it.
 open_client
     The Dask client of a campaign (or None in-process), to share between stages.
+train_banks, BanksResult, read_bank_specs
+    Several banks as one campaign: every model of every bank is a task; the
+    banks of a TOML file.
+simulate_records, simulate_record, read_record, write_record, record_url
+    Simulations whose tasks write their records as Parquet to a shared folder or
+    an object store (fsspec URL) and return the address.
 ResultCache, code_version
     Finished results on disk or in an object store; the code part of their keys.
 LOCAL, IN_PROCESS
     Scheduler names for a local cluster and for the in-process path.
 """
 
+from ._banks import BanksResult, read_bank_specs, train_banks
 from ._cache import ResultCache, code_version
 from ._plain import PlainDataError
+from ._records import read_record, record_url, simulate_record, simulate_records, write_record
 from ._runner import (
     IN_PROCESS,
     LOCAL,
@@ -46,6 +54,7 @@ from ._runner import (
 __all__ = [
     "IN_PROCESS",
     "LOCAL",
+    "BanksResult",
     "CampaignError",
     "CampaignResult",
     "PlainDataError",
@@ -54,6 +63,13 @@ __all__ = [
     "TaskFailure",
     "code_version",
     "open_client",
+    "read_bank_specs",
+    "read_record",
+    "record_url",
     "run_tasks",
+    "simulate_record",
+    "simulate_records",
+    "train_banks",
     "uses_dask",
+    "write_record",
 ]

@@ -225,6 +225,57 @@ def _announce_default(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
+def dashboard_problem(bokeh_version: str | None) -> str | None:
+    """Why a scheduler with this bokeh serves no dashboard, or None when it serves one.
+
+    Parameters
+    ----------
+    bokeh_version : str or None
+        The version of bokeh installed where the scheduler runs; None: none.
+
+    Returns
+    -------
+    str or None
+        One line naming what is missing (Dask's requirement, ``bokeh>=3.1.0``,
+        and how to install it).
+    """
+    from distributed.versions import BOKEH_REQUIREMENT
+
+    install = f'pip install "{BOKEH_REQUIREMENT}", or nnfdi[dashboard]'
+    if bokeh_version is None:
+        return f"bokeh is not installed where the scheduler runs ({install})"
+    if not BOKEH_REQUIREMENT.specifier.contains(bokeh_version, prereleases=True):
+        return (
+            f"the scheduler has bokeh {bokeh_version}; the dashboard needs "
+            f"{BOKEH_REQUIREMENT} ({install})"
+        )
+    return None
+
+
+def _bokeh_version(client) -> str | None:
+    """The version of bokeh where the client's scheduler runs (None: none; "" unknown)."""
+    import importlib.metadata
+
+    try:
+        return str(client.run_on_scheduler(importlib.metadata.version, "bokeh"))
+    except importlib.metadata.PackageNotFoundError:
+        return None
+    except Exception:  # noqa: BLE001 - a scheduler that cannot say: show its link
+        return ""
+
+
+def _dashboard_text(client) -> str:
+    """``dashboard: LINK``, or ``dashboard unavailable: WHY``."""
+    services = client.scheduler_info().get("services", {})
+    if "dashboard" not in services:
+        return "no dashboard (the scheduler serves none)"
+    version = _bokeh_version(client)
+    problem = None if version == "" else dashboard_problem(version)
+    if problem is not None:
+        return f"dashboard unavailable: {problem}"
+    return f"dashboard: {client.dashboard_link}"
+
+
 def uses_dask(jobs: int | None, scheduler) -> bool:
     """Whether :func:`open_client` would give a Dask client for these arguments."""
     if scheduler is None or scheduler == LOCAL:
@@ -254,6 +305,9 @@ def open_client(
     announce : callable, optional
         Called with one line naming the backend and the dashboard link
         (default: printed on stderr); ``lambda line: None`` for silence.
+        When the scheduler's environment lacks ``bokeh>=3.1`` (the
+        ``dashboard`` extra), the line says so instead of giving a link
+        to a page without the dashboard.
     connect_timeout : float
         Seconds to wait for a remote scheduler.
 
@@ -291,7 +345,7 @@ def open_client(
             ) as cluster,
             Client(cluster) as client,
         ):
-            announce(f"Dask LocalCluster of {n} workers; dashboard: {client.dashboard_link}")
+            announce(f"Dask LocalCluster of {n} workers; {_dashboard_text(client)}")
             yield client
         return
     address = _address(str(scheduler))
@@ -302,7 +356,7 @@ def open_client(
         raise CampaignError(f"cannot reach the Dask scheduler at {address}: {reason}") from None
     try:
         n = len(client.scheduler_info().get("workers", {}))
-        announce(f"Dask scheduler {address} ({n} workers); dashboard: {client.dashboard_link}")
+        announce(f"Dask scheduler {address} ({n} workers); {_dashboard_text(client)}")
         yield client
     finally:
         client.close()

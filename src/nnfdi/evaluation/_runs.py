@@ -133,8 +133,13 @@ class StageCache:
 
 
 # --------------------------------------------------------------------------- structure, bank
-def structure_stage(out: Path, s: ReproductionSettings, cache: StageCache) -> pd.DataFrame:
-    """Train the candidate structures of NNFM(0): the table behind Table 3."""
+def structure_stage(out: Path, s: ReproductionSettings, cache: StageCache, jobs: int = 1,
+                    scheduler=None) -> pd.DataFrame:  # fmt: skip
+    """Train the candidate structures of NNFM(0): the table behind Table 3.
+
+    With ``scheduler`` (``nnfdi.campaign``), each candidate is a task; without, they
+    are trained here one after the other. The table is the same.
+    """
     from nnfdi.workflows import ModelSettings
 
     target = out / "cache" / "structure.csv"
@@ -152,8 +157,9 @@ def structure_stage(out: Path, s: ReproductionSettings, cache: StageCache) -> pd
         return pd.read_csv(target)
     t0 = time.perf_counter()
     sel = structure_selection_table(
-        s.structures, model, s.structure_records, s.structure_tol, s.random_state
-    )
+        s.structures, model, s.structure_records, s.structure_tol, s.random_state,
+        jobs=jobs if scheduler is not None else 1, scheduler=scheduler,
+    )  # fmt: skip
     table = sel.table.copy()
     write_table(table, target)
     cache.mark("structure", fp, seconds=time.perf_counter() - t0, selected=list(sel.selected))
@@ -234,8 +240,13 @@ def calibration_stage(
     cache: StageCache,
     progress: Progress,
     scheduler=None,
+    records: str | Path | None = None,
 ):
     """Thresholds and signatures for one noise setting into ``out/bank-<noise>``.
+
+    With ``records`` (a folder or fsspec URL), the calibration runs' tasks write
+    their records to ``<records>/calibrate-<noise>/`` and the calibration reads them
+    from there.
 
     Returns
     -------
@@ -257,9 +268,10 @@ def calibration_stage(
         return ModelBank.load(target), fp, json.loads(summary_path.read_text())
     t0 = time.perf_counter()
     bank = ModelBank.load(out / f"bank-{noise_name}")
+    where = None if records is None else f"{str(records).rstrip('/')}/calibrate-{noise_name}"
     summary = calibrate_damadics_bank(
         bank, cal, jobs=jobs, progress=lambda d, t: progress(f"calibrate ({noise_name})", d, t),
-        scheduler=scheduler,
+        scheduler=scheduler, records=where,
     )  # fmt: skip
     bank.save(target)
     summary_dict = summary.to_dict()

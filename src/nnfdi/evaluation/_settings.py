@@ -205,6 +205,7 @@ class ReproductionSettings:
     window_s: float = 50.0
     scheme: str = "hierarchical"
     compare_scheme: str | None = "combined"
+    #: the paper's eq. (6): detection at the first sample beyond a threshold
     confirmation: int = 1
     outlier_tolerance: int | None = None
     single_stage_ratio: float | None = None

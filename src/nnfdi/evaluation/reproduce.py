@@ -113,6 +113,7 @@ def reproduce(
     progress: Callable[[str, int, int], None] | None = None,
     settings: ReproductionSettings | None = None,
     scheduler=None,
+    records: str | Path | None = None,
 ) -> ReproductionResult:
     """Reproduce the paper's evaluation on the simulator: tables, figures, report.
 
@@ -145,6 +146,12 @@ def reproduce(
         existing cluster whose workers see ``out_dir`` (docs/campaigns.md).
         None (default): the process pool and threads of each stage. The
         results are the same.
+    records : folder or fsspec URL, optional
+        Where the calibration runs' tasks write their records
+        (``<records>/calibrate-<bank>/``, Parquet), which the calibration
+        then reads from there; None: they come back from the simulations.
+        The run records of the 44 scenarios are written to
+        ``out_dir/records`` by their tasks in any case.
 
     Returns
     -------
@@ -164,7 +171,8 @@ def reproduce(
         from nnfdi.campaign import open_client
 
         with open_client(jobs, scheduler) as client:  # one cluster for every stage
-            return reproduce(out_dir, quick, jobs, bank, force, progress, s, scheduler=client)
+            return reproduce(out_dir, quick, jobs, bank, force, progress, s, scheduler=client,
+                             records=records)  # fmt: skip
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     progress = progress or _noop
@@ -181,7 +189,7 @@ def reproduce(
 
     with stage("structure selection (Table 3)"):
         progress("structure", 0, 1)
-        structure = structure_stage(out, s, cache)
+        structure = structure_stage(out, s, cache, jobs, scheduler)
         progress("structure", 1, 1)
     specs = run_specs(s)
     banks, trained, cal_fps, cal_summaries, paths = {}, {}, {}, {}, {}
@@ -193,7 +201,7 @@ def reproduce(
         with stage(f"calibration ({noise_name})"):
             banks[noise_name], cal_fps[noise_name], cal_summaries[noise_name] = calibration_stage(
                 out, s, trained[noise_name], bank_fp, noise_name, noise, jobs, cache, progress,
-                scheduler,
+                scheduler, records,
             )  # fmt: skip
         with stage(f"simulation ({noise_name})"):
             use = [sp for sp in specs if noise_name == "noise-off" or sp.kind != "reference"]
@@ -227,8 +235,9 @@ def reproduce(
             )
         with stage(f"calibration ({label}, noise-on)"):
             bank_v, cal_fp_v, _ = calibration_stage(
-                out, variant, trained_v, fp_v, name, True, jobs, cache, progress, scheduler
-            )
+                out, variant, trained_v, fp_v, name, True, jobs, cache, progress, scheduler,
+                records,
+            )  # fmt: skip
         with stage(f"diagnosis ({label}, noise-on)"):
             rows_v = results_stage(
                 out, variant, bank_v, cal_fp_v, specs, paths["noise-on"], effects, name, cache,

@@ -71,7 +71,10 @@ bank_step
     ``BankStreamer.one_stream_kernel()``; the monitor of ``nnfdi.fdi`` runs
     it inside its own compiled decision kernel (``FusableStreamer``).
 train_bank
-    Train a bank, optionally in parallel processes.
+    Train a bank, optionally in parallel processes or as Dask tasks.
+plan_bank, BankPlan
+    A bank's training checked and laid out as one task per model, for a
+    campaign that trains several banks at once (``nnfdi.campaign.train_banks``).
 ComposedBank
     A plant's own NNFM(0) with a simulator bank's fault effects
     (``r_i = r_0,plant + r_i,sim - r_0,sim``), saved as a folder of both banks.
@@ -83,6 +86,7 @@ NotFittedError
 
 from ._composed import ComposedBank, load_bank
 from ._estimator import MLPRegressorLM, NotFittedError, mean_network
+from ._evaluator import RESIDUAL_MODES, NARXEvaluator
 from ._lm import LM_DEFAULTS, STOP_MESSAGES, LMResult, TrainingRecord, train_lm
 from ._mlp import (
     mlp_forward,
@@ -93,13 +97,11 @@ from ._mlp import (
     nguyen_widrow,
     unpack_weights,
 )
-from ._narx import (
-    COMBINE_RESTARTS,
+from ._narx import COMBINE_RESTARTS, NARXModel
+from ._narx_kernels import bank_step
+from ._regressors import (
     INPUT_COLUMNS,
     OUTPUT_COLUMNS,
-    RESIDUAL_MODES,
-    NARXEvaluator,
-    NARXModel,
     build_regressors,
     derive_seed,
     fit_pressure_predictor,
@@ -107,7 +109,6 @@ from ._narx import (
     regressor_names,
     split_records,
 )
-from ._narx_kernels import bank_step
 from ._scaling import MapMinMax
 from ._selection import (
     DEFAULT_CANDIDATES,
@@ -121,9 +122,11 @@ from .bank import (
     BANK_FORMAT_VERSION,
     BankFormatError,
     BankModel,
+    BankPlan,
     BankStreamer,
     ModelBank,
     fault_label,
+    plan_bank,
     train_bank,
 )
 
@@ -139,6 +142,7 @@ __all__ = [
     "STOP_MESSAGES",
     "BankFormatError",
     "BankModel",
+    "BankPlan",
     "BankStreamer",
     "ComposedBank",
     "LMResult",
@@ -164,6 +168,7 @@ __all__ = [
     "mlp_mean_weights",
     "mlp_n_weights",
     "nguyen_widrow",
+    "plan_bank",
     "prune_hidden_units",
     "record_arrays",
     "regressor_names",

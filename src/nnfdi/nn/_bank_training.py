@@ -1,27 +1,25 @@
-"""Training of a bank: NNFM(i) for each fault number, in worker processes."""
+"""Training of a bank: NNFM(i) for each fault number, in worker processes or as campaign tasks."""
 
 from __future__ import annotations
 
+import functools
+import inspect
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from nnfdi import defaults as D
 
 from ._estimator import _is_int, _is_real
+from ._evaluator import _check_mode
 from ._lm import LM_DEFAULTS
-from ._narx import (
-    OUTPUT_COLUMNS,
-    NARXModel,
-    _check_mode,
-    _check_taps,
-    check_outputs,
-    derive_seed,
-)
-from ._narx import split_records as _split_records
+from ._narx import NARXModel
+from ._regressors import OUTPUT_COLUMNS, _check_taps, check_outputs, derive_seed
+from ._regressors import split_records as _split_records
 from .bank import BankModel, ModelBank, _check_grid, fault_label
 
-__all__ = ["train_bank"]
+__all__ = ["BankPlan", "plan_bank", "train_bank"]
 
 
 def _resolve_strengths(fault_numbers, strengths):
@@ -64,18 +62,108 @@ def _train_one(records_for, fault_number, narx_params, fractions):
     return fault_number, model.to_dict(), data_settings
 
 
-def _train_on_campaign(records_for, tasks, jobs, scheduler, cache, progress):
-    """The models of a bank as tasks of a campaign (``nnfdi.campaign``)."""
-    from nnfdi.campaign import Task, run_tasks
+def _records_of(records_for, fault_number):
+    """``records_for`` as the task of one model takes it.
 
-    campaign = [
-        Task(
-            _train_one,
-            {"records_for": records_for, "fault_number": f, "narx_params": p, "fractions": fr},
-            label=fault_label(f),
-        )
-        for f, p, fr in tasks
-    ]
+    A ``functools.partial`` of a function marked ``reads_own_entry`` (its
+    ``table`` keyword maps fault numbers to records, and it reads only
+    ``table[fault_number]``) keeps that model's entry only: each task then
+    carries its own records, and its cache key depends on them alone.
+    """
+    if not isinstance(records_for, functools.partial):
+        return records_for
+    table = records_for.keywords.get("table")
+    if not getattr(records_for.func, "reads_own_entry", False) or not isinstance(table, dict):
+        return records_for
+    own = {k: v for k, v in table.items() if k == fault_number}
+    return functools.partial(records_for.func, *records_for.args,
+                             **{**records_for.keywords, "table": own})  # fmt: skip
+
+
+@dataclass
+class BankPlan:
+    """The models of one bank as tasks, and how their results make the bank.
+
+    :func:`plan_bank` checks a bank's settings and makes the plan without
+    training anything; :func:`train_bank` is a plan whose tasks it runs.
+    Several plans can share one campaign (:func:`nnfdi.campaign.train_banks`):
+    each model is a task of its own, and the bank is assembled from the
+    results in whatever order they finished.
+
+    Attributes
+    ----------
+    records_for : callable
+        ``records_for(fault_number) -> list of DataFrame``.
+    fault_numbers : list of int
+        The models, in bank order.
+    strengths : list of float or None
+        The metadata strength of each model.
+    models : list of (int, dict, tuple)
+        Per model: its fault number, its ``NARXModel`` parameters (with its
+        seed) and the train / validation / test fractions.
+    settings : dict
+        The bank's settings, with the training's under ``"training"``.
+    residual_mode : str
+    strength_grid : array or None
+        The strength grid of a bank of strength-aware models.
+    """
+
+    records_for: object
+    fault_numbers: list
+    strengths: list
+    models: list
+    settings: dict
+    residual_mode: str
+    strength_grid: object = None
+
+    def campaign_tasks(self, prefix: str = "") -> list:
+        """One :class:`nnfdi.campaign.Task` per model, labelled ``prefix`` + its fault label.
+
+        Each task trains one model from its settings and seed and returns
+        plain data: ``(fault number, model as a dict of arrays, data settings)``.
+        """
+        from nnfdi.campaign import Task
+
+        return [
+            Task(
+                _train_one,
+                {
+                    "records_for": _records_of(self.records_for, f),
+                    "fault_number": f,
+                    "narx_params": p,
+                    "fractions": fr,
+                },
+                label=f"{prefix}{fault_label(f)}",
+            )  # fmt: skip
+            for f, p, fr in self.models
+        ]
+
+    def assemble(self, results) -> ModelBank:
+        """The bank from the results of its models' tasks (any order).
+
+        Parameters
+        ----------
+        results : iterable of tuple
+            What each task returned (:meth:`campaign_tasks`).
+        """
+        by_number = {int(r[0]): r for r in results}
+        missing = [fault_label(f) for f in self.fault_numbers if f not in by_number]
+        if missing:
+            raise ValueError(f"no result for the model(s) {', '.join(missing)}")
+        models = []
+        for f, s in zip(self.fault_numbers, self.strengths, strict=True):
+            _, mdict, ds = by_number[f]
+            models.append(BankModel(fault_number=f, model=NARXModel.from_dict(mdict), strength=s,
+                                    data_settings=ds))  # fmt: skip
+        return ModelBank(models, residual_mode=self.residual_mode, settings=self.settings,
+                         strength_grid=self.strength_grid)  # fmt: skip
+
+
+def _train_on_campaign(plan, jobs, scheduler, cache, progress):
+    """The models of a bank as tasks of a campaign (``nnfdi.campaign``)."""
+    from nnfdi.campaign import run_tasks
+
+    campaign = plan.campaign_tasks()
     count = 0
 
     def on_task(index, task, ok):
@@ -87,7 +175,35 @@ def _train_on_campaign(records_for, tasks, jobs, scheduler, cache, progress):
     done = run_tasks(campaign, jobs=min(jobs, len(campaign)), scheduler=scheduler, cache=cache,
                      on_task=on_task, description="training")  # fmt: skip
     done.raise_for_failures("models")
-    return {f: result for (f, _, _), result in zip(tasks, done.results, strict=True)}
+    return done.results
+
+
+#: The arguments of :func:`train_bank` that say how it runs, not what the bank is.
+_RUNNING = ("jobs", "progress", "scheduler", "cache")
+
+
+def plan_bank(records_for, fault_numbers, **settings) -> BankPlan:
+    """Check a bank's settings and plan its models as tasks, without training.
+
+    Parameters
+    ----------
+    records_for, fault_numbers, **settings
+        As :func:`train_bank`, every argument but ``jobs``, ``progress``,
+        ``scheduler`` and ``cache``; the same defaults.
+
+    Returns
+    -------
+    BankPlan
+        ``plan.assemble(results)`` of the results of ``plan.campaign_tasks()``
+        is the bank :func:`train_bank` trains with these settings, bit for bit.
+    """
+    running = sorted(set(settings) & set(_RUNNING))
+    if running:
+        raise TypeError(f"plan_bank takes the bank's settings, not {', '.join(running)}")
+    bound = inspect.signature(train_bank).bind(records_for, fault_numbers, **settings)
+    bound.apply_defaults()
+    arguments = {k: v for k, v in bound.arguments.items() if k not in _RUNNING}
+    return _plan(**arguments)
 
 
 def train_bank(
@@ -178,6 +294,41 @@ def train_bank(
     -------
     ModelBank
     """
+    arguments = dict(locals())  # the bank's settings: every argument but how it runs
+    for name in _RUNNING:
+        del arguments[name]
+    if not _is_int(jobs) or jobs < 1:
+        raise ValueError(f"parameter 'jobs' must be an int >= 1, got {jobs!r}")
+    plan = _plan(**arguments)
+    total = len(plan.models)
+    if scheduler is not None or cache is not None:
+        return plan.assemble(_train_on_campaign(plan, jobs, scheduler or "local", cache, progress))
+    results = []
+    if jobs == 1 or total == 1:
+        for done, (f, params, fr) in enumerate(plan.models, start=1):
+            results.append(_train_one(plan.records_for, f, params, fr))
+            if progress is not None:
+                progress(done, total, fault_label(f))
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(jobs, total), mp_context=ctx) as ex:
+            futs = {ex.submit(_train_one, plan.records_for, f, params, fr): f
+                    for f, params, fr in plan.models}  # fmt: skip
+            for done, fut in enumerate(as_completed(futs), start=1):
+                results.append(fut.result())
+                if progress is not None:
+                    progress(done, total, fault_label(futs[fut]))
+    return plan.assemble(results)
+
+
+def _plan(records_for, fault_numbers, strengths, hidden_layer_sizes, outputs, feedback_outputs,
+          input_lags, output_lags, separate_outputs, flow_from_position, pressure_taps,
+          n_restarts, combine_restarts, strength_input, strength_grid, fractions, lm_params,
+          residual_mode, settings, random_state) -> BankPlan:  # fmt: skip
+    """:func:`plan_bank` of all of :func:`train_bank`'s settings."""
     fault_numbers = [int(f) for f in fault_numbers]
     if not fault_numbers:
         raise ValueError("fault_numbers must not be empty")
@@ -185,8 +336,6 @@ def train_bank(
         fault_label(f)
     if len(set(fault_numbers)) != len(fault_numbers):
         raise ValueError(f"fault_numbers must be distinct, got {fault_numbers}")
-    if not _is_int(jobs) or jobs < 1:
-        raise ValueError(f"parameter 'jobs' must be an int >= 1, got {jobs!r}")
     if not _is_int(random_state) or random_state < 0:
         raise ValueError(f"parameter 'random_state' must be an int >= 0, got {random_state!r}")
     _check_mode(residual_mode)
@@ -230,40 +379,6 @@ def train_bank(
         )
         for f in fault_numbers
     ]
-    total = len(tasks)
-    results = {}
-    if scheduler is not None or cache is not None:
-        results = _train_on_campaign(
-            records_for, tasks, jobs, scheduler or "local", cache, progress
-        )
-    elif jobs == 1 or total == 1:
-        for done, (f, params, fr) in enumerate(tasks, start=1):
-            results[f] = _train_one(records_for, f, params, fr)
-            if progress is not None:
-                progress(done, total, fault_label(f))
-    else:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(jobs, total), mp_context=ctx) as ex:
-            futs = {ex.submit(_train_one, records_for, f, params, fr): f for f, params, fr in tasks}
-            for done, fut in enumerate(as_completed(futs), start=1):
-                f = futs[fut]
-                results[f] = fut.result()
-                if progress is not None:
-                    progress(done, total, fault_label(f))
-    models = []
-    for f, s in zip(fault_numbers, strengths, strict=True):
-        _, mdict, ds = results[f]
-        models.append(
-            BankModel(
-                fault_number=f,
-                model=NARXModel.from_dict(mdict),
-                strength=s,
-                data_settings=ds,
-            )
-        )
     training = {
         **{k: (list(v) if isinstance(v, tuple) else v) for k, v in base.items()},
         "strength_input": bool(strength_input),
@@ -273,9 +388,12 @@ def train_bank(
     }
     bank_settings = dict(settings or {})
     bank_settings["training"] = training
-    return ModelBank(
-        models,
-        residual_mode=residual_mode,
+    return BankPlan(
+        records_for=records_for,
+        fault_numbers=fault_numbers,
+        strengths=strengths,
+        models=tasks,
         settings=bank_settings,
+        residual_mode=residual_mode,
         strength_grid=strength_grid if strength_input else None,
     )

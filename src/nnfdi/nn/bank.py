@@ -18,17 +18,21 @@ import numpy as np
 from ._bank_format import BANK_FORMAT, BANK_FORMAT_VERSION, BankFormatError, read_bank, write_bank
 from ._bank_streaming import BankStreamer, GradedBankStreamer
 from ._estimator import _is_int
-from ._narx import RESIDUAL_MODES, NARXEvaluator, NARXModel, _check_mode, record_arrays
+from ._evaluator import RESIDUAL_MODES, NARXEvaluator, _check_mode
+from ._narx import NARXModel
+from ._regressors import record_arrays
 
 __all__ = [
     "BANK_FORMAT",
     "BANK_FORMAT_VERSION",
     "BankFormatError",
     "BankModel",
+    "BankPlan",
     "BankStreamer",
     "GradedBankStreamer",
     "ModelBank",
     "fault_label",
+    "plan_bank",
     "train_bank",
 ]
 
@@ -378,4 +382,4 @@ def _check_grid(grid):
 
 
 # the training assembles a ModelBank: imported last, once the classes exist
-from ._bank_training import train_bank  # noqa: E402
+from ._bank_training import BankPlan, plan_bank, train_bank  # noqa: E402
