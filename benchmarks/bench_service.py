@@ -239,6 +239,7 @@ def main(argv=None):
     p.add_argument("--page-s", type=float, default=60.0)
     p.add_argument("--soak-valves", type=int, default=200)
     p.add_argument("--soak-s", type=float, default=7200.0)
+    p.add_argument("--soak-seed", type=int, default=7, help="seed of the soak's valves")
     p.add_argument("--cores", type=int, default=1, help="CPUs to pin to (0: all)")
     p.add_argument("--jobs", type=int, default=2, help="simulation threads")
     a = p.parse_args(argv)
@@ -269,8 +270,9 @@ def main(argv=None):
                   f"updates, median {r['median_s']:.2f} s, p99 {r['p99_s']:.2f} s, max "
                   f"{r['max_s']:.2f} s")  # fmt: skip
     if "soak" in sections:
-        s = bench_soak(bank, a.soak_valves, a.soak_s, a.jobs)
-        print(f"soak, {s['valves']} valves x {s['duration_s']:g} s in {s['wall_s']:.0f} s "
+        s = bench_soak(bank, a.soak_valves, a.soak_s, a.jobs, seed=a.soak_seed)
+        print(f"soak (seed {a.soak_seed}), {s['valves']} valves x {s['duration_s']:g} s in "
+              f"{s['wall_s']:.0f} s "
               f"({s['duration_s'] / s['wall_s']:.0f}x real time; simulation "
               f"{s['simulation_s']:.0f} s)")  # fmt: skip
         print(

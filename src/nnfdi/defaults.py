@@ -21,6 +21,7 @@ __all__ = [
     "DEFAULT_SCHEME",
     "DEFAULT_START_S",
     "DEFAULT_WINDOW_S",
+    "DETECTION_CONFIRMATION",
     "EXCITATIONS",
     "FLOW_FROM_POSITION",
     "HIDDEN_LAYER_SIZES",
@@ -30,6 +31,7 @@ __all__ = [
     "PRESSURE_TAPS",
     "RECORD_DURATION_S",
     "SEPARATE_OUTPUTS",
+    "THRESHOLD_KAPPA",
 ]
 
 # ---- the models
@@ -56,6 +58,14 @@ RECORD_DURATION_S = 12000.0
 EXCITATIONS = ("dgen",)
 
 # ---- the decision
+#: Thresholds S_k0 = kappa * sigma_k of the fault-free residuals, in their standard deviations
+#: (the paper's kappa).
+THRESHOLD_KAPPA = 10.0
+#: Consecutive samples beyond a threshold (of one output) that detect a fault. The paper's eq.
+#: (6) detects on one sample; a monitor that must not cry wolf needs two, since single samples
+#: beyond 10 sigma occur on healthy valves at the rod's stick-slip jumps (docs/reliability.md).
+#: The single-stage probability test takes the same count. ``nnfdi reproduce`` keeps the paper's 1.
+DETECTION_CONFIRMATION = 2
 #: Window T [s] of the cumulative residuals of the decision.
 DEFAULT_WINDOW_S = 50.0
 #: Decision scheme: hierarchical detection, then the single-stage probability test.

@@ -3,7 +3,7 @@
 import json
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
@@ -29,6 +29,20 @@ def lines():
     return rec.to_csv(index=False).splitlines(keepends=True)
 
 
+def _frozen_value(body, part):
+    """The value an ``F frozen`` damage holds F at: the first intact row's."""
+    return next((r.split(",")[6] for r in body[part] if r.count(",") == 6), "0.5\n")
+
+
+def _at_range_end(value):
+    # F held at exactly 0 or 1 reads as saturation, not as a frozen sensor: the decision sees
+    # the signal, and a stuck transmitter there is a fault of the loop (docs/reliability.md)
+    try:
+        return float(value) in (0.0, 1.0)
+    except ValueError:  # a field emptied by an earlier damage
+        return False
+
+
 def _damaged(lines, kind, at, length):
     """One damage of the corpus, at data line ``at`` (1-based after the header)."""
     head, body = lines[:1], list(lines[1:])
@@ -51,7 +65,7 @@ def _damaged(lines, kind, at, length):
     elif kind == "text in F":
         each(lambda f: ",".join(f[:6] + ["n/a\n"]))
     elif kind == "F frozen":
-        frozen = next((r.split(",")[6] for r in body[part] if r.count(",") == 6), "0.5\n")
+        frozen = _frozen_value(body, part)
         each(lambda f: ",".join(f[:6] + [frozen]))
     elif kind == "time back":
         each(lambda f: ",".join(["1"] + f[1:]))
@@ -110,7 +124,10 @@ def test_random_damage_never_raises_a_fault_in_the_monitor(bank_dir, lines, kind
 
     text = "".join(lines)
     for kind in kinds:
-        text = _damaged(text.splitlines(keepends=True), kind, at, length)
+        body = text.splitlines(keepends=True)
+        if kind == "F frozen":
+            assume(not _at_range_end(_frozen_value(body[1:], slice(at, at + length))))
+        text = _damaged(body, kind, at, length)
     bank = ModelBank.load(bank_dir)
     summary = MonitorSummary()
     out = list(monitor_stream(bank, text.splitlines(keepends=True), on_problem=lambda m: None,

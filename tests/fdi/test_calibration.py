@@ -36,7 +36,8 @@ def test_thresholds_and_table_learnt(calibrated):
     assert summary.fault_free_alarms == 0
     assert summary.fault_free_samples == 2 * (800 - bank.max_lag)
     runs = summary.runs.set_index("fault")
-    assert runs.loc["f6", "delay"] == 0.0 and np.isnan(runs.loc["f5", "tau"])
+    # two samples beyond a threshold detect (the default confirmation): an abrupt f6 at 1 s
+    assert runs.loc["f6", "delay"] == 1.0 and np.isnan(runs.loc["f5", "tau"])
     assert summary.faults_without_runs == []
     assert "S_X0" in str(summary) and "G1" in str(summary)
 

@@ -19,6 +19,9 @@ from ._fakes import OFFSETS, PrecomputedBank, calibrated_bank, make_record
 
 LABELS = ["fault-free", "f1", "f2", "f3"]
 SIGNATURES = {"f1": [1, 0, 1, 0], "f2": [0, 0, 1, 0], "f3": [0, 0, 0, 1]}
+#: The paper's detection rule (eq. (6)): one sample beyond a threshold detects. The
+#: synthetic residuals below place single exceedances where the rule is to be seen.
+PAPER_RULE = 1
 
 
 def _bank(r, signatures=SIGNATURES, labels=LABELS):
@@ -39,7 +42,7 @@ def test_online_candidates_follow_observed_entries():
     r = np.zeros((n, 4, 2))
     r[10, 0] = [0.0, 2.0]  # F+ at 10: f1 and f2
     r[15, 0] = [3.0, 0.0]  # X+ at 15: only f1 contains {F+, X+}
-    res = Diagnoser(_bank(r), scheme="hierarchical").run_residuals(r)
+    res = Diagnoser(_bank(r), confirmation=PAPER_RULE, scheme="hierarchical").run_residuals(r)
     cand = res.candidate_labels()
     assert all(c == () for c in cand[:10])
     assert all(c == ("f1", "f2") for c in cand[10:15])
@@ -55,7 +58,7 @@ def test_unknown_signature_falls_back_to_largest_overlap():
     r = np.zeros((20, 4, 2))
     r[5, 0] = [0.0, 2.0]  # F+
     r[8, 0] = [0.0, -2.0]  # F-: no signature has both F+ and F-
-    res = Diagnoser(_bank(r), scheme="hierarchical").run_residuals(r)
+    res = Diagnoser(_bank(r), confirmation=PAPER_RULE, scheme="hierarchical").run_residuals(r)
     assert not res.unknown_signature[:8].any() and res.unknown_signature[8:].all()
     assert res.candidate_labels()[-1] == ("f1", "f2", "f3")
 
@@ -64,12 +67,12 @@ def test_group_column_names_a_complete_group():
     sig = {"f1": [0, 0, 0, 1], "f2": [0, 0, 0, 1], "f3": [1, 1, 1, 1]}
     r = np.zeros((10, 4, 2))
     r[3, 0] = [0.0, -2.0]
-    res = Diagnoser(_bank(r, sig), scheme="hierarchical").run_residuals(r)
+    res = Diagnoser(_bank(r, sig), confirmation=PAPER_RULE, scheme="hierarchical").run_residuals(r)
     assert res.candidate_labels()[3] == ("f1", "f2", "f3")  # f3 contains F- too
     assert list(res.group[3:]) == [""] * 7  # candidates span G1 and f3
     assert res.diagnosis.group == ["f1", "f2", "f3"] and res.diagnosis.group_name is None
     sig["f3"] = [1, 1, 1, 0]
-    res = Diagnoser(_bank(r, sig), scheme="hierarchical").run_residuals(r)
+    res = Diagnoser(_bank(r, sig), confirmation=PAPER_RULE, scheme="hierarchical").run_residuals(r)
     assert list(res.group[3:]) == ["G1"] * 7
     assert res.diagnosis.group == ["f1", "f2"] and res.diagnosis.group_name == "G1"
 
@@ -85,7 +88,9 @@ def _isolation_residuals():
 
 def test_threshold_isolation_without_tolerance():
     r = _isolation_residuals()
-    res = Diagnoser(_bank(r), scheme="hierarchical", outlier_tolerance=0).run_residuals(r)
+    res = Diagnoser(
+        _bank(r), confirmation=PAPER_RULE, scheme="hierarchical", outlier_tolerance=0
+    ).run_residuals(r)
     assert list(res.isolated[10:12]) == ["", ""]
     assert list(res.isolated[12:]) == ["f2"] * 28
     assert res.remaining[12:, 2].all() and not res.remaining[12:, 1].any()
@@ -97,10 +102,14 @@ def test_threshold_isolation_without_tolerance():
 
 def test_threshold_isolation_with_tolerance():
     r = _isolation_residuals()
-    res1 = Diagnoser(_bank(r), scheme="hierarchical", outlier_tolerance=1).run_residuals(r)
+    res1 = Diagnoser(
+        _bank(r), confirmation=PAPER_RULE, scheme="hierarchical", outlier_tolerance=1
+    ).run_residuals(r)
     assert list(res1.isolated[12:20]) == [""] * 8
     assert res1.diagnosis.isolated_threshold == "f2" and res1.diagnosis.isolation_time == 20.0
-    res3 = Diagnoser(_bank(r), scheme="hierarchical", outlier_tolerance=3).run_residuals(r)
+    res3 = Diagnoser(
+        _bank(r), confirmation=PAPER_RULE, scheme="hierarchical", outlier_tolerance=3
+    ).run_residuals(r)
     assert res3.diagnosis.isolated_threshold is None
     assert res3.diagnosis.remaining == ["f1", "f2"]
 
@@ -108,7 +117,7 @@ def test_threshold_isolation_with_tolerance():
 def test_exceedances_before_tau_do_not_eliminate():
     r = _isolation_residuals()
     r[5, 2] = [9.0, 9.0]  # model f2 far off before the detection
-    res = Diagnoser(_bank(r), scheme="hierarchical").run_residuals(r)
+    res = Diagnoser(_bank(r), confirmation=PAPER_RULE, scheme="hierarchical").run_residuals(r)
     assert res.diagnosis.isolated_threshold == "f2"
 
 
@@ -118,14 +127,18 @@ def test_probabilities_within_candidates_from_tau():
     r = rng.normal(0, 0.05, (n, 4, 2))
     r[20, 0] = [0.0, -3.0]  # F-: only f3
     r[20:, 3] *= 0.1
-    res = Diagnoser(_bank(r), scheme="hierarchical", window=10.0).run_residuals(r)
+    res = Diagnoser(
+        _bank(r), confirmation=PAPER_RULE, scheme="hierarchical", window=10.0
+    ).run_residuals(r)
     assert np.isnan(res.probabilities[:20]).all()
     assert (res.most_probable[:20] == "fault-free").all()
     assert np.isnan(res.probabilities[20:, :3]).all()
     np.testing.assert_allclose(res.probabilities[20:, 3], 1.0)
     np.testing.assert_allclose(res.confidence[20:], 1.0)
     r[20, 0] = [0.0, 3.0]  # F+: f1, f2
-    res = Diagnoser(_bank(r), scheme="hierarchical", window=10.0).run_residuals(r)
+    res = Diagnoser(
+        _bank(r), confirmation=PAPER_RULE, scheme="hierarchical", window=10.0
+    ).run_residuals(r)
     p = res.probabilities[20:, 1:3]
     np.testing.assert_allclose(p.sum(axis=1), 1.0)
     np.testing.assert_allclose(p, fault_probabilities(res.distances[20:, 1:3]))
@@ -232,7 +245,7 @@ def test_batch_equals_streaming(fake, scheme, window, fault, t0):
 def test_update_residuals_equals_run_residuals():
     rng = np.random.default_rng(16)
     r = rng.normal(0, 0.4, (120, 4, 2))
-    d = Diagnoser(_bank(r), window=9.0)
+    d = Diagnoser(_bank(r), confirmation=PAPER_RULE, window=9.0)
     res = d.run_residuals(r)
     mon = d.monitor()
     _decisions_equal(res, [mon.update_residuals(x) for x in r], range(120))

@@ -59,7 +59,9 @@ def test_hierarchical_sums_count_from_tau(n, w, seed):
     r = rng.normal(0, 1.0, (n, len(LABELS), 2))
     r[tau, 0, 1] = 500.0  # F+ on R_0 at tau: detection, candidates f1, f2, f3
     bank = _bank(r)
-    res = Diagnoser(bank, window=_window_seconds(w), scheme="hierarchical").run_residuals(r)
+    # the paper's rule: the one sample beyond the threshold at tau detects
+    d = Diagnoser(bank, window=_window_seconds(w), scheme="hierarchical", confirmation=1)
+    res = d.run_residuals(r)
     assert res.diagnosis.detection_time == float(tau)
     assert np.isnan(res.distances[:tau]).all()
     expected = np.sqrt(window_sums(r, w, start=tau).sum(axis=-1))

@@ -6,7 +6,7 @@ Layout of ``bank.calibration["fdi"]`` (JSON-able)::
       "format": "nnfdi.fdi/1",
       "dt": 1.0,                        # sampling period (s)
       "thresholds": {                   # ThresholdDetector.to_dict()
-        "kappa": 10.0, "confirmation": 1, "outputs": ["X", "F"],
+        "kappa": 10.0, "confirmation": 2, "outputs": ["X", "F"],
         "sigma": [sigma_X, sigma_F],    # std of NNFM(0) residuals, fault-free data
         "thresholds": [S_X0, S_F0],     # kappa * sigma
         "n_samples": 12000
@@ -28,6 +28,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
+
+from nnfdi.defaults import DETECTION_CONFIRMATION, THRESHOLD_KAPPA
 
 from ._detection import ThresholdDetector
 from ._envelope import TrainingEnvelope
@@ -203,9 +205,9 @@ def calibrate(
     bank,
     fault_free_records,
     faulty_records,
-    kappa=10.0,
+    kappa=THRESHOLD_KAPPA,
     min_count=1,
-    confirmation=1,
+    confirmation=DETECTION_CONFIRMATION,
     dt=1.0,
     mode=None,
     fill_gaps=True,
@@ -227,11 +229,11 @@ def calibrate(
         Fault-free records not used for training the models.
     faulty_records : dict of str to list of (pandas.DataFrame, float)
         Fault label -> runs, each a record and the fault's onset time in s.
-    kappa : float, default 10.0
+    kappa : float, default ``nnfdi.defaults.THRESHOLD_KAPPA``
         S_k0 = kappa * sigma_k.
     min_count : int, default 1
         Exceeding samples needed for a signature entry.
-    confirmation : int, default 1
+    confirmation : int, default ``nnfdi.defaults.DETECTION_CONFIRMATION``
         Stored with the thresholds; used for the detection delays of the summary.
     dt : float, default 1.0
         Sampling period in s.

@@ -7,6 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from nnfdi.defaults import DETECTION_CONFIRMATION, THRESHOLD_KAPPA
+
 from .base import OUTPUT_COLUMNS, CalibrationError, NotCalibratedError
 
 __all__ = ["ThresholdDetector", "Detection", "three_valued_residuals"]
@@ -71,11 +73,13 @@ class ThresholdDetector:
 
     Parameters
     ----------
-    kappa : float, default 10.0
+    kappa : float, default ``nnfdi.defaults.THRESHOLD_KAPPA`` (10)
         Threshold in standard deviations of the fault-free residual (paper: 10).
-    confirmation : int, default 1
-        Consecutive exceeding samples of one output needed to detect. With 1,
-        a fault is detected at the first sample with some |r_k0| > S_k0.
+    confirmation : int, default ``nnfdi.defaults.DETECTION_CONFIRMATION`` (2)
+        Consecutive exceeding samples of one output needed to detect. With 1
+        (the paper's eq. (6)), a fault is detected at the first sample with
+        some |r_k0| > S_k0; with 2, one sample beyond a threshold is not yet
+        a fault.
     outputs : sequence of str, default ("X", "F")
         Names of the outputs, in residual order.
 
@@ -104,9 +108,9 @@ class ThresholdDetector:
     --------
     >>> rng = np.random.default_rng(0)
     >>> det = ThresholdDetector(kappa=10.0).fit(rng.normal(0, 1e-3, (5000, 2)))
-    >>> r = np.zeros((10, 2)); r[6, 1] = -0.5
+    >>> r = np.zeros((10, 2)); r[6:8, 1] = -0.5
     >>> det.detect(r, timepts=np.arange(10.0)).tau
-    6.0
+    7.0
     """
 
     _parameter_constraints = {
@@ -114,7 +118,9 @@ class ThresholdDetector:
         "confirmation": (numbers.Integral, 1, True),
     }
 
-    def __init__(self, kappa=10.0, confirmation=1, outputs=OUTPUT_COLUMNS):
+    def __init__(
+        self, kappa=THRESHOLD_KAPPA, confirmation=DETECTION_CONFIRMATION, outputs=OUTPUT_COLUMNS
+    ):
         self.kappa = kappa
         self.confirmation = confirmation
         self.outputs = outputs

@@ -11,6 +11,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import pandas as pd
 
+from nnfdi.defaults import DEFAULT_SCHEME, DEFAULT_WINDOW_S, DETECTION_CONFIRMATION
+
 from . import _kernels as K
 from ._calibration import read_calibration
 from ._envelope import TrainingEnvelope
@@ -747,11 +749,11 @@ class Diagnoser:
     bank : ResidualBank
         Bank of models NNFM(0..p), calibrated with :func:`calibrate` (thresholds
         and signature table in ``bank.calibration["fdi"]``).
-    window : float or None, default 50.0
+    window : float or None, default ``nnfdi.defaults.DEFAULT_WINDOW_S`` (50 s)
         Window T of the cumulative residuals in s; ``None`` or ``inf`` for
         everything since tau (delayed diagnosis), 0 for the current sample only
         (immediate diagnosis).
-    scheme : {"combined", "hierarchical", "single-stage"}, default "combined"
+    scheme : {"combined", "hierarchical", "single-stage"}, default ``nnfdi.defaults.DEFAULT_SCHEME``
         ``"hierarchical"``: thresholds on R_0 detect and give the signature
         group; probabilities and CF over the group's faulty models counted from
         tau. ``"single-stage"``: NNFM(0) and the single-stage faults from t = 0,
@@ -759,9 +761,10 @@ class Diagnoser:
         exceeds ``single_stage_ratio * P_0``. ``"combined"``: hierarchical,
         plus the single stage for the undetectable group until thresholds
         detect.
-    confirmation : int, default 1
+    confirmation : int, default ``nnfdi.defaults.DETECTION_CONFIRMATION`` (2)
         Consecutive samples needed to detect (thresholds: per output; single
-        stage: of the probability test).
+        stage: of the probability test). 1 is the paper's rule (eq. (6)):
+        detection at the first sample beyond a threshold.
     outlier_tolerance : int or None, default None
         Exceeding samples ("outlaw" points) of a faulty model tolerated after
         tau before it is eliminated by threshold isolation. None takes the
@@ -849,9 +852,9 @@ class Diagnoser:
     def __init__(
         self,
         bank,
-        window=50.0,
-        scheme="combined",
-        confirmation=1,
+        window=DEFAULT_WINDOW_S,
+        scheme=DEFAULT_SCHEME,
+        confirmation=DETECTION_CONFIRMATION,
         outlier_tolerance=None,
         single_stage_faults=None,
         single_stage_ratio=None,

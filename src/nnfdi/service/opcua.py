@@ -1267,7 +1267,7 @@ def run_demo_server(
         Share of faulty valves.
     faults : iterable of str
         Faults to draw from (default :data:`DEMO_FAULTS`; with a bank, pass
-        ``nnfdi.service.sources.demo_faults(bank.fault_labels)``).
+        ``nnfdi.service.sources.demo_faults(bank.fault_labels, bank.outputs)``).
     config_path : str or Path, optional
         Write there a plant configuration that monitors these valves
         (:func:`demo_config_toml`), for ``nnfdi serve --config``.

@@ -48,7 +48,12 @@ from pathlib import Path
 
 import numpy as np
 
-from nnfdi.defaults import CHECKPOINT_EVERY, DEFAULT_SCHEME, DEFAULT_WINDOW_S
+from nnfdi.defaults import (
+    CHECKPOINT_EVERY,
+    DEFAULT_SCHEME,
+    DEFAULT_WINDOW_S,
+    DETECTION_CONFIRMATION,
+)
 
 from .alarms import AlarmError, AlarmSettings
 from .events import EventStore
@@ -155,7 +160,7 @@ class PlantConfig:
         AlarmSettings fields for every valve (a valve's ``alarms`` override them).
     service : dict
         ``host``, ``port``, ``events``, ``state``, ``history_s``, ``window_s``,
-        ``scheme``, ``checkpoint_every``, ``speed``.
+        ``scheme``, ``confirmation``, ``checkpoint_every``, ``speed``.
     path : Path or None
         The file it was read from.
     """
@@ -168,7 +173,7 @@ class PlantConfig:
     path: Path | None = None
 
     _SERVICE_KEYS = ("host", "port", "events", "state", "history_s", "window_s", "scheme",
-                     "checkpoint_every", "speed")  # fmt: skip
+                     "confirmation", "checkpoint_every", "speed")  # fmt: skip
     _SOURCE_KINDS = ("opcua", "csv", "simulator")
 
     @classmethod
@@ -285,6 +290,7 @@ class PlantConfig:
             history_s=float(s.get("history_s", HISTORY_S)),
             window=float(s.get("window_s", DEFAULT_WINDOW_S)),
             scheme=str(s.get("scheme", DEFAULT_SCHEME)),
+            confirmation=int(s.get("confirmation", DETECTION_CONFIRMATION)),
             checkpoint_every=int(s.get("checkpoint_every", CHECKPOINT_EVERY)),
         )  # fmt: skip
         sources = [self._source(name, plant) for name in self.sources]
@@ -382,8 +388,9 @@ class Plant:
         at a time) and by :meth:`close`.
     history_s : float, default 3600.0
         Seconds of history kept per valve for :meth:`valve_detail`.
-    window, scheme :
-        The decision block's window T [s] and scheme (``nnfdi.fdi.Diagnoser``).
+    window, scheme, confirmation :
+        The decision block's window T [s], scheme and detection confirmation
+        (``nnfdi.fdi.Diagnoser``).
     checkpoint_every : int, default ``nnfdi.defaults.CHECKPOINT_EVERY``
     dt : float, default 1.0
         Sample period [s].
@@ -402,7 +409,8 @@ class Plant:
 
     def __init__(self, valves, banks, alarm_settings=None, events=None, state_dir=None,
                  history_s=HISTORY_S, window=DEFAULT_WINDOW_S, scheme=DEFAULT_SCHEME,
-                 checkpoint_every=CHECKPOINT_EVERY, dt=1.0):  # fmt: skip
+                 confirmation=DETECTION_CONFIRMATION, checkpoint_every=CHECKPOINT_EVERY,
+                 dt=1.0):  # fmt: skip
         from nnfdi.fdi import Diagnoser
 
         configs = [v if isinstance(v, ValveConfig) else ValveConfig(str(v)) for v in valves]
@@ -420,7 +428,8 @@ class Plant:
         for key in sorted({v.bank for v in configs}):
             if key not in banks:
                 raise ValueError(f"no bank {key!r} (banks: {', '.join(map(str, banks))})")
-            diagnosers[key] = Diagnoser(banks[key], window=window, scheme=scheme)
+            diagnosers[key] = Diagnoser(banks[key], window=window, scheme=scheme,
+                                        confirmation=confirmation)  # fmt: skip
             cols = diagnosers[key].monitor().signal_columns
             if columns is not None and cols != columns:
                 raise ValueError(f"bank {key!r} takes {cols}, another bank {columns}: one plant "
@@ -890,7 +899,9 @@ def demo_plant(bank, n_valves, duration_s=3600.0, seed=0, faulty_share=0.25, eve
     valves = [ValveConfig(f"V{j + 1:0{width}d}", "default", "demo") for j in range(n_valves)]
     plant = Plant(valves, {"default": bank}, alarm_settings=alarm_settings, events=events,
                   state_dir=state_dir, **plant_options)  # fmt: skip
-    faults = demo_faults([str(x) for x in bank.fault_labels])
+    from nnfdi.fdi.base import bank_outputs
+
+    faults = demo_faults([str(x) for x in bank.fault_labels], bank_outputs(bank))
     source = SimulatorSource("demo", valves, plant.signal_columns, duration_s=duration_s,
                              seed=seed, faulty_share=faulty_share, faults=faults,
                              jobs=jobs)  # fmt: skip

@@ -244,12 +244,26 @@ class CsvReplaySource:
         return {"connected": self._loaded, "reconnects": 0, "last_error": None}
 
 
-def demo_faults(labels):
-    """The faults a demo may inject with a bank of these labels: those it has a model of.
+def demo_faults(labels, outputs=("X", "F")):
+    """The faults a demo may inject with a bank: those it has a model of and can observe.
 
-    f8 (unobservable on X and F) is left out.
+    Parameters
+    ----------
+    labels : sequence of str
+        The bank's model labels.
+    outputs : sequence of str, default ("X", "F")
+        The bank's outputs.
+
+    Returns
+    -------
+    list of str
+        The faults, less f8 (seen by no measurement of the benchmark) and,
+        without the chamber pressure ``Ps`` among the outputs, f14 (a fault of
+        that measurement alone): a demo valve with either would be faulty and
+        rightly "normal".
     """
-    return [x for x in labels if re.fullmatch(r"f\d+", x) and x != "f8"]
+    hidden = {"f8"} | (set() if "Ps" in outputs else {"f14"})
+    return [x for x in labels if re.fullmatch(r"f\d+", x) and x not in hidden]
 
 
 @dataclass(frozen=True)
@@ -282,7 +296,8 @@ class SimulatorSource:
     faulty_share : float, default 0.25
         Share of the valves with a fault drawn at start.
     faults : sequence of str, optional
-        Faults to draw from (default: f1 ... f19 but f8).
+        Faults to draw from (default: f1 ... f19 but f8 and f14, which X and F
+        do not show, see :func:`demo_faults`).
     strength_range : (float, float), default (0.3, 1.0)
     start_s : float, default ``nnfdi.defaults.DEFAULT_START_S``
         First time served: the simulator's start-up transient is left out.
@@ -320,7 +335,9 @@ class SimulatorSource:
         self.start_s = DEFAULT_START_S if start_s is None else float(start_s)
         self.jobs = int(jobs)
         self.faults = (
-            list(faults) if faults is not None else [f"f{i}" for i in range(1, 20) if i != 8]
+            list(faults)
+            if faults is not None
+            else demo_faults([f"f{i}" for i in range(1, 20)], self.columns)
         )
         self._records = _TimedRecords(len(self.valves), len(self.columns), 1.0)
         self._lock = threading.Lock()
