@@ -9,8 +9,8 @@ reported.
 - ``simulate``: ``simulate_many`` of ``--records`` records, the current threads against
   LocalClusters of 1 and 2 workers.
 - ``train``: the models of one bank, the current process pool against LocalClusters.
-- ``reproduce``: the smoke (or ``--preset quick``) reproduction, stage by stage: the current
-  pool against LocalClusters of 1 and 2 workers.
+- ``reproduce``: the smoke (or ``--preset quick`` or ``full``) reproduction, stage by stage:
+  the current pool against LocalClusters of 1 and 2 workers.
 
 Usage::
 
@@ -130,9 +130,10 @@ def child_train(args) -> dict:
 
 
 def child_reproduce(args) -> dict:
-    from nnfdi.evaluation import quick_settings, reproduce, smoke_settings
+    from nnfdi.evaluation import full_settings, quick_settings, reproduce, smoke_settings
 
-    settings = quick_settings() if args.preset == "quick" else smoke_settings()
+    presets = {"full": full_settings, "quick": quick_settings, "smoke": smoke_settings}
+    settings = presets[args.preset]()
     t0 = time.perf_counter()
     scheduler, jobs, close = _backend(args.kind)
     with tempfile.TemporaryDirectory() as out:
@@ -213,7 +214,7 @@ def main() -> None:
     parser.add_argument("--records", type=int, default=40, help="records of the simulation part")
     parser.add_argument("--faults", default="f1,f2,f7,f13,f16,f18", help="faults of the bank")
     parser.add_argument("--bank", help="a calibrated bank for the sweep (default: train one)")
-    parser.add_argument("--preset", default="smoke", choices=("smoke", "quick"))
+    parser.add_argument("--preset", default="smoke", choices=("smoke", "quick", "full"))
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--kinds", default="pool2,dask1,dask2",
                         help="conditions of the simulate, train and reproduce parts")  # fmt: skip

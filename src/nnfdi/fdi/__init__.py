@@ -106,6 +106,7 @@ from .base import (
     CALIBRATION_KEY,
     FAULT_FREE,
     CalibrationError,
+    FusableGradedStreamer,
     FusableStreamer,
     MissingColumnError,
     MissingSampleWarning,
@@ -163,6 +164,7 @@ __all__ = [
     # protocol
     "ResidualBank",
     "ResidualStreamer",
+    "FusableGradedStreamer",
     "FusableStreamer",
     # errors
     "RecordError",

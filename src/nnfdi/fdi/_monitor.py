@@ -23,9 +23,9 @@ import numpy as np
 
 from . import _kernels as K
 from ._diagnoser import Diagnosis, _none_if_nan, _Plan, _probability_getter
-from ._fused import _monitor_sample_packed
+from ._fused import _monitor_graded_sample_packed, _monitor_sample_packed
 from ._quality import Q_OK, QUALITY_STATES, describe_quality
-from .base import FusableStreamer
+from .base import FusableGradedStreamer, FusableStreamer
 
 __all__ = ["Monitor", "SampleDecision", "MonitorStateError", "STATE_FORMAT", "STATE_VERSION"]
 
@@ -42,6 +42,7 @@ class MonitorStateError(ValueError):
 _CACHE_LIMIT = 1024
 _packed_kernel = K._diagnose_sample_packed
 _fused_kernel = _monitor_sample_packed
+_fused_graded_kernel = _monitor_graded_sample_packed
 _O_ALARM, _O_DETECTED, _O_DET_IDX, _O_TAU = K.O_ALARM, K.O_DETECTED, K.O_DET_IDX, K.O_TAU
 _O_MISSING, _O_BEST, _O_ISOLATED, _O_ISO_IDX = K.O_MISSING, K.O_BEST, K.O_ISOLATED, K.O_ISO_IDX
 _O_GROUP, _O_UNKNOWN = K.O_GROUP, K.O_UNKNOWN
@@ -247,6 +248,7 @@ class Monitor:
         self._reader.reset()
         self._streamer = None
         self._fused = None
+        self._fused_graded = False
         self._last_strength = None
         self._last_r = None
         if self._strength_stream is not None:
@@ -463,11 +465,31 @@ class Monitor:
 
     def _start_streamer(self):
         self._streamer = self._diagnoser.bank.streamer(mode=self._diagnoser.mode)
-        fusable = self._strength_stream is None
-        if fusable and isinstance(self._streamer, FusableStreamer):
-            # a bank of nnfdi.nn NARX models: evaluated inside the decision kernel
-            fc, ic, nst, ctl = self._streamer.one_stream_kernel()
+        streamer = self._streamer
+        # a bank of nnfdi.nn NARX models: evaluated inside the decision kernel, the strength
+        # estimate of strength-aware models too
+        if self._strength_stream is None and isinstance(streamer, FusableStreamer):
+            fc, ic, nst, ctl = streamer.one_stream_kernel()
             self._fused = (fc, ic, nst, ctl, np.empty(self._nan_row.shape))
+        elif self._strength_stream is not None and isinstance(streamer, FusableGradedStreamer):
+            columns = np.ascontiguousarray(streamer.grid_columns, dtype=np.int64)
+            if columns.shape != self._streamed_shape[:2]:
+                return  # not the grid of the decision's strength stage: the general path
+            fc, ic, nst, ctl = streamer.one_stream_kernel()
+            est = np.empty((int(streamer.n_estimates), self._plan.n_outputs))
+            self._fused = (fc, ic, nst, ctl, est, columns, np.empty(self._streamed_shape))
+            self._fused_graded = True
+
+    def _graded_sample(self, values, missing):
+        """One sample through the fused kernel of a strength-aware bank (models, size, decision)."""
+        fc, ic, nst, ctl, est, columns, grid_r = self._fused
+        stream = self._strength_stream
+        # as in _step: the detection sample is latched, so the previous sample's is this one's
+        on = self._n > 0 and self._plan.growth_on(int(self._row_i[_O_DET_IDX]), self._n)
+        _fused_graded_kernel(values, missing, on, fc, ic, nst, ctl, est, columns, grid_r,
+                             *stream.packed(), self._fbuf, self._ibuf, self._offsets)  # fmt: skip
+        self._last_r = grid_r
+        self._last_strength = stream.last_sample()
 
     def _streamer_update(self, values):
         r = self._streamer.update(np.array(values[:4]), np.array(values[4:]))
@@ -518,6 +540,14 @@ class Monitor:
         if self._streamer is None:
             self._start_streamer()
         dt = self._plan.dt
+        if self._fused_graded:
+            for j, (gap_values, gap_state) in enumerate(gap):
+                self._graded_sample(np.array(gap_values, dtype=np.float64), True)
+                d = self._decision(last_t + (j + 1) * dt, QUALITY_STATES[gap_state])
+                if gap_decisions is not None:
+                    gap_decisions.append(d)
+            self._graded_sample(np.array(values, dtype=np.float64), suspended)
+            return self._decision(t, quality)
         if self._fused is not None:
             fc, ic, nst, ctl, r = self._fused
             bufs = (self._fbuf, self._ibuf, self._offsets)

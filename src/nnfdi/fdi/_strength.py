@@ -967,6 +967,18 @@ class StrengthStream:
         np.copyto(self._fbuf, fbuf)
         np.copyto(self._ibuf, ibuf)
 
+    def packed(self):
+        """``(fbuf, ibuf, offsets)``: the packed state that ``_strength_sample_packed`` updates
+        (the monitor's fused kernel runs it in place of :meth:`update`)."""
+        return self._fbuf, self._ibuf, self._offsets
+
+    def last_sample(self):
+        """The strength fields of the last sample: estimate, interval low and high, grid
+        index, growth per hour (arrays over the models, views of the state) and whether
+        the growth is significant."""
+        f, i = self._out_f, self._out_i
+        return f[0], f[1], f[2], i[0], f[3], i[1] != 0
+
     def update(self, grid_residual_row, growth_on=True):
         """Process one sample.
 

@@ -23,6 +23,7 @@ __all__ = [
     "CALIBRATION_FORMAT",
     "ResidualBank",
     "ResidualStreamer",
+    "FusableGradedStreamer",
     "FusableStreamer",
     "RecordError",
     "MissingColumnError",
@@ -103,6 +104,27 @@ class FusableStreamer(ResidualStreamer, Protocol):
         """``(fc, ic, state, control)``: the flattened bank (read only) and a fresh state
         of one stream, which ``nnfdi.nn.bank_step(u, y, out, fc, ic, state, control)``
         advances by one sample (writing the estimates to ``out``)."""
+
+
+@runtime_checkable
+class FusableGradedStreamer(FusableStreamer, Protocol):
+    """A :class:`FusableStreamer` of a bank of strength-aware models.
+
+    The streamers of ``nnfdi.nn`` banks of strength-aware models follow it: their
+    step writes the estimates of every model at every strength of the grid, and
+    :class:`~nnfdi.fdi.Monitor` runs it, the strength estimate and the decision in
+    one compiled call per sample.
+
+    Attributes
+    ----------
+    grid_columns : ndarray of int64, shape (n_models, n_grid)
+        The row of the step's estimates of model m at grid strength g.
+    n_estimates : int
+        Rows of estimates the step writes.
+    """
+
+    grid_columns: np.ndarray
+    n_estimates: int
 
 
 @runtime_checkable

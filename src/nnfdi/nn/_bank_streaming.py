@@ -226,3 +226,19 @@ class GradedBankStreamer:
     def update(self, u, y):
         """Process one sample; residuals of shape ``(n_models, n_grid, n_outputs)``."""
         return self._inner.update(u, y)[..., self._columns, :]
+
+    @property
+    def grid_columns(self):
+        """ndarray of int64, shape (n_models, n_grid): the row of the estimates that
+        :meth:`one_stream_kernel`'s step writes for each model at each strength of the grid."""
+        return self._columns
+
+    @property
+    def n_estimates(self):
+        """int: rows of the estimates that :meth:`one_stream_kernel`'s step writes."""
+        return self._inner._ev.n_models
+
+    def one_stream_kernel(self):
+        """See ``BankStreamer.one_stream_kernel``: the step writes ``n_estimates`` rows of
+        estimates, model ``m`` at grid strength ``g`` in row ``grid_columns[m, g]``."""
+        return self._inner.one_stream_kernel()
