@@ -747,6 +747,9 @@ class CalibrationSettings:
     ----------
     kappa : float
         Thresholds S_k0 = kappa * sigma_k.
+    confirmation : int
+        Detection confirmation of the diagnoses that learn the decision's tolerances (the
+        one the bank will be diagnosed with; ``nnfdi.fdi.Diagnoser``).
     fault_free : RecordSettings
         Fault-free records for sigma_k (purpose "calibrate").
     run_duration_s, onset_s : float
@@ -772,6 +775,7 @@ class CalibrationSettings:
     """
 
     kappa: float = D.THRESHOLD_KAPPA
+    confirmation: int = D.DETECTION_CONFIRMATION
     fault_free: RecordSettings = field(
         default_factory=lambda: RecordSettings(duration_s=1500.0, excitations=("dgen", "dgen"))
     )
@@ -965,6 +969,7 @@ def _calibrate_with(bank, free, faulty, settings, training, strength_runs, froze
         faulty,
         kappa=settings.kappa,
         min_count=settings.min_count,
+        confirmation=settings.confirmation,
         write=True,
         window=settings.single_stage_window_s,
         single_stage_margin=settings.single_stage_margin,

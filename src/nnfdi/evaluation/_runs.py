@@ -257,9 +257,10 @@ def calibration_stage(
 
     target = out / f"bank-{noise_name}-calibrated"
     name = f"calibrate-{noise_name}"
-    cal = CalibrationSettings(
-        **{**asdict(s.calibration), "noise": noise, "fault_free": s.calibration.fault_free}
-    )
+    # the tolerances are learnt with the detection rule the reproduction diagnoses with
+    cal = CalibrationSettings(**{**asdict(s.calibration), "noise": noise,
+                                 "fault_free": s.calibration.fault_free,
+                                 "confirmation": s.confirmation})  # fmt: skip
     fp = fingerprint(
         name, CALIBRATION_VERSION, code_fingerprint("calibration"), bank_fp, _cal_dict(cal)
     )
@@ -903,6 +904,7 @@ def sweep_stage(
         s.window_s,
         s.discard_s,
         s.random_state,
+        s.confirmation,
     )
     if not cache.valid(name, fp, target):
         t0 = time.perf_counter()
@@ -920,6 +922,7 @@ def sweep_stage(
             progress=lambda done, total: progress(stage, done, total),
             scheduler=scheduler,
             bank_path=bank_path,
+            confirmation=s.confirmation,
         )
         write_table(df, target)
         cache.mark(name, fp, seconds=time.perf_counter() - t0)

@@ -21,6 +21,7 @@ import pandas as pd
 from nnfdi.damadics import FaultProfile, SimulationConfig, simulate_many
 from nnfdi.damadics.faults import FAULTS, fault_info
 from nnfdi.damadics.records import record_seed, with_pressure
+from nnfdi.defaults import DETECTION_CONFIRMATION
 
 __all__ = [
     "SENSOR_SIGMA",
@@ -136,6 +137,7 @@ def strength_sweep(
     progress: Callable[[int, int], None] | None = None,
     scheduler=None,
     bank_path=None,
+    confirmation: int = DETECTION_CONFIRMATION,
 ) -> pd.DataFrame:
     """Diagnose abrupt faults over a grid of strengths and seeds.
 
@@ -170,6 +172,8 @@ def strength_sweep(
         run there. None: simulations in threads, diagnoses here. Same rows.
     bank_path : str or Path, optional
         The folder ``bank`` was read from, for the workers.
+    confirmation : int
+        Detection confirmation of the diagnoses (``nnfdi.fdi.Diagnoser``).
 
     Returns
     -------
@@ -200,7 +204,8 @@ def strength_sweep(
 
         tasks = [
             Task(_sweep_run, {"bank": str(bank_path), "config": c, "label": label, "strength": s,
-                              "seed": seed, "window_s": window_s, "start_s": start_s},
+                              "seed": seed, "window_s": window_s, "start_s": start_s,
+                              "confirmation": confirmation},
                  label=c.name)
             for c, (label, s, seed) in zip(configs, keys, strict=True)
         ]  # fmt: skip
@@ -210,24 +215,28 @@ def strength_sweep(
     records = simulate_many(configs, n_jobs=jobs, scheduler=scheduler)
     rows = []
     for done, ((label, s, seed), record) in enumerate(zip(keys, records, strict=True), start=1):
-        rows.append(_diagnosed_row(bank, record, label, s, seed, window_s, start_s))
+        rows.append(_diagnosed_row(bank, record, label, s, seed, window_s, start_s,
+                                   confirmation))  # fmt: skip
         if progress is not None:
             progress(done, len(keys))
     return pd.DataFrame(rows)
 
 
-def _diagnosed_row(bank, record, label, strength, seed, window_s, start_s) -> dict:
+def _diagnosed_row(bank, record, label, strength, seed, window_s, start_s,
+                   confirmation=DETECTION_CONFIRMATION) -> dict:  # fmt: skip
     """Diagnose one run of :func:`strength_sweep` and tabulate it."""
     from nnfdi.workflows import diagnose_record
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         record = with_pressure(record)  # for a bank with Ps'
-        result = diagnose_record(bank, record, window=window_s, start_s=start_s)
+        result = diagnose_record(bank, record, window=window_s, start_s=start_s,
+                                 confirmation=confirmation)  # fmt: skip
     return _run_row(result, label, strength, seed)
 
 
-def _sweep_run(bank, config, label, strength, seed, window_s, start_s) -> dict:
+def _sweep_run(bank, config, label, strength, seed, window_s, start_s,
+               confirmation=DETECTION_CONFIRMATION) -> dict:  # fmt: skip
     """Simulate and diagnose one run of :func:`strength_sweep` (a campaign task; ``bank`` is
     the path of its folder, read once per worker process)."""
     from nnfdi.damadics.simulator import run_config
@@ -235,7 +244,8 @@ def _sweep_run(bank, config, label, strength, seed, window_s, start_s) -> dict:
     from ._runs import cached_bank
 
     record = run_config(config)
-    return _diagnosed_row(cached_bank(bank), record, label, strength, seed, window_s, start_s)
+    return _diagnosed_row(cached_bank(bank), record, label, strength, seed, window_s, start_s,
+                          confirmation)  # fmt: skip
 
 
 def _run_row(result, label, strength, seed):

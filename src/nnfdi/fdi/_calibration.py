@@ -49,7 +49,8 @@ from .base import (
 __all__ = ["calibrate", "CalibrationSummary", "write_calibration", "read_calibration"]
 
 
-def _learn_tolerances(bank, free, faulty, window, margin, strength_runs, frozen_signals):
+def _learn_tolerances(bank, free, faulty, window, margin, strength_runs, frozen_signals,
+                      confirmation):  # fmt: skip
     """The learnt parts of the decision beyond thresholds and signatures (``_tuning``)."""
     from ._tuning import learn_interval_scale, learn_outlier_tolerance, learn_single_stage_ratio
 
@@ -66,10 +67,12 @@ def _learn_tolerances(bank, free, faulty, window, margin, strength_runs, frozen_
         # the paper's fixed-strength models keep its rule (no outlaw point tolerated):
         # their calibration runs at other strengths are not theirs to fit
         runs = [(label, rec, onset) for label, runs_ in faulty.items() for rec, onset in runs_]
-        section["outlier_tolerance"] = learn_outlier_tolerance(bank, runs, window=window)
+        section["outlier_tolerance"] = learn_outlier_tolerance(
+            bank, runs, window=window, confirmation=confirmation
+        )
         if strength_runs:
             section["strength_interval_scale"] = learn_interval_scale(
-                bank, strength_runs, window=window
+                bank, strength_runs, window=window, confirmation=confirmation
             )
 
 
@@ -234,7 +237,8 @@ def calibrate(
     min_count : int, default 1
         Exceeding samples needed for a signature entry.
     confirmation : int, default ``nnfdi.defaults.DETECTION_CONFIRMATION``
-        Stored with the thresholds; used for the detection delays of the summary.
+        Stored with the thresholds; used for the detection delays of the summary and by
+        the diagnoses that learn the tolerances (give the one the bank will be used with).
     dt : float, default 1.0
         Sampling period in s.
     mode : optional
@@ -331,7 +335,7 @@ def calibrate(
             section["envelope"] = envelope.to_dict()
         _learn_tolerances(
             bank, fault_free_records, faulty_records, window, single_stage_margin, strength_runs,
-            frozen_signals,
+            frozen_signals, confirmation,
         )  # fmt: skip
     return CalibrationSummary(
         thresholds=detector,

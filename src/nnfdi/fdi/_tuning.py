@@ -14,6 +14,8 @@ import warnings
 
 import numpy as np
 
+from nnfdi.defaults import DETECTION_CONFIRMATION
+
 from ._calibration import read_calibration
 from ._diagnoser import Diagnoser
 
@@ -73,7 +75,8 @@ def _own_model_runs(diagnoser, runs, start_s):
 
 
 def learn_outlier_tolerance(bank, runs, window: float = 50.0, quantile: float = 0.9,
-                            start_s: float = 20.0) -> int:  # fmt: skip
+                            start_s: float = 20.0,
+                            confirmation: int = DETECTION_CONFIRMATION) -> int:  # fmt: skip
     """Outlaw points a fault's own model may show before threshold isolation drops it.
 
     On each faulty calibration run that the thresholds detect, the samples
@@ -91,13 +94,16 @@ def learn_outlier_tolerance(bank, runs, window: float = 50.0, quantile: float = 
     window, quantile, start_s
         Window T of the diagnosis [s], share of the runs whose own model is
         never eliminated, samples left out at the start [s].
+    confirmation : int
+        The diagnosis' detection confirmation (``Diagnoser``).
 
     Returns
     -------
     int
     """
     detector = read_calibration(bank)[0]
-    diagnoser = Diagnoser(bank, window=window, scheme="hierarchical", outlier_tolerance=0)
+    diagnoser = Diagnoser(bank, window=window, scheme="hierarchical", outlier_tolerance=0,
+                          confirmation=confirmation)  # fmt: skip
     counts = []
     for m, _, result in _own_model_runs(diagnoser, runs, start_s):
         after = np.isfinite(result.tau) & (result.timepts >= result.tau)
@@ -111,7 +117,8 @@ def learn_outlier_tolerance(bank, runs, window: float = 50.0, quantile: float = 
 
 
 def learn_interval_scale(bank, runs, window: float = 50.0, quantile: float = 0.9,
-                         start_s: float = 20.0) -> float:  # fmt: skip
+                         start_s: float = 20.0,
+                         confirmation: int = DETECTION_CONFIRMATION) -> float:  # fmt: skip
     """Factor that widens the strength intervals to cover the models' own errors.
 
     The estimator's interval reflects the sensor noise alone; a faulty model's
@@ -132,13 +139,16 @@ def learn_interval_scale(bank, runs, window: float = 50.0, quantile: float = 0.9
         Share of the calibration runs the widened intervals cover.
     start_s : float
         Samples before this time are left out.
+    confirmation : int
+        The diagnosis' detection confirmation (``Diagnoser``).
 
     Returns
     -------
     float
     """
     ratios = []
-    for m, strength, result in _own_model_runs(Diagnoser(bank, window=window), runs, start_s):
+    diagnoser = Diagnoser(bank, window=window, confirmation=confirmation)
+    for m, strength, result in _own_model_runs(diagnoser, runs, start_s):
         track = result.strengths
         if track is None or len(track) == 0:
             continue
