@@ -362,3 +362,20 @@ def test_batch_equals_streaming_with_a_narx_bank(narx_bank, scheme, mode):
     monitor.reset()
     again = [monitor.update(row) for row in rec.itertuples(index=False)]
     _decisions_equal(res, again, np.searchsorted(res.timepts, rec.t.to_numpy()))
+
+
+def test_default_detection_needs_two_consecutive_samples_beyond_a_threshold():
+    from nnfdi.defaults import DETECTION_CONFIRMATION
+
+    assert Diagnoser(_bank(np.zeros((3, 4, 2)))).confirmation == DETECTION_CONFIRMATION == 2
+    n = 40
+    r = np.zeros((n, 4, 2))
+    r[10, 0] = [0.0, 2.0]  # one sample beyond S_F: a stick-slip spike, not a fault
+    r[20, 0] = [2.0, 0.0]  # X at 20, F at 21: no output beyond its threshold twice in a row
+    r[21, 0] = [0.0, 2.0]
+    assert not Diagnoser(_bank(r), scheme="hierarchical").run_residuals(r).diagnosis.detected
+    r[31:33, 0] = [0.0, 2.0]  # F+ at 31 and 32: detected at the second
+    res = Diagnoser(_bank(r), scheme="hierarchical").run_residuals(r)
+    assert res.diagnosis.detection_time == 32.0
+    paper = Diagnoser(_bank(r), confirmation=PAPER_RULE, scheme="hierarchical").run_residuals(r)
+    assert paper.diagnosis.detection_time == 10.0

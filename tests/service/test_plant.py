@@ -221,6 +221,19 @@ def test_config_builds_a_plant_on_replayed_files(tmp_path):
     plant.close()
 
 
+def test_config_sets_the_detection_confirmation(tmp_path):
+    from nnfdi.defaults import DETECTION_CONFIRMATION
+
+    bank = small_bank()
+    bank.save(tmp_path / "bank")
+    doc = {"banks": {"default": str(tmp_path / "bank")},
+           "sources": {"sim": {"kind": "simulator"}}, "valves": [{"name": "V1"}]}  # fmt: skip
+    for service, expected in (({}, DETECTION_CONFIRMATION), ({"confirmation": 1}, 1)):
+        plant, _ = PlantConfig.from_dict({**doc, "service": service}, tmp_path / "p.toml").build()
+        assert plant.sessions["V1"].monitor._diagnoser.confirmation == expected
+        plant.close()
+
+
 @pytest.mark.parametrize(
     ("extra", "message"),
     [
