@@ -137,7 +137,7 @@ def opcua_server(
     if bank is not None:
         b = load_bank(bank)
         columns = ("CV", "P1", "P2", "T1", *b.outputs)
-        faults = demo_faults([str(x) for x in b.fault_labels])
+        faults = demo_faults([str(x) for x in b.fault_labels], b.outputs)
         bank_name = str(bank.resolve())
     run_demo_server(demo, columns, port=port, speed=speed, duration_s=duration, seed=seed,
                     host=host, faults=faults, config_path=write_config, bank=bank_name,
