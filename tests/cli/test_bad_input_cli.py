@@ -250,9 +250,12 @@ def test_monitor_summary_on_ctrl_c(bank, monkeypatch):
 
 def test_monitor_sigint_in_a_real_process(bank, lines):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    # a run started in the background by a shell inherits SIGINT ignored, and Python then
+    # keeps it so (as a background job should); the monitor here is in the foreground
     proc = subprocess.Popen(
         [sys.executable, "-m", "nnfdi", "monitor", "--bank", str(bank)], env=env, text=True,
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
     try:
         proc.stdin.write("".join(lines[:100]))
