@@ -267,8 +267,10 @@ def _report(results: dict) -> None:
     for part in ("sweep", "simulate", "train", "reproduce"):
         if part not in results:
             continue
-        m = {"dask1": math.nan, **{k: _median(v) for k, v in results[part].items()}}
-        base = m.get("pool2", m.get("here"))
+        # a condition left out of --kinds is nan in the table
+        m = {"dask1": math.nan, "dask2": math.nan,
+             **{k: _median(v) for k, v in results[part].items()}}  # fmt: skip
+        base = m.get("pool2", m.get("here", math.nan))
         name = f"sweep ({results['sweep_runs']} runs)" if part == "sweep" else part
         vs = f"{m['dask2'] / base - 1:+.0%}" if "pool2" in m else "-"
         print(f"| {name} | {base:.1f} s | {m['dask1']:.1f} s | {m['dask2']:.1f} s | "
@@ -279,12 +281,13 @@ def _report(results: dict) -> None:
     for part in ("sweep", "simulate", "train", "reproduce"):
         if part not in results:
             continue
-        c = {"dask1": math.nan, **{k: _median(v, "cpu") for k, v in results[part].items()}}
-        base = c.get("pool2", c.get("here"))
+        c = {"dask1": math.nan, "dask2": math.nan,
+             **{k: _median(v, "cpu") for k, v in results[part].items()}}  # fmt: skip
+        base = c.get("pool2", c.get("here", math.nan))
         print(f"| {part} | {base:.1f} | {c['dask1']:.1f} | {c['dask2']:.1f} |")
     if "reproduce" in results:
         print("\nreproduction stages (medians, s)")
-        stages = list(results["reproduce"]["pool2"][0]["stages"])
+        stages = list(next(iter(results["reproduce"].values()))[0]["stages"])
         print("| stage | current pool (2) | 1 worker | 2 workers |")
         print("|---|---|---|---|")
         for stage in stages:
