@@ -258,6 +258,14 @@ def main() -> None:
         Path(args.json).write_text(json.dumps(results, indent=1))
 
 
+def _conditions(results: dict, part: str, key: str) -> tuple[dict, float]:
+    """Medians of ``key`` per condition of a part (nan for one left out of --kinds), and the
+    current pool's (or in-process) median."""
+    m = {"dask1": math.nan, "dask2": math.nan,
+         **{k: _median(v, key) for k, v in results[part].items()}}  # fmt: skip
+    return m, m.get("pool2", m.get("here", math.nan))
+
+
 def _report(results: dict) -> None:
     print(f"\nmedians; load average before {results['load_before']}, after "
           f"{results['load_after']} (2 cores shared with other work)")  # fmt: skip
@@ -267,10 +275,7 @@ def _report(results: dict) -> None:
     for part in ("sweep", "simulate", "train", "reproduce"):
         if part not in results:
             continue
-        # a condition left out of --kinds is nan in the table
-        m = {"dask1": math.nan, "dask2": math.nan,
-             **{k: _median(v) for k, v in results[part].items()}}  # fmt: skip
-        base = m.get("pool2", m.get("here", math.nan))
+        m, base = _conditions(results, part, "seconds")
         name = f"sweep ({results['sweep_runs']} runs)" if part == "sweep" else part
         vs = f"{m['dask2'] / base - 1:+.0%}" if "pool2" in m else "-"
         print(f"| {name} | {base:.1f} s | {m['dask1']:.1f} s | {m['dask2']:.1f} s | "
@@ -281,9 +286,7 @@ def _report(results: dict) -> None:
     for part in ("sweep", "simulate", "train", "reproduce"):
         if part not in results:
             continue
-        c = {"dask1": math.nan, "dask2": math.nan,
-             **{k: _median(v, "cpu") for k, v in results[part].items()}}  # fmt: skip
-        base = c.get("pool2", c.get("here", math.nan))
+        c, base = _conditions(results, part, "cpu")
         print(f"| {part} | {base:.1f} | {c['dask1']:.1f} | {c['dask2']:.1f} |")
     if "reproduce" in results:
         print("\nreproduction stages (medians, s)")

@@ -480,14 +480,19 @@ class Monitor:
             self._fused = (fc, ic, nst, ctl, est, columns, np.empty(self._streamed_shape))
             self._fused_graded = True
 
+    def _growth_on(self):
+        """Whether this sample may enter the growth fit of the size estimates."""
+        # the detection sample is latched, so the previous sample's value is this one's
+        # whenever the growth can be on (a full window after detection)
+        return self._n > 0 and self._plan.growth_on(int(self._row_i[_O_DET_IDX]), self._n)
+
     def _graded_sample(self, values, missing):
         """One sample through the fused kernel of a strength-aware bank (models, size, decision)."""
         fc, ic, nst, ctl, est, columns, grid_r = self._fused
         stream = self._strength_stream
-        # as in _step: the detection sample is latched, so the previous sample's is this one's
-        on = self._n > 0 and self._plan.growth_on(int(self._row_i[_O_DET_IDX]), self._n)
-        _fused_graded_kernel(values, missing, on, fc, ic, nst, ctl, est, columns, grid_r,
-                             *stream.packed(), self._fbuf, self._ibuf, self._offsets)  # fmt: skip
+        _fused_graded_kernel(values, missing, self._growth_on(), fc, ic, nst, ctl, est, columns,
+                             grid_r, *stream.packed(), self._fbuf, self._ibuf,
+                             self._offsets)  # fmt: skip
         self._last_r = grid_r
         self._last_strength = stream.last_sample()
 
@@ -595,10 +600,7 @@ class Monitor:
 
     def _step(self, r, t, quality="ok"):
         if self._strength_stream is not None:
-            # the detection sample is latched, so the previous sample's value is this one's
-            # whenever the growth can be on (a full window after detection)
-            on = self._n > 0 and self._plan.growth_on(int(self._row_i[_O_DET_IDX]), self._n)
-            out = self._strength_stream.update(r, on)
+            out = self._strength_stream.update(r, self._growth_on())
             r = np.ascontiguousarray(out[0])
             # the intervals are widened when read (``_sizes``, ``diagnosis``), not per sample
             self._last_strength = (out.strength, out.strength_low, out.strength_high, *out[4:])

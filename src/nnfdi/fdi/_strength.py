@@ -1003,6 +1003,4 @@ class StrengthStream:
         if not isinstance(growth_on, (bool, np.bool_)):
             raise ValueError(f"growth_on must be a bool; got {growth_on!r}")
         _strength_sample_packed(r, self._fbuf, self._ibuf, self._offsets, bool(growth_on))
-        f = self._out_f.copy()
-        i = self._out_i.copy()
-        return StrengthSample(self._out_res.copy(), f[0], f[1], f[2], i[0], f[3], i[1] != 0)
+        return StrengthSample(self._out_res.copy(), *(v.copy() for v in self.last_sample()))
