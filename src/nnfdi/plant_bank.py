@@ -29,14 +29,13 @@ from nnfdi.schema import OUTPUT_COLUMNS
 from nnfdi.workflows import (
     CalibrationSettings,
     ModelSettings,
-    _bank_arguments,
-    _calibrate_with,
-    _records_from_table,
     diagnose_record,
     parse_faults,
     read_records,
     training_records,
 )
+from nnfdi.workflows._calibration import _calibrate_with
+from nnfdi.workflows._training import _bank_arguments, _records_from_table
 
 __all__ = [
     "calibrate_plant_bank",

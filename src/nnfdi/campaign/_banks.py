@@ -207,7 +207,7 @@ def _plan(name: str, settings: Mapping | None):
     s = _settings_of(name, settings)
     try:
         if s["fault_effects"] is None:
-            from nnfdi.workflows import _damadics_arguments
+            from nnfdi.workflows._training import _damadics_arguments
 
             keys = ("faults", "model", "records", "strengths", "data", "random_state", "mapping")
             return plan_bank(**_damadics_arguments(*(s[k] for k in keys))), None

@@ -115,7 +115,27 @@ def select_structure(
                 "stop_reason": ",".join(m.stop_reasons_),
             }
         )
-    table = pd.DataFrame(rows)
+    return choose_structure(pd.DataFrame(rows), models, tol)
+
+
+def choose_structure(table, models: dict, tol: float) -> StructureSelection:
+    """The rule of ``select_structure`` over candidates already trained.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        One row per candidate with at least ``hidden_layer_sizes``, ``n_weights``
+        and ``val_mse``; a ``selected`` column is added to it.
+    models : dict
+        Fitted model of every candidate, keyed by its hidden layer sizes (a tuple).
+    tol : float
+        The chosen structure has the fewest weights (then the lowest validation
+        MSE) among those whose validation MSE is ``<= (1 + tol) * best``.
+
+    Returns
+    -------
+    StructureSelection
+    """
     best = table["val_mse"].min()
     ok = table[table["val_mse"] <= (1.0 + tol) * best]
     chosen = ok.sort_values(["n_weights", "val_mse"], kind="stable").iloc[0]
