@@ -47,6 +47,26 @@ def test_a_resumed_monitor_goes_on_exactly(bank, record, tmp_path):
     assert {d.quality for d in whole} >= {"ok", "absent", "invalid: X", "refilling"}
 
 
+def test_a_state_with_the_earlier_kernel_scratch_is_resumed(bank, record, tmp_path):
+    # states written before the bank kernel's scratch left the stream's state carried it after
+    # the state: they resume as well
+    rows = list(record.itertuples(index=False))
+    diagnoser = Diagnoser(bank)
+    whole = _run(diagnoser.monitor(), rows)
+    first = diagnoser.monitor()
+    before = _run(first, rows[:200])
+    path = first.save_state(tmp_path / "state.npz")
+    with np.load(path) as saved:
+        arrays = dict(saved)
+    if "fused_state" not in arrays:
+        pytest.skip("this bank streams through the general path")
+    arrays["fused_state"] = np.concatenate([arrays["fused_state"], np.full(5000, 7.0)])
+    np.savez(path, **arrays)
+    resumed = diagnoser.monitor()
+    resumed.load_state(path)
+    assert before + _run(resumed, rows[200:]) == whole
+
+
 def test_the_state_is_written_atomically(bank, record, tmp_path, monkeypatch):
     monitor = Diagnoser(bank).monitor()
     _run(monitor, list(record.itertuples(index=False))[:50])

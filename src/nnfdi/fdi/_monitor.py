@@ -444,9 +444,13 @@ class Monitor:
             raise ValueError("saved with another streaming path")
         if self._fused is not None:
             for j, name in ((2, "fused_state"), (3, "fused_control")):
-                if arrays[name].shape != self._fused[j].shape:
+                saved = arrays[name]
+                if name == "fused_state" and saved.ndim == 1 and saved.size > self._fused[j].size:
+                    # earlier states carried the bank kernel's scratch after the stream's state
+                    saved = saved[: self._fused[j].size]
+                if saved.shape != self._fused[j].shape:
                     raise ValueError(f"{name} has shape {arrays[name].shape}")
-                np.copyto(self._fused[j], arrays[name])
+                np.copyto(self._fused[j], saved)
         else:
             streamer = dict(header["streamer"])
             if "streamer_rows" in arrays:

@@ -333,10 +333,9 @@ def state_length(ic):
 
 
 def one_stream_buffers(ic, parallel):
-    """Float buffer (state, then scratch V, a, b, work) and int64 control of ``bank_step``."""
-    M, W, buf = int(ic[H_MODELS]), int(ic[H_ROW]), max(int(ic[H_BUFFER]), 1)
+    """Float state and int64 control of ``bank_step`` for one stream."""
     n_state = state_length(ic)
-    nst = np.zeros(n_state + M * W + 3 * buf)
+    nst = np.zeros(n_state)
     ctl = np.zeros(N_CONTROL, dtype=np.int64)
     ctl[C_PARALLEL] = int(bool(parallel))
     ctl[C_STATE] = n_state
@@ -349,13 +348,14 @@ def bank_step(u, y, out, fc, ic, nst, ctl):
     M = ic[H_MODELS]
     W = ic[H_ROW]
     buf = max(ic[H_BUFFER], 1)
-    n_state = ctl[C_STATE]
-    v0 = n_state + M * W
-    V = nst[n_state:v0].reshape((M, W))
-    a = nst[v0 : v0 + buf]
-    b = nst[v0 + buf : v0 + 2 * buf]
-    work = nst[v0 + 2 * buf : v0 + 3 * buf]
+    parallel = ctl[C_PARALLEL] == 1
+    # scratch is allocated per call rather than kept in the stream's state: a monitor of many
+    # valves then reuses one block that stays in cache, and a saved state holds no scratch
+    V = np.empty((M if parallel else 1, W))
+    a = np.empty(buf)
+    b = np.empty(buf)
+    work = np.empty(buf)
     c = ctl[C_COUNT]
     active = c >= ic[H_MAX_LAG]
-    _bank_sample(u, y, out, fc, ic, nst[:n_state], active, ctl[C_PARALLEL] == 1, V, a, b, work)
+    _bank_sample(u, y, out, fc, ic, nst[: ctl[C_STATE]], active, parallel, V, a, b, work)
     ctl[C_COUNT] = c + 1
