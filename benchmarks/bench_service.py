@@ -6,7 +6,9 @@ Sections (``--sections``, default ``cycle,largest,page,soak``):
   decision step of all of them per sample (:meth:`nnfdi.service.Plant.step`,
   size estimation included with a strength-aware bank), over ``--cycles``
   samples after a warm-up of ``--warmup``; prints the median, p99 and max of
-  the cycle time and its time per valve. The target: p99 below 200 ms for
+  the cycle time and its time per valve. With ``--store``, the plant also keeps
+  its events in an SQLite file and checkpoints its valves' states (a few valves
+  per cycle), as ``nnfdi serve`` with a state folder does. The target: p99 below 200 ms for
   1,000 valves at 1 Hz on one core.
 - ``largest``: the largest plant one core holds at 1 Hz: the per-valve cost of
   ``cycle`` extrapolated to a p99 of 1 s, then checked by a run of that size.
@@ -30,14 +32,16 @@ numba to one thread, unless ``--cores`` says otherwise.
 Run::
 
     python benchmarks/bench_service.py --bank BANK [--valves 1000] [--cycles 300]
-        [--sections cycle,largest,soak] [--soak-valves 200] [--soak-s 7200]
+        [--sections cycle,largest,soak] [--soak-valves 200] [--soak-s 7200] [--store]
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -58,11 +62,14 @@ def _rss_mb():
     return float("nan")
 
 
-def _plant(bank, n, duration_s, seed, faulty_share, jobs):
+def _plant(bank, n, duration_s, seed, faulty_share, jobs, store=None):
     from nnfdi.service import demo_plant
 
+    files = {}
+    if store is not None:  # as ``nnfdi serve`` with a state folder: events in SQLite, checkpoints
+        files = {"events": Path(store) / "events.sqlite", "state_dir": Path(store) / "state"}
     plant, source = demo_plant(bank, n, duration_s=duration_s, seed=seed,
-                               faulty_share=faulty_share, jobs=jobs)  # fmt: skip
+                               faulty_share=faulty_share, jobs=jobs, **files)  # fmt: skip
     t0 = time.perf_counter()
     source.simulate()
     return plant, source, time.perf_counter() - t0
@@ -81,9 +88,13 @@ def _cycles(plant, source, n_cycles, warmup):
     return np.array(times)
 
 
-def bench_cycle(bank, n, n_cycles, warmup, jobs):
-    """Cycle time of ``n`` valves: median, p99, max [s] and per valve."""
-    plant, source, sim_s = _plant(bank, n, warmup + n_cycles + 30.0, 1, 0.25, jobs)
+def bench_cycle(bank, n, n_cycles, warmup, jobs, store=None):
+    """Cycle time of ``n`` valves: median, p99, max [s] and per valve.
+
+    With ``store`` (a folder), the plant keeps its events in SQLite there and
+    checkpoints its valves' states into it, as a service with a state folder does.
+    """
+    plant, source, sim_s = _plant(bank, n, warmup + n_cycles + 30.0, 1, 0.25, jobs, store)
     rss0 = _rss_mb()
     times = _cycles(plant, source, n_cycles, warmup)
     start = time.perf_counter()
@@ -242,6 +253,9 @@ def main(argv=None):
     p.add_argument("--soak-seed", type=int, default=7, help="seed of the soak's valves")
     p.add_argument("--cores", type=int, default=1, help="CPUs to pin to (0: all)")
     p.add_argument("--jobs", type=int, default=2, help="simulation threads")
+    p.add_argument(
+        "--store", action="store_true", help="cycle: events in SQLite, state checkpoints"
+    )
     a = p.parse_args(argv)
     _pin(a.cores)
     from nnfdi.nn import load_bank
@@ -251,8 +265,11 @@ def main(argv=None):
     print(f"bank {a.bank}: {len(bank)} models; pinned to {a.cores or os.cpu_count()} core(s)")
     cycle = None
     if "cycle" in sections or "largest" in sections:
-        cycle = bench_cycle(bank, a.valves, a.cycles, a.warmup, a.jobs)
-        print(f"cycle, {cycle['valves']} valves, {cycle['cycles']} cycles: median "
+        with tempfile.TemporaryDirectory(prefix="bench_service_") as tmp:
+            store = tmp if a.store else None
+            cycle = bench_cycle(bank, a.valves, a.cycles, a.warmup, a.jobs, store)
+        stored = " (events in SQLite, state checkpoints)" if a.store else ""
+        print(f"cycle{stored}, {cycle['valves']} valves, {cycle['cycles']} cycles: median "
               f"{cycle['median_s'] * 1e3:.1f} ms, p99 {cycle['p99_s'] * 1e3:.1f} ms, max "
               f"{cycle['max_s'] * 1e3:.1f} ms; {cycle['per_valve_us']:.0f} us per valve; RSS "
               f"{cycle['rss_mb']:.0f} MB; overview {cycle['overview_s'] * 1e3:.0f} ms, a valve's "

@@ -210,6 +210,7 @@ class Monitor:
         self._streamer = None
         self._reader = self._plan.reader(diagnoser.fill_gaps, diagnoser.range_tolerance)
         self._cand_cache = {}
+        self._fingerprint = None
         plan = self._plan
         self._nan_row = np.full((plan.n_models, plan.n_outputs), np.nan)
         self._strength_stream = None
@@ -300,7 +301,13 @@ class Monitor:
         A SHA-256 over the decision's constants (thresholds, signatures,
         parameters), the strength stage's, the data-quality settings, the
         bank's calibration and, when its streamer tells it, the bank's weights.
+        Computed once per monitor: its constants are copied when it is built.
         """
+        if self._fingerprint is None:
+            self._fingerprint = self._compute_fingerprint()
+        return self._fingerprint
+
+    def _compute_fingerprint(self):
         plan = self._plan
         digest = hashlib.sha256()
         for array in plan.constants():
