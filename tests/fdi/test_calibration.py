@@ -113,3 +113,59 @@ def test_calibrate_alone_learns_the_single_stage_ratio(calibrated):
     assert section["single_stage_ratio"] >= 1.0
     assert learn_single_stage_ratio(bank, fresh, margin=1.0) <= 1.5 * section["single_stage_ratio"]
     assert "outlier_tolerance" not in section  # fixed-strength models keep the paper's rule
+
+
+def _strength_run(label, strength, effect, onset=200.0, column_onset=None, seed=0):
+    """A run of ``label`` at ``strength`` whose outputs move by ``effect`` times its offset."""
+    offsets = {label: tuple(effect * v for v in OFFSETS[label])}
+    record = make_record(400, fault=label, onset=onset, seed=seed, offsets=offsets)
+    start = onset if column_onset is None else column_onset
+    record[label] = np.where(record["t"] >= start, strength, 0.0)
+    return label, record, strength
+
+
+def test_detection_limits_are_the_smallest_strength_from_which_every_run_is_detected(calibrated):
+    from nnfdi.fdi import learn_detection_limits
+
+    bank, _ = calibrated
+    runs = [
+        _strength_run("f1", 0.1, 0.02, seed=1),  # 0.001 in X and F, one sigma: not detected
+        _strength_run("f1", 0.5, 0.5, seed=2),
+        _strength_run("f1", 1.0, 1.0, seed=3),
+        # detected at 0.1, missed at 0.5: the limit is where detection holds for good
+        _strength_run("f2", 0.1, 1.0, seed=4),
+        _strength_run("f2", 0.5, 0.0, seed=5),
+        _strength_run("f2", 1.0, 1.0, seed=6),
+        # its effect begins before the onset its column gives: a detection before it is none
+        _strength_run("f6", 1.0, 1.0, onset=100.0, column_onset=300.0, seed=7),
+        _strength_run("f3", 0.3, 1.0, seed=8),
+        ("no-such-model", make_record(400), 1.0),
+    ]
+    learnt = learn_detection_limits(bank, runs)
+    assert learnt["limits"] == {"f1": 0.5, "f2": 1.0, "f6": None, "f3": 0.3}
+    assert learnt["runs"]["f1"] == [[0.1, 0], [0.5, 1], [1.0, 1]]
+    assert learnt["runs"]["f2"] == [[0.1, 1], [0.5, 0], [1.0, 1]]
+    json.dumps(learnt)
+
+
+def test_calibration_with_runs_of_known_strength_stores_the_limits_and_prints_them():
+    from nnfdi.fdi import learn_detection_limits
+
+    bank = FakeBank()
+    free = [make_record(800, seed=100), make_record(800, seed=101)]
+    faulty = {
+        lab: [(make_record(400, fault=lab, onset=200, seed=110 + i), 200.0)]
+        for i, lab in enumerate(OFFSETS)
+    }
+    runs = [
+        _strength_run("f1", s, e, seed=20 + i)
+        for i, (s, e) in enumerate(((0.1, 0.02), (0.5, 0.5), (1.0, 1.0)))
+    ]
+    runs.append(_strength_run("f9", 1.0, 0.0, seed=30))
+    summary = calibrate(bank, free, faulty, strength_runs=runs)
+    section = bank.calibration[CALIBRATION_KEY]
+    assert section["detection_limits"] == learn_detection_limits(bank, runs)
+    assert summary.detection_limits == {"f1": 0.5, "f9": None}
+    assert "detection limits" in str(summary) and "f1 0.5" in str(summary)
+    assert "at no strength: f9" in str(summary)
+    assert summary.to_dict()["detection_limits"] == {"f1": 0.5, "f9": None}

@@ -101,7 +101,12 @@ from ._quality import QUALITY_STATES, QualityTracker, assess_quality, learn_froz
 from ._records import PreparedRecord, compute_residuals, prepare_record
 from ._signatures import SignatureGroup, SignatureTable
 from ._strength import StrengthEstimator, StrengthTrack
-from ._tuning import learn_interval_scale, learn_outlier_tolerance, learn_single_stage_ratio
+from ._tuning import (
+    learn_detection_limits,
+    learn_interval_scale,
+    learn_outlier_tolerance,
+    learn_single_stage_ratio,
+)
 from .base import (
     CALIBRATION_KEY,
     FAULT_FREE,
@@ -176,6 +181,7 @@ __all__ = [
     "CalibrationError",
     "MissingSampleWarning",
     # learnt from calibration records
+    "learn_detection_limits",
     "learn_interval_scale",
     "learn_outlier_tolerance",
     "learn_single_stage_ratio",

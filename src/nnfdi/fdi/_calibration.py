@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from nnfdi.defaults import DETECTION_CONFIRMATION, THRESHOLD_KAPPA
+from nnfdi.defaults import DEFAULT_START_S, DETECTION_CONFIRMATION, THRESHOLD_KAPPA
 
 from ._detection import ThresholdDetector
 from ._envelope import TrainingEnvelope
@@ -52,7 +52,14 @@ __all__ = ["calibrate", "CalibrationSummary", "write_calibration", "read_calibra
 def _learn_tolerances(bank, free, faulty, window, margin, strength_runs, frozen_signals,
                       confirmation):  # fmt: skip
     """The learnt parts of the decision beyond thresholds and signatures (``_tuning``)."""
-    from ._tuning import learn_interval_scale, learn_outlier_tolerance, learn_single_stage_ratio
+    from ._tuning import (
+        INTERVAL_QUANTILE,
+        _constant_runs,
+        _detection_limits_from,
+        _interval_scale_from,
+        learn_outlier_tolerance,
+        learn_single_stage_ratio,
+    )
 
     section = bank.calibration[CALIBRATION_KEY]
     # learnt first: the learners below diagnose with it, as every later diagnosis will
@@ -70,10 +77,13 @@ def _learn_tolerances(bank, free, faulty, window, margin, strength_runs, frozen_
         section["outlier_tolerance"] = learn_outlier_tolerance(
             bank, runs, window=window, confirmation=confirmation
         )
-        if strength_runs:
-            section["strength_interval_scale"] = learn_interval_scale(
-                bank, strength_runs, window=window, confirmation=confirmation
-            )
+    if strength_runs:
+        # one diagnosis of the runs of known strength serves both (detection does not
+        # depend on the interval scale)
+        diagnosed = _constant_runs(bank, strength_runs, window, DEFAULT_START_S, confirmation)
+        if getattr(bank, "strength_grid", None) is not None:
+            section["strength_interval_scale"] = _interval_scale_from(diagnosed, INTERVAL_QUANTILE)
+        section["detection_limits"] = _detection_limits_from(diagnosed)
 
 
 def write_calibration(bank, thresholds, signatures=None, dt=1.0):
@@ -166,6 +176,11 @@ class CalibrationSummary:
         delay (s), alarms_before_onset.
     faults_without_runs : list of str
         Faulty models of the bank with no run; they are not in the table.
+    detection_limits : dict or None
+        Per fault, the smallest strength of the runs of known strength from
+        which every run is detected (None: at none), as
+        :func:`~nnfdi.fdi.learn_detection_limits` gives it; None when no such
+        runs were given.
     """
 
     thresholds: ThresholdDetector
@@ -174,6 +189,7 @@ class CalibrationSummary:
     fault_free_alarms: int
     runs: pd.DataFrame
     faults_without_runs: list = field(default_factory=list)
+    detection_limits: dict | None = None
 
     def to_dict(self):
         """JSON-able summary."""
@@ -187,6 +203,7 @@ class CalibrationSummary:
                 for row in self.runs.to_dict(orient="records")
             ],
             "faults_without_runs": list(self.faults_without_runs),
+            "detection_limits": self.detection_limits,
         }
 
     def __str__(self):
@@ -201,7 +218,30 @@ class CalibrationSummary:
             "",
             self.signatures.to_text(),
         ]
+        if self.detection_limits:
+            lines += ["", _limits_text(self.detection_limits)]
         return "\n".join(lines)
+
+
+def _limits_text(limits):
+    """One line: each fault's detection limit, a limit shared by many faults stated once."""
+    found = [v for v in limits.values() if v is not None]
+    smallest = min(found, default=None)
+    common = sum(1 for v in found if v == smallest)
+    grouped = common >= 3
+    listed = [
+        f"{k} {v:g}" for k, v in limits.items() if v is not None and not (grouped and v == smallest)
+    ]
+    parts = [", ".join(listed)] if listed else []
+    if grouped:
+        parts.append(f"{smallest:g} for the {'other ' if listed else ''}{common} faults")
+    never = [k for k, v in limits.items() if v is None]
+    if never:
+        parts.append("at no strength: " + ", ".join(never))
+    return (
+        "detection limits (the smallest calibrated strength from which every run is "
+        "detected): " + "; ".join(parts)
+    )
 
 
 def calibrate(
@@ -252,14 +292,16 @@ def calibrate(
         data-quality stage (fault-free records, ``learn_frozen_limits``) and, for a bank of
         strength-aware models, the outlaw points a fault's own model may show
         (faulty runs, ``learn_outlier_tolerance``) and the widening of the
-        strength intervals (``strength_runs``, ``learn_interval_scale``).
+        strength intervals (``strength_runs``, ``learn_interval_scale``); with
+        ``strength_runs``, each fault's detection limit (``learn_detection_limits``).
     window : float, default 50.0
         Window T [s] of the diagnoses those learners run.
     single_stage_margin : float, default 1.5
         Margin of the single-stage ratio over its largest fault-free value.
-    strength_runs : list of (str, pandas.DataFrame, float), optional
+    strength_runs : list of (str, pandas.DataFrame, float[, float]), optional
         Faulty runs at one known constant strength (fault label, record,
-        strength) for the intervals; None leaves their scale at 1.
+        strength, and the onset [s]) for the intervals and the detection
+        limits; None leaves the intervals' scale at 1 and learns no limits.
     frozen_signals : bool, default True
         Learn the frozen limits of the data-quality stage (``learn_frozen_limits``):
         right for records of noisy transducers (a plant's, or simulated with
@@ -346,4 +388,9 @@ def calibrate(
             rows, columns=["fault", "run", "onset", "tau", "delay", "alarms_before_onset"]
         ),
         faults_without_runs=[lab for lab in labels[1:] if lab not in runs],
+        detection_limits=(
+            (bank.calibration[CALIBRATION_KEY].get("detection_limits") or {}).get("limits")
+            if write
+            else None
+        ),
     )

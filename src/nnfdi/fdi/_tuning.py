@@ -2,9 +2,9 @@
 
 The single-stage test's detection ratio (from fault-free records), the number of
 outlaw points a fault's own model may show before threshold isolation drops it,
-and the factor that widens the strength intervals to cover the models' own errors
-(from faulty runs). :func:`nnfdi.fdi.calibrate` runs them; they never see the
-scenarios that are scored.
+the factor that widens the strength intervals to cover the models' own errors,
+and each fault's detection limit (from faulty runs). :func:`nnfdi.fdi.calibrate`
+runs them; they never see the scenarios that are scored.
 """
 
 from __future__ import annotations
@@ -14,12 +14,20 @@ import warnings
 
 import numpy as np
 
-from nnfdi.defaults import DETECTION_CONFIRMATION
+from nnfdi.defaults import DEFAULT_START_S, DETECTION_CONFIRMATION
 
 from ._calibration import read_calibration
 from ._diagnoser import Diagnoser
 
-__all__ = ["learn_interval_scale", "learn_outlier_tolerance", "learn_single_stage_ratio"]
+#: Share of the calibration runs of known strength that the widened strength intervals cover.
+INTERVAL_QUANTILE = 0.9
+
+__all__ = [
+    "learn_detection_limits",
+    "learn_interval_scale",
+    "learn_outlier_tolerance",
+    "learn_single_stage_ratio",
+]
 
 
 def learn_single_stage_ratio(bank, fault_free_records, window: float = 50.0,
@@ -116,8 +124,8 @@ def learn_outlier_tolerance(bank, runs, window: float = 50.0, quantile: float = 
     return int(math.ceil(np.quantile(counts, quantile)))
 
 
-def learn_interval_scale(bank, runs, window: float = 50.0, quantile: float = 0.9,
-                         start_s: float = 20.0,
+def learn_interval_scale(bank, runs, window: float = 50.0, quantile: float = INTERVAL_QUANTILE,
+                         start_s: float = DEFAULT_START_S,
                          confirmation: int = DETECTION_CONFIRMATION) -> float:  # fmt: skip
     """Factor that widens the strength intervals to cover the models' own errors.
 
@@ -131,8 +139,9 @@ def learn_interval_scale(bank, runs, window: float = 50.0, quantile: float = 0.9
     ----------
     bank : ModelBank
         Calibrated bank with strength-aware models.
-    runs : list of (str, DataFrame, float)
-        Fault label, record and its constant strength.
+    runs : list of (str, DataFrame, float[, float])
+        Fault label, record and its constant strength (a fourth item, the
+        onset, is ignored here).
     window : float
         Window T of the diagnosis [s].
     quantile : float
@@ -146,9 +155,37 @@ def learn_interval_scale(bank, runs, window: float = 50.0, quantile: float = 0.9
     -------
     float
     """
-    ratios = []
+    return _interval_scale_from(_constant_runs(bank, runs, window, start_s, confirmation), quantile)
+
+
+def _constant_runs(bank, runs, window, start_s, confirmation):
+    """Diagnose runs of constant strength: ``(label, model index, strength, onset, result)``.
+
+    The onset is a run's fourth item, else the first sample where the record's
+    column of the fault is non-zero; without either, a detection anywhere counts.
+    """
     diagnoser = Diagnoser(bank, window=window, confirmation=confirmation)
-    for m, strength, result in _own_model_runs(diagnoser, runs, start_s):
+    labels = list(diagnoser.bank.fault_labels)
+    runs = [run for run in runs if run[0] in labels]
+    out = []
+    three = [run[:3] for run in runs]
+    for run, (m, strength, result) in zip(
+        runs, _own_model_runs(diagnoser, three, start_s), strict=True
+    ):
+        label, record = run[0], run[1]
+        onset = -math.inf
+        if len(run) > 3:
+            onset = float(run[3])
+        elif label in record.columns:
+            active = np.flatnonzero(record[label].to_numpy(dtype=float) != 0.0)
+            onset = float(record["t"].to_numpy(dtype=float)[active[0]]) if active.size else math.inf
+        out.append((label, m, float(strength), onset, result))
+    return out
+
+
+def _interval_scale_from(diagnosed, quantile):
+    ratios = []
+    for _, m, strength, _, result in diagnosed:
         track = result.strengths
         if track is None or len(track) == 0:
             continue
@@ -163,3 +200,55 @@ def learn_interval_scale(bank, runs, window: float = 50.0, quantile: float = 0.9
     if not ratios:
         return 1.0
     return float(max(1.0, np.quantile(ratios, quantile)))
+
+
+def learn_detection_limits(bank, runs, window: float = 50.0, start_s: float = DEFAULT_START_S,
+                           confirmation: int = DETECTION_CONFIRMATION) -> dict:  # fmt: skip
+    """Each fault's detection limit: the smallest calibrated strength from which it is detected.
+
+    On calibration runs of known constant strength, a fault is detected in a
+    run when the diagnosis detects a fault at or after its onset. Its limit is
+    the smallest strength s of its runs such that every run at s or above is
+    detected: the bank's fault detection sensitivity (the DAMADICS index f_sd)
+    on these records, resolved only to the strengths that were run. A fault
+    whose strongest run is not detected has no limit (None).
+
+    Parameters
+    ----------
+    bank : ModelBank
+        Calibrated bank (thresholds, signatures and the tolerances learnt before).
+    runs : list of (str, DataFrame, float[, float])
+        Fault label, record, its constant strength and its onset [s]; without
+        the onset, the record's column of the fault (as the simulator writes
+        it) gives it.
+    window, start_s, confirmation :
+        As :func:`learn_interval_scale`.
+
+    Returns
+    -------
+    dict
+        ``{"limits": {label: strength or None}, "runs": {label: [[strength,
+        detected], ...]}}``, strengths in increasing order, detected 0 or 1.
+    """
+    return _detection_limits_from(_constant_runs(bank, runs, window, start_s, confirmation))
+
+
+def _detection_limits_from(diagnosed):
+    by_fault = {}
+    for label, _, strength, onset, result in diagnosed:
+        d = result.diagnosis
+        found = bool(d.detected) and d.detection_time is not None and d.detection_time >= onset
+        by_fault.setdefault(label, []).append((strength, int(found)))
+    limits, table = {}, {}
+    for label, pairs in by_fault.items():
+        pairs.sort()
+        table[label] = [[s, f] for s, f in pairs]
+        limit = None
+        for s, _ in reversed(pairs):
+            # every run at s or above detected (repeated strengths must all be)
+            if all(f for t, f in pairs if t >= s):
+                limit = s
+            else:
+                break
+        limits[label] = limit
+    return {"limits": limits, "runs": table}

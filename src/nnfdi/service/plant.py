@@ -58,7 +58,14 @@ from nnfdi.defaults import (
 from .alarms import AlarmError, AlarmSettings
 from .events import EventStore
 from .monitoring import MonitoringSession
-from .sources import CsvReplaySource, SimulatorSource, SourceError, ValveConfig, demo_faults
+from .sources import (
+    CsvReplaySource,
+    SimulatorSource,
+    SourceError,
+    ValveConfig,
+    demo_faults,
+    demo_strength_ranges,
+)
 
 __all__ = [
     "Plant",
@@ -876,7 +883,10 @@ def demo_plant(bank, n_valves, duration_s=3600.0, seed=0, faulty_share=0.25, eve
     Parameters
     ----------
     bank : ModelBank or ComposedBank
-        A calibrated bank; the demo injects only faults it has a model of.
+        A calibrated bank; the demo injects only faults it has a model of and
+        can observe (:func:`~nnfdi.service.sources.demo_faults`), at strengths
+        from the detection limit its calibration measured on
+        (:func:`~nnfdi.service.sources.demo_strength_ranges`).
     n_valves : int
     duration_s, seed, faulty_share :
         See :class:`~nnfdi.service.sources.SimulatorSource`.
@@ -902,8 +912,10 @@ def demo_plant(bank, n_valves, duration_s=3600.0, seed=0, faulty_share=0.25, eve
     from nnfdi.fdi.base import bank_outputs
 
     faults = demo_faults([str(x) for x in bank.fault_labels], bank_outputs(bank))
+    section = (getattr(bank, "calibration", None) or {}).get("fdi") or {}
+    ranges = demo_strength_ranges(faults, (section.get("detection_limits") or {}).get("limits"))
     source = SimulatorSource("demo", valves, plant.signal_columns, duration_s=duration_s,
-                             seed=seed, faulty_share=faulty_share, faults=faults,
-                             jobs=jobs)  # fmt: skip
+                             seed=seed, faulty_share=faulty_share, faults=list(ranges),
+                             strength_ranges=ranges, jobs=jobs)  # fmt: skip
     plant.demo = source
     return plant, source

@@ -43,6 +43,7 @@ __all__ = [
     "SimulatorSource",
     "SourceError",
     "demo_faults",
+    "demo_strength_ranges",
 ]
 
 
@@ -266,6 +267,40 @@ def demo_faults(labels, outputs=("X", "F")):
     return [x for x in labels if re.fullmatch(r"f\d+", x) and x not in hidden]
 
 
+def demo_strength_ranges(faults, detection_limits=None, strength_range=(0.3, 1.0)):
+    """The strength range a demo draws each fault from: from the bank's detection limit on.
+
+    Parameters
+    ----------
+    faults : sequence of str
+        The demo's faults (:func:`demo_faults`).
+    detection_limits : mapping of str to float or None, optional
+        A calibrated bank's ``calibration["fdi"]["detection_limits"]["limits"]``
+        (:func:`nnfdi.fdi.learn_detection_limits`): the smallest strength of its
+        calibration runs from which it detects each fault. Without it, every
+        fault takes ``strength_range``.
+    strength_range : (float, float), default (0.3, 1.0)
+
+    Returns
+    -------
+    dict of str to (float, float)
+        Per fault, ``(max(low, limit), high)``. A fault the bank detects at no
+        calibrated strength (limit None) or only above ``high`` is left out:
+        a demo valve with it would be faulty and shown normal, which is the
+        bank's sensitivity, not the service's doing.
+    """
+    lo, hi = (float(x) for x in strength_range)
+    ranges = {}
+    for fault in faults:
+        if detection_limits is None or fault not in detection_limits:
+            ranges[fault] = (lo, hi)
+            continue
+        limit = detection_limits[fault]
+        if limit is not None and float(limit) <= hi:
+            ranges[fault] = (max(lo, float(limit)), hi)
+    return ranges
+
+
 @dataclass(frozen=True)
 class _Injected:
     fault: str
@@ -299,6 +334,9 @@ class SimulatorSource:
         Faults to draw from (default: f1 ... f19 but f8 and f14, which X and F
         do not show, see :func:`demo_faults`).
     strength_range : (float, float), default (0.3, 1.0)
+    strength_ranges : mapping of str to (float, float), optional
+        A range per fault instead of ``strength_range`` (a demo of a calibrated
+        bank draws from its detection limits on, :func:`demo_strength_ranges`).
     start_s : float, default ``nnfdi.defaults.DEFAULT_START_S``
         First time served: the simulator's start-up transient is left out.
     jobs : int, default 1
@@ -314,7 +352,8 @@ class SimulatorSource:
     realtime = False
 
     def __init__(self, name, valves, columns, duration_s=3600.0, seed=0, faulty_share=0.25,
-                 faults=None, strength_range=(0.3, 1.0), start_s=None, jobs=1):  # fmt: skip
+                 faults=None, strength_range=(0.3, 1.0), strength_ranges=None, start_s=None,
+                 jobs=1):  # fmt: skip
         from nnfdi.defaults import DEFAULT_START_S
 
         self.name = str(name)
@@ -327,9 +366,14 @@ class SimulatorSource:
             raise SourceError(f"duration_s must be > 0; got {duration_s!r}")
         if not 0.0 <= faulty_share <= 1.0:
             raise SourceError(f"faulty_share must be in [0, 1]; got {faulty_share!r}")
+        ranges = {} if strength_ranges is None else dict(strength_ranges)
+        for name, bounds in [("strength_range", strength_range)] + [
+            (f"strength_ranges[{f!r}]", r) for f, r in ranges.items()
+        ]:
+            lo, hi = (float(x) for x in bounds)
+            if not 0.0 < lo <= hi <= 1.0:
+                raise SourceError(f"{name} must be within (0, 1]; got {bounds!r}")
         lo, hi = (float(x) for x in strength_range)
-        if not 0.0 < lo <= hi <= 1.0:
-            raise SourceError(f"strength_range must be within (0, 1]; got {strength_range!r}")
         self.duration_s = float(duration_s)
         self.seed = int(seed)
         self.start_s = DEFAULT_START_S if start_s is None else float(start_s)
@@ -348,7 +392,7 @@ class SimulatorSource:
         n_faulty = int(round(faulty_share * len(self.valves)))
         for i in rng.permutation(len(self.valves))[:n_faulty]:
             fault = str(rng.choice(self.faults))
-            strength = float(rng.uniform(lo, hi))
+            strength = float(rng.uniform(*ranges.get(fault, (lo, hi))))
             onset = float(np.floor(rng.uniform(0.25, 0.6) * self.duration_s))
             ramp = float(np.floor(rng.uniform(300.0, 1800.0))) if rng.random() < 0.5 else 0.0
             self.injected[self.valves[i]].append(_Injected(fault, strength, onset, ramp))

@@ -223,7 +223,7 @@ def calibrate_damadics_bank(
             rec = record_frame(rec, bank_outputs(bank))
             faulty.setdefault(label, []).append((rec, cfg.faults[0].onset_s))
             if cfg.faults[0].ramp_s == 0:
-                constant.append((label, rec, cfg.faults[0].strength))
+                constant.append((label, rec, cfg.faults[0].strength, cfg.faults[0].onset_s))
     training = training_records(bank)
     summary = _calibrate_with(
         bank, free, faulty, settings, training,
