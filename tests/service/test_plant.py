@@ -315,3 +315,18 @@ def test_service_refuses_sources_that_do_not_fit_the_plant():
     with pytest.raises(ServiceError, match="speed"):
         PlantService(plant, [source], speed=-1)
     plant.close()
+
+
+def test_the_demo_plan_draws_each_fault_from_its_own_range():
+    from nnfdi.service.opcua import demo_plan
+
+    plan = demo_plan(
+        60, 1200.0, seed=4, faulty_share=0.5, faults={"f7": (0.8, 0.9), "f1": (0.5, 0.6)}
+    )
+    profiles = [v.fault for v in plan if v.fault is not None]
+    assert len(profiles) == 30 and {p.fault for p in profiles} == {"f1", "f7"}
+    for p in profiles:
+        low, high = {"f7": (0.8, 0.9), "f1": (0.5, 0.6)}[p.fault]
+        assert low <= p.strength <= high
+    default = [v.fault for v in demo_plan(60, 1200.0, seed=4, faulty_share=0.5, faults=["f7"])]
+    assert all(0.5 <= p.strength <= 1.0 for p in default if p is not None)

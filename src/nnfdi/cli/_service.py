@@ -131,13 +131,13 @@ def opcua_server(
     FILE` then monitors them.
     """
     from nnfdi.service.opcua import DEMO_FAULTS, run_demo_server
-    from nnfdi.service.sources import demo_faults
+    from nnfdi.service.sources import bank_demo_faults
 
     columns, faults, bank_name = ("CV", "P1", "P2", "T1", "X", "F"), DEMO_FAULTS, "bank"
     if bank is not None:
         b = load_bank(bank)
         columns = ("CV", "P1", "P2", "T1", *b.outputs)
-        faults = demo_faults([str(x) for x in b.fault_labels], b.outputs)
+        faults = bank_demo_faults(b, (0.5, 1.0))
         bank_name = str(bank.resolve())
     run_demo_server(demo, columns, port=port, speed=speed, duration_s=duration, seed=seed,
                     host=host, faults=faults, config_path=write_config, bank=bank_name,

@@ -1039,8 +1039,9 @@ def demo_plan(
     faulty_share : float
         Share of faulty valves in [0, 1] (at least one when positive and n > 1;
         the first valve stays fault-free then, as a reference).
-    faults : iterable of str
-        Faults to draw from (abrupt, strength 0.5 .. 1.0).
+    faults : iterable of str, or mapping of str to (float, float)
+        Faults to draw from (abrupt, strength 0.5 .. 1.0), or each fault with
+        its own strength range (:func:`nnfdi.service.sources.demo_strength_ranges`).
 
     Returns
     -------
@@ -1053,6 +1054,7 @@ def demo_plan(
         raise ValueError(f"the demo needs at least one valve, got {n_valves}")
     if not 0.0 <= faulty_share <= 1.0:
         raise ValueError(f"faulty_share must be in [0, 1], got {faulty_share!r}")
+    ranges = dict(faults) if isinstance(faults, Mapping) else {}
     faults = list(faults)
     width = max(3, len(str(n_valves)))
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 17]))
@@ -1068,7 +1070,8 @@ def demo_plan(
         if i in faulty and faults:
             fault = faults[int(rng.integers(len(faults)))]
             onset = float(np.floor(rng.uniform(0.2, 0.7) * duration_s))
-            strength = float(np.round(rng.uniform(0.5, 1.0), 2))
+            low, high = ranges.get(fault, (0.5, 1.0))
+            strength = float(np.clip(np.round(rng.uniform(low, high), 2), low, high))
             profile = FaultProfile(fault, strength, onset_s=onset)
         plan.append(DemoValve(f"V{i + 1:0{width}d}", int(rng.integers(2**31 - 1)), profile))
     return plan
@@ -1265,9 +1268,11 @@ def run_demo_server(
         Address to listen on (default localhost only: the server has no security).
     faulty_share : float
         Share of faulty valves.
-    faults : iterable of str
+    faults : iterable of str, or mapping of str to (float, float)
         Faults to draw from (default :data:`DEMO_FAULTS`; with a bank, pass
-        ``nnfdi.service.sources.demo_faults(bank.fault_labels, bank.outputs)``).
+        ``demo_strength_ranges(demo_faults(bank.fault_labels, bank.outputs),
+        limits, (0.5, 1.0))`` of :mod:`nnfdi.service.sources`, whose limits are
+        the bank's detection limits, to draw each fault's size from its limit on).
     config_path : str or Path, optional
         Write there a plant configuration that monitors these valves
         (:func:`demo_config_toml`), for ``nnfdi serve --config``.

@@ -63,8 +63,7 @@ from .sources import (
     SimulatorSource,
     SourceError,
     ValveConfig,
-    demo_faults,
-    demo_strength_ranges,
+    bank_demo_faults,
 )
 
 __all__ = [
@@ -909,11 +908,7 @@ def demo_plant(bank, n_valves, duration_s=3600.0, seed=0, faulty_share=0.25, eve
     valves = [ValveConfig(f"V{j + 1:0{width}d}", "default", "demo") for j in range(n_valves)]
     plant = Plant(valves, {"default": bank}, alarm_settings=alarm_settings, events=events,
                   state_dir=state_dir, **plant_options)  # fmt: skip
-    from nnfdi.fdi.base import bank_outputs
-
-    faults = demo_faults([str(x) for x in bank.fault_labels], bank_outputs(bank))
-    section = (getattr(bank, "calibration", None) or {}).get("fdi") or {}
-    ranges = demo_strength_ranges(faults, (section.get("detection_limits") or {}).get("limits"))
+    ranges = bank_demo_faults(bank)
     source = SimulatorSource("demo", valves, plant.signal_columns, duration_s=duration_s,
                              seed=seed, faulty_share=faulty_share, faults=list(ranges),
                              strength_ranges=ranges, jobs=jobs)  # fmt: skip

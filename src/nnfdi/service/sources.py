@@ -42,6 +42,7 @@ __all__ = [
     "CsvReplaySource",
     "SimulatorSource",
     "SourceError",
+    "bank_demo_faults",
     "demo_faults",
     "demo_strength_ranges",
 ]
@@ -299,6 +300,25 @@ def demo_strength_ranges(faults, detection_limits=None, strength_range=(0.3, 1.0
         if limit is not None and float(limit) <= hi:
             ranges[fault] = (max(lo, float(limit)), hi)
     return ranges
+
+
+def bank_demo_faults(bank, strength_range=(0.3, 1.0)):
+    """The faults a demo of ``bank`` injects, each with its strength range.
+
+    :func:`demo_faults` of the bank's models and outputs, with the ranges of
+    :func:`demo_strength_ranges` from the detection limits of its calibration
+    (``strength_range`` for each fault when it has none).
+
+    Returns
+    -------
+    dict of str to (float, float)
+    """
+    from nnfdi.fdi.base import bank_outputs
+
+    faults = demo_faults([str(x) for x in bank.fault_labels], bank_outputs(bank))
+    section = (getattr(bank, "calibration", None) or {}).get("fdi") or {}
+    limits = (section.get("detection_limits") or {}).get("limits")
+    return demo_strength_ranges(faults, limits, strength_range)
 
 
 @dataclass(frozen=True)
