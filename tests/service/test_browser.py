@@ -342,3 +342,24 @@ def test_screenshots_of_the_overview_and_the_valve_page(page, live, tmp_path):
     for png in (overview, valve):
         data = png.read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000, png
+
+
+def test_rearm_on_the_valve_page_restarts_the_decision(page, live):
+    # last in the file: it restarts V004's decision, which the pages above show
+    page.goto(live.url + "/valve/V004")
+    page.locator("[data-testid=operator]").fill("op-browser")
+    page.wait_for_selector("[data-testid=rearm]:not([hidden])", timeout=20_000)
+    before = live.plant.sessions["V004"].monitor.diagnosis.detection_time
+    page.locator("[data-testid=rearm-button]").click()
+    with _store(live) as store:
+        deadline = time.monotonic() + 5.0
+        while not store.events(valve="V004", kind="rearmed") and time.monotonic() < deadline:
+            time.sleep(0.05)
+        (event,) = store.events(valve="V004", kind="rearmed")
+    assert (event.alarm, event.user, str(event.state_from)) == (
+        "diagnosis",
+        "op-browser",
+        "detected",
+    )
+    after = live.plant.sessions["V004"].monitor.diagnosis
+    assert not after.detected or after.detection_time > before

@@ -144,6 +144,44 @@ def test_restart_from_the_state_folder_loses_no_event(tmp_path):
         assert [e.to_dict() for e in a.events()] == [e.to_dict() for e in b.events()]
 
 
+def test_rearm_clears_a_latched_detection_and_survives_a_restart(tmp_path):
+    bank = small_bank()
+    # valve B: f1 from 300 s, repaired at 450 s; the detection latches until re-armed
+    repaired = nnfdi.FaultProfile("f1", 1.0, onset_s=300.0, end_s=450.0)
+    records = [
+        nnfdi.simulate(900.0, f, noise=True, seed=60 + j) for j, f in enumerate(((), repaired))
+    ]
+    store, state = tmp_path / "ev.sqlite", tmp_path / "state"
+    plant = Plant(["A", "B"], bank, events=store, state_dir=state)
+    _run(plant, [r[r["t"] < 500.0] for r in records])
+    assert plant.sessions["B"].monitor.diagnosis.detected
+    with pytest.raises(KeyError):
+        plant.rearm("nope")
+    (event,) = plant.rearm("B", user="ana", comment="positioner replaced")
+    assert (event.alarm, event.kind, event.state_from, event.state_to) == (
+        "diagnosis",
+        "rearmed",
+        "detected",
+        "armed",
+    )
+    assert event.t == plant.t == 499.0 and "re-armed by ana: positioner replaced" in event.message
+    assert plant.sessions["A"].monitor.diagnosis.detected is False  # the other valve untouched
+    plant.close()
+    # a restart from the state folder: the samples up to the re-arm are not decided again
+    again = Plant(["A", "B"], bank, events=store, state_dir=state)
+    _run(again, [r[r["t"] >= 480.0] for r in records])
+    b = again.sessions["B"]
+    assert b.n_skipped == 20 and not b.monitor.diagnosis.detected
+    fault = {a["alarm"]: a for a in again.alarms("B")}.get("fault")
+    assert fault is None or fault["state"] in ("RTN_UNACK", "NORMAL")  # the condition cleared
+    again.close()
+    with EventStore(store, read_only=True) as events:
+        rearms = events.events(kind="rearmed")
+        kinds = [e.kind for e in events.events(valve="B", alarm="fault")]
+    assert [(e.valve, e.user, e.comment) for e in rearms] == [("B", "ana", "positioner replaced")]
+    assert kinds[0] == "raised" and kinds[-1] == "returned"
+
+
 def test_demo_injects_a_fault_that_leaves_the_past_unchanged():
     bank = small_bank()
     plant, source = demo_plant(bank, 4, duration_s=600.0, seed=3, faulty_share=0.5)

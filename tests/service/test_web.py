@@ -307,6 +307,26 @@ def test_acknowledge_by_post_changes_the_alarm_in_the_store(fresh):
         assert len(store.acknowledgements()) == 1
 
 
+def test_rearm_by_post_restarts_the_decision(fresh):
+    plant, source = fresh
+    http = TestClient(create_app(plant))
+    first = plant.sessions[FAULTY].monitor.diagnosis.detection_time
+    r = http.post(f"/api/valve/{FAULTY}/rearm", json={"user": "ana", "comment": "checked"})
+    assert r.status_code == 200
+    assert [(e["alarm"], e["kind"], e["user"]) for e in r.json()["events"]] == [
+        ("diagnosis", "rearmed", "ana")
+    ]
+    at = plant.t
+    assert not plant.sessions[FAULTY].monitor.diagnosis.detected
+    _step(plant, source, 60)  # f7 goes on: detected again, after the re-arm
+    again = plant.sessions[FAULTY].monitor.diagnosis
+    assert again.detected and again.detection_time > at > first
+    stored = http.get("/api/events", params={"kind": "rearmed"}).json()["events"]
+    assert [(e["valve"], e["comment"]) for e in stored] == [(FAULTY, "checked")]
+    assert http.post("/api/valve/nope/rearm").status_code == 404
+    assert http.post(f"/api/valve/{FAULTY}/rearm", json={"user": 5}).status_code == 400
+
+
 def test_shelve_and_unshelve_by_post(fresh):
     plant, source = fresh
     http = TestClient(create_app(plant))

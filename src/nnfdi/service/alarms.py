@@ -29,6 +29,7 @@ __all__ = [
     "AlarmStatus",
     "EVENT_KINDS",
     "QUALITY_EVENT",
+    "DIAGNOSIS_EVENT",
 ]
 
 #: Label of the decision before any fault (``nnfdi.fdi.base.FAULT_FREE``, written again here
@@ -36,6 +37,8 @@ __all__ = [
 FAULT_FREE = "fault-free"
 #: ``alarm`` field of the events that mark a suspended decision (data quality not ok).
 QUALITY_EVENT = "data-quality"
+#: ``alarm`` field of the events of the decision itself (an operator's re-arm).
+DIAGNOSIS_EVENT = "diagnosis"
 #: Kinds of :class:`AlarmEvent`.
 EVENT_KINDS = (
     "raised",
@@ -49,6 +52,7 @@ EVENT_KINDS = (
     "chattering",
     "suspended",
     "resumed",
+    "rearmed",
 )
 #: Tolerance [s] of the delays, the chatter window and the shelve expiry: times that are sums
 #: of sampling periods are not exact, so a delay of 10 s is met 10 s - 1 us after its start.
@@ -177,11 +181,13 @@ class AlarmSettings:
         object.__setattr__(self, "chatter_count", int(count))
         name = self.detection_alarm
         if name is not None and (
-            not isinstance(name, str) or not name or name in (FAULT_FREE, QUALITY_EVENT)
+            not isinstance(name, str)
+            or not name
+            or name in (FAULT_FREE, QUALITY_EVENT, DIAGNOSIS_EVENT)
         ):
             raise AlarmError(
-                f"detection_alarm must be None or a name other than {FAULT_FREE!r} and "
-                f"{QUALITY_EVENT!r}, got {name!r}"
+                f"detection_alarm must be None or a name other than {FAULT_FREE!r}, "
+                f"{QUALITY_EVENT!r} and {DIAGNOSIS_EVENT!r}, got {name!r}"
             )
 
     def to_dict(self) -> dict:
@@ -235,8 +241,11 @@ class AlarmEvent:
         ``acknowledged``, ``returned`` (to RTN_UNACK), ``cleared`` (from
         ACKNOWLEDGED to NORMAL), ``shelved``, ``unshelved``,
         ``removed-from-service``, ``returned-to-service``, ``chattering``
-        (state unchanged), and ``suspended`` / ``resumed`` for the decision
-        (``alarm`` is ``QUALITY_EVENT``, the states are data-quality states).
+        (state unchanged), ``suspended`` / ``resumed`` for the decision
+        (``alarm`` is ``QUALITY_EVENT``, the states are data-quality states),
+        and ``rearmed`` when an operator re-arms the decision (``alarm`` is
+        ``DIAGNOSIS_EVENT``, the states ``detected`` or ``not detected`` and
+        ``armed``).
     state_from, state_to : str
         ISA-18.2 states (:class:`AlarmState` values).
     probability, confidence : float
@@ -512,6 +521,35 @@ class AlarmHandler:
         self._evaluate(decision, t, events)
         return events
 
+    def rearmed(self, t, user=None, comment=None) -> list[AlarmEvent]:
+        """The event of an operator's re-arm of the decision (the monitor restarts then).
+
+        The alarms keep their states: the detection alarm's condition clears at
+        the next decision that detects nothing, and it then returns to normal
+        as any alarm does (after its off-delay).
+
+        Parameters
+        ----------
+        t : float
+            Time [s] of the re-arm.
+        user, comment : str, optional
+
+        Returns
+        -------
+        list of AlarmEvent
+            One ``rearmed`` event.
+        """
+        events = []
+        t = self._advance(t, "re-arm", events)
+        before = "detected" if self._last is not None and self._last.detected else "not detected"
+        text = "diagnosis re-armed" + (f" by {user}" if user else "")
+        text += f": {comment}" if comment else ""
+        events.append(
+            AlarmEvent(t, self.valve, DIAGNOSIS_EVENT, "rearmed", before, "armed",
+                       message=f"{self.valve}: {text}", user=user, comment=comment)
+        )  # fmt: skip
+        return events
+
     def _quality_event(self, t, kind, before, after, text):
         return AlarmEvent(
             t, self.valve, QUALITY_EVENT, kind, before, after, message=f"{self.valve}: {text}"
@@ -761,7 +799,11 @@ class AlarmHandler:
         return t
 
     def _check_name(self, name):
-        if not isinstance(name, str) or not name or name in (FAULT_FREE, QUALITY_EVENT):
+        if (
+            not isinstance(name, str)
+            or not name
+            or name in (FAULT_FREE, QUALITY_EVENT, DIAGNOSIS_EVENT)
+        ):
             raise AlarmError(f"{self.valve}: no alarm {name!r}")
         if self.labels is not None and name not in self.labels:
             if name != self.settings.detection_alarm:

@@ -12,8 +12,9 @@ while the monitor writes). Schema version 1:
 - ``acknowledgements``: t, valve, alarm, user, comment; unique per (valve, t,
   alarm);
 - ``shelving``: t, valve, alarm, action (``shelved``, ``unshelved``,
-  ``removed-from-service``, ``returned-to-service``), until_t, user, reason;
-  unique per (valve, t, alarm, action).
+  ``removed-from-service``, ``returned-to-service``, and ``rearmed``, an
+  operator's re-arm of the decision), until_t, user, reason; unique per
+  (valve, t, alarm, action).
 
 Each :meth:`EventStore.append` is one transaction, and an event already stored
 (the same valve, time, alarm and kind) is left as it is, so a restarted
@@ -38,7 +39,8 @@ STORE_FORMAT = "nnfdi-events"
 SCHEMA_VERSION = 1
 
 _TABLES = ("events", "acknowledgements", "shelving")
-_SHELVING_KINDS = ("shelved", "unshelved", "removed-from-service", "returned-to-service")
+# operator actions whose user and reason go to the ``shelving`` table
+_SHELVING_KINDS = ("shelved", "unshelved", "removed-from-service", "returned-to-service", "rearmed")
 _FLOATS = ("probability", "confidence", "strength", "strength_low", "strength_high")
 _EVENT_COLUMNS = ("t", "valve", "alarm", "kind", "state_from", "state_to", *_FLOATS, "message")
 _SCHEMA = """

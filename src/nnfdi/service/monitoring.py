@@ -91,6 +91,7 @@ class MonitoringSession:
         self.n_skipped = 0
         self.n_events = 0
         self._since_checkpoint = 0
+        self._rearmed_at = None  # samples up to a re-arm are not decided again after a restart
         if self.state_path is not None and self.state_path.exists():
             extra = self.monitor.load_state(self.state_path) or {}
             if extra.get("valve") != valve or "alarms" not in extra:
@@ -98,13 +99,14 @@ class MonitoringSession:
                     f"{self.state_path}: state of valve {extra.get('valve')!r}, not {valve!r}"
                 )
             self.alarms = AlarmHandler.from_state_dict(extra["alarms"])
+            self._rearmed_at = extra.get("rearmed_at")
             self.resumed = True
         self.store = None if events is None else EventStore(events)
 
     @property
     def last_t(self):
-        """float or None: time of the last sample processed (s)."""
-        return self.monitor.last_t
+        """float or None: time of the last sample processed, or of the last re-arm (s)."""
+        return self.monitor.last_t if self.monitor.last_t is not None else self._rearmed_at
 
     def update(self, sample):
         """Process one sample: decisions, alarm events, storage and checkpoint.
@@ -122,7 +124,7 @@ class MonitoringSession:
         events : list of AlarmEvent
             The alarm events of those decisions.
         """
-        last = self.monitor.last_t
+        last = self.monitor.last_t if self.monitor.last_t is not None else self._rearmed_at
         if last is not None and _sample_time(sample) <= last:
             self.n_skipped += 1
             return [], []
@@ -139,6 +141,34 @@ class MonitoringSession:
             self.checkpoint()
         return decisions, events
 
+    def rearm(self, t, user=None, comment=None):
+        """Re-arm the decision after the valve was repaired: the monitor starts afresh.
+
+        A detection latches (the decision block's rule); re-arming clears it.
+        The monitor is reset (its regressors refill from the next samples, as
+        at a start), the alarms keep their states and follow the fresh
+        decisions, and the state file is written at once, so that a restart
+        does not bring the old detection back.
+
+        Parameters
+        ----------
+        t : float
+            Time [s] of the re-arm, not before the last sample's.
+        user, comment : str, optional
+
+        Returns
+        -------
+        list of AlarmEvent
+            The ``rearmed`` event (stored when the session has a store).
+        """
+        events = self.alarms.rearmed(t, user=user, comment=comment)
+        self.monitor.reset()
+        self._rearmed_at = float(t)
+        self.record(events)
+        if self.state_path is not None:
+            self.checkpoint()
+        return events
+
     def record(self, events):
         """Store operator events (from ``alarms.acknowledge``, ``alarms.shelve``, ...)."""
         events = list(events)
@@ -152,7 +182,8 @@ class MonitoringSession:
         self._since_checkpoint = 0
         if self.state_path is None:
             return None
-        extra = {"valve": self.valve, "alarms": self.alarms.state_dict()}
+        extra = {"valve": self.valve, "alarms": self.alarms.state_dict(),
+                 "rearmed_at": self._rearmed_at}  # fmt: skip
         return self.monitor.save_state(self.state_path, extra=extra)
 
     def summary(self):

@@ -808,6 +808,24 @@ class Plant:
         """Unshelve an alarm; see :meth:`acknowledge`."""
         return self._operator(valve, "unshelve", alarm, user=user)
 
+    def rearm(self, valve, user=None, comment=None):
+        """Re-arm a valve's decision at the plant's current time (after a repair).
+
+        See :meth:`nnfdi.service.MonitoringSession.rearm`: the latched detection
+        clears, the monitor starts afresh, the ``rearmed`` event goes to the store.
+
+        Raises
+        ------
+        KeyError
+            An unknown valve.
+        """
+        i = self._index(valve)
+        with self._lock:
+            events = self._sessions[i].rearm(self._now(), user=user, comment=comment)
+            if events:
+                self.store.append(events)
+            return events
+
     # ---- events
 
     def events(self, valve=None, kind=None, alarm=None, since=None, until=None, limit=500):

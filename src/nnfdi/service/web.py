@@ -33,6 +33,7 @@ JSON API
 ``GET /api/events?valve=&kind=&alarm=&since=&until=&limit=``,
 ``POST /api/valve/{valve}/alarms/{alarm}/acknowledge`` (``{user, comment}``),
 ``.../shelve`` (``{duration_s, user, reason}``), ``.../unshelve`` (``{user}``),
+``POST /api/valve/{valve}/rearm`` (``{user, comment}``: re-arm the decision),
 ``POST /api/demo/inject`` (``{valve, fault, strength, onset_s, ramp_s}``, demo only),
 and ``GET /api/stream``, server-sent events after each cycle: the overview, or
 with ``?valve=V`` the valve's state and its samples since the last event.
@@ -445,6 +446,18 @@ def create_app(
     )
 
     @handle
+    async def api_rearm(request):
+        """Re-arm a valve's decision (the latched detection clears)."""
+        valve = request.path_params["valve"]
+        check_valve(valve)
+        body = await _body(request, {"user": text, "comment": text})
+        events = plant.rearm(valve, user=body.get("user"), comment=body.get("comment"))
+        return _JSON(
+            {"valve": valve, "events": [_event(e) for e in events],
+             "alarms": plant.alarms(valve), "cycle": plant.cycle, "t": plant.t}
+        )  # fmt: skip
+
+    @handle
     async def api_inject(request):
         """Inject a fault into a simulated valve of the demo."""
         number = (int, float)
@@ -546,6 +559,7 @@ def create_app(
         Route(alarm_path + "/acknowledge", api_acknowledge, methods=["POST"]),
         Route(alarm_path + "/shelve", api_shelve, methods=["POST"]),
         Route(alarm_path + "/unshelve", api_unshelve, methods=["POST"]),
+        Route("/api/valve/{valve}/rearm", api_rearm, methods=["POST"]),
     ]
     if demo is not None:
         routes.append(Route("/api/demo/inject", api_inject, methods=["POST"]))

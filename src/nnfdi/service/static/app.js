@@ -493,6 +493,7 @@
       $("[data-testid=fact-growth]").textContent = finite(d.growth_per_hour)
         ? (d.growth_per_hour >= 0 ? "+" : "") + num(d.growth_per_hour, 3) + " /h" : "–";
       $("[data-testid=fact-detected]").textContent = fmtTime(d.detection_time);
+      $("[data-testid=rearm]").hidden = !finite(d.detection_time);
       var cands = $("[data-testid=fact-candidates]");
       cands.textContent = d.candidates && d.candidates.length ? d.candidates.join(", ") : "–";
       cands.className = "fact-value small";
@@ -747,6 +748,21 @@
         scheduleDraw();
       });
     }
+
+    $("[data-testid=rearm-button]").addEventListener("click", function () {
+      var button = $("[data-testid=rearm-button]");
+      var err = $("[data-testid=action-error]");
+      err.hidden = true;
+      button.disabled = true;
+      api("POST", base + "/rearm", { user: operator() }).then(function (res) {
+        actedAt = res.cycle;
+        alarms(res.alarms);
+        return refresh();
+      }).catch(function (e) {
+        err.textContent = "re-arm: " + e.message;
+        err.hidden = false;
+      }).then(function () { button.disabled = false; });
+    });
 
     $("[data-testid=inject-form]").addEventListener("submit", function (ev) {
       ev.preventDefault();
