@@ -21,7 +21,9 @@ Sections (``--sections``, default all):
   this simulator), the size error and the interval's coverage; the tables
   and a figure are written to ``--out``.
 - ``speed``: one stream through ``Diagnoser.monitor().update`` with the
-  strength-aware bank (size estimation included), and ``Diagnoser.run``.
+  strength-aware bank (size estimation included), and ``Diagnoser.run``;
+  ``--bank FOLDER`` times a calibrated bank of one's own instead (for
+  example the default bank of ``nnfdi train`` and ``nnfdi calibrate``).
 
 ``--outputs X,F,Ps`` trains the banks with the chamber-pressure output Ps'
 (use another ``--out``); the sweep then also covers f14. ``--fault-models
@@ -217,6 +219,7 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=20000)
     parser.add_argument("--outputs", default="X,F", help="X,F or X,F,Ps")
     parser.add_argument("--fault-models", default="strength,fixed", help="banks to train")
+    parser.add_argument("--bank", help="speed: time this calibrated bank instead")
     args = parser.parse_args()
     sections = [s for s in args.sections.split(",") if s]
     unknown = set(sections) - set(SECTIONS)
@@ -224,11 +227,16 @@ def main() -> None:
         parser.error(f"unknown sections {sorted(unknown)}; choose from {SECTIONS}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    own = args.bank is not None and "speed" in sections
     banks = (
         _banks(out, args.jobs, args.outputs, args.fault_models.split(","))
-        if {"train", "sweep", "speed"} & set(sections)
+        if {"train", "sweep"} & set(sections) or ("speed" in sections and not own)
         else {}
     )
+    if own:
+        from nnfdi.nn import load_bank
+
+        banks = {**banks, "strength": load_bank(args.bank)}
     if "models" in sections:
         section_models(args.seeds)
     if "sweep" in sections:
