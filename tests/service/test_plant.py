@@ -368,3 +368,26 @@ def test_the_demo_plan_draws_each_fault_from_its_own_range():
         assert low <= p.strength <= high
     default = [v.fault for v in demo_plan(60, 1200.0, seed=4, faulty_share=0.5, faults=["f7"])]
     assert all(0.5 <= p.strength <= 1.0 for p in default if p is not None)
+
+
+def test_a_cached_demo_bank_without_detection_limits_is_calibrated_again(tmp_path, monkeypatch):
+    import copy
+
+    from _banks import CALIBRATION
+    from nnfdi.service.runner import demo_bank
+
+    bank = copy.deepcopy(small_bank())
+    del bank.calibration["fdi"]["detection_limits"]  # as an earlier nnfdi calibrated it
+    bank.save(tmp_path / "demo")
+    calibrate = nnfdi.calibrate
+    monkeypatch.setattr(nnfdi, "calibrate", lambda b, jobs=None: calibrate(b, CALIBRATION))
+    monkeypatch.setattr(nnfdi, "train", lambda *a, **k: pytest.fail("the bank was trained again"))
+    loaded, folder, trained = demo_bank(tmp_path / "demo")
+    assert not trained and folder == tmp_path / "demo"
+    assert loaded.calibration["fdi"]["detection_limits"]["limits"].keys() == {"f1", "f7"}
+    again, _, trained = demo_bank(tmp_path / "demo")  # now it has them: loaded as it is
+    assert not trained
+    assert (
+        again.calibration["fdi"]["detection_limits"]
+        == loaded.calibration["fdi"]["detection_limits"]
+    )

@@ -267,7 +267,9 @@ def demo_bank(folder=None, jobs=None, progress=None):
     folder : Path
     trained : bool
         The bank was trained now (the defaults of ``nnfdi train`` and
-        ``nnfdi calibrate``, a few minutes on 2 cores).
+        ``nnfdi calibrate``, a few minutes on 2 cores). A cached bank whose
+        calibration lacks the detection limits (an earlier nnfdi's) is
+        calibrated again, not trained.
     """
     import os
     from pathlib import Path
@@ -281,7 +283,18 @@ def demo_bank(folder=None, jobs=None, progress=None):
     folder = Path(folder)
     if (folder / "bank.json").is_file():
         bank = load_bank(folder)
-        if getattr(bank, "calibration", None):
+        section = (getattr(bank, "calibration", None) or {}).get("fdi") or {}
+        if section.get("detection_limits"):
+            return bank, folder, False
+        if section:
+            # calibrated by an nnfdi that kept no detection limits, from which the demo draws
+            # its faults' sizes: calibrated again (under a minute), not trained again
+            if progress is not None:
+                progress("calibrating the demo bank", 0, 1)
+            bank = nnfdi.calibrate(bank, jobs=jobs)
+            if progress is not None:
+                progress("calibrating the demo bank", 1, 1)
+            bank.save(folder)
             return bank, folder, False
 
     def trained(done, total, what=""):
