@@ -1270,9 +1270,8 @@ def run_demo_server(
         Share of faulty valves.
     faults : iterable of str, or mapping of str to (float, float)
         Faults to draw from (default :data:`DEMO_FAULTS`; with a bank, pass
-        ``demo_strength_ranges(demo_faults(bank.fault_labels, bank.outputs),
-        limits, (0.5, 1.0))`` of :mod:`nnfdi.service.sources`, whose limits are
-        the bank's detection limits, to draw each fault's size from its limit on).
+        ``nnfdi.service.sources.bank_demo_faults(bank, (0.5, 1.0))``: the
+        faults it can show, each drawn from its detection limit on).
     config_path : str or Path, optional
         Write there a plant configuration that monitors these valves
         (:func:`demo_config_toml`), for ``nnfdi serve --config``.

@@ -387,12 +387,12 @@ class SimulatorSource:
         if not 0.0 <= faulty_share <= 1.0:
             raise SourceError(f"faulty_share must be in [0, 1]; got {faulty_share!r}")
         ranges = {} if strength_ranges is None else dict(strength_ranges)
-        for name, bounds in [("strength_range", strength_range)] + [
+        for what, bounds in [("strength_range", strength_range)] + [
             (f"strength_ranges[{f!r}]", r) for f, r in ranges.items()
         ]:
             lo, hi = (float(x) for x in bounds)
             if not 0.0 < lo <= hi <= 1.0:
-                raise SourceError(f"{name} must be within (0, 1]; got {bounds!r}")
+                raise SourceError(f"{what} must be within (0, 1]; got {bounds!r}")
         lo, hi = (float(x) for x in strength_range)
         self.duration_s = float(duration_s)
         self.seed = int(seed)
