@@ -124,7 +124,7 @@ class MonitoringSession:
         events : list of AlarmEvent
             The alarm events of those decisions.
         """
-        last = self.monitor.last_t if self.monitor.last_t is not None else self._rearmed_at
+        last = self.last_t
         if last is not None and _sample_time(sample) <= last:
             self.n_skipped += 1
             return [], []
