@@ -13,6 +13,8 @@ __all__ = [
     "CHECKPOINT_EVERY",
     "DEMO_DURATION_S",
     "DEMO_FAULTY_SHARE",
+    "DEMO_LIMIT_MARGIN",
+    "DEMO_STRENGTH_RANGE",
     "DEMO_SPEED",
     "SERVICE_PORT",
     "PLANT_HOLDOUT",
@@ -30,6 +32,9 @@ __all__ = [
     "OUTPUT_LAGS",
     "PRESSURE_TAPS",
     "RECORD_DURATION_S",
+    "REFERENCE_COMBINE_RESTARTS",
+    "REFERENCE_N_RESTARTS",
+    "REFERENCE_RECORDS",
     "SEPARATE_OUTPUTS",
     "THRESHOLD_KAPPA",
 ]
@@ -46,10 +51,16 @@ SEPARATE_OUTPUTS = True
 #: The flow network (and any later one) also takes the position X(t).
 FLOW_FROM_POSITION = True
 #: Past samples of the one-step predictors of P1 and P2 whose predictions join the regressors.
-PRESSURE_TAPS = 20
+PRESSURE_TAPS = 60
 #: Networks trained per output, and what becomes of them ("best" or "mean").
 N_RESTARTS = 1
 COMBINE_RESTARTS = "best"
+#: NNFM(0), the reference model whose residuals set the thresholds, is trained with more
+#: care than the faulty models: networks per output, what becomes of them, and noisy records
+#: per excitation (each with its own noise).
+REFERENCE_N_RESTARTS = 3
+REFERENCE_COMBINE_RESTARTS = "mean"
+REFERENCE_RECORDS = 2
 
 # ---- the training records of each model
 #: Length of each simulated record [s].
@@ -94,3 +105,9 @@ DEMO_SPEED = 10.0
 DEMO_DURATION_S = 3600.0
 #: Share of the demo's valves given a fault at a random time and size.
 DEMO_FAULTY_SHARE = 0.25
+#: Range of the demo's fault strengths, for a bank without detection limits.
+DEMO_STRENGTH_RANGE = (0.3, 1.0)
+#: Factor over a fault's calibrated detection limit from which the demo draws its strength.
+#: The limit is the smallest calibrated strength that was detected, in one run: near it a
+#: fault is found or missed by the operating point and the noise, so the demo keeps clear.
+DEMO_LIMIT_MARGIN = 1.25

@@ -9,6 +9,7 @@ import pytest
 
 import nnfdi
 from _banks import small_bank
+from nnfdi.defaults import DEMO_LIMIT_MARGIN
 from nnfdi.service import (
     AlarmState,
     EventStore,
@@ -204,21 +205,27 @@ def test_demo_injects_a_fault_that_leaves_the_past_unchanged():
     plant.close()
 
 
-def test_demo_draws_each_fault_from_the_banks_detection_limit_on(monkeypatch):
+def test_demo_draws_each_fault_clear_of_the_banks_detection_limit(monkeypatch):
     from nnfdi.service.sources import demo_strength_ranges
 
     assert demo_strength_ranges(["f1", "f7"]) == {"f1": (0.3, 1.0), "f7": (0.3, 1.0)}
     limits = {"f1": None, "f7": 0.8, "f9": 0.2, "f2": 1.0}
-    ranges = demo_strength_ranges(["f1", "f7", "f9", "f2", "f3"], limits, (0.3, 0.9))
+    ranges = demo_strength_ranges(["f1", "f7", "f9", "f2", "f3"], limits, (0.3, 0.9), margin=1.0)
     # f1 is detected at no strength and f2 only above the range: left out; f3 has no limit
     assert ranges == {"f7": (0.8, 0.9), "f9": (0.3, 0.9), "f3": (0.3, 0.9)}
+    # the margin lifts the low end over the limit, never past the high end
+    ranges = demo_strength_ranges(["f7", "f9", "f2"], limits, (0.3, 1.0), margin=1.2)
+    assert ranges == {"f7": (pytest.approx(0.96), 1.0), "f9": (0.3, 1.0), "f2": (1.0, 1.0)}
+    with pytest.raises(ValueError, match="margin must be >= 1"):
+        demo_strength_ranges(["f7"], limits, margin=0.9)
     bank = small_bank()
     section = bank.calibration["fdi"]
-    monkeypatch.setitem(section, "detection_limits", {"limits": {"f1": None, "f7": 0.8}})
+    monkeypatch.setitem(section, "detection_limits", {"limits": {"f1": None, "f7": 0.6}})
     plant, source = demo_plant(bank, 40, duration_s=600.0, seed=3, faulty_share=0.5)
     injected = [f for fs in source.injected.values() for f in fs]
     assert len(injected) == 20 and source.faults == ["f7"]
-    assert all(f.fault == "f7" and 0.8 <= f.strength <= 1.0 for f in injected)
+    low = 0.6 * DEMO_LIMIT_MARGIN
+    assert all(f.fault == "f7" and low <= f.strength <= 1.0 for f in injected)
     plant.close()
     with pytest.raises(SourceError, match=r"strength_ranges\['f7'\] must be within"):
         SimulatorSource("s", [ValveConfig("V001")], COLUMNS, strength_ranges={"f7": (0.5, 1.2)})

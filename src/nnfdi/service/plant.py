@@ -52,6 +52,8 @@ from nnfdi.defaults import (
     CHECKPOINT_EVERY,
     DEFAULT_SCHEME,
     DEFAULT_WINDOW_S,
+    DEMO_DURATION_S,
+    DEMO_FAULTY_SHARE,
     DETECTION_CONFIRMATION,
 )
 
@@ -893,8 +895,9 @@ def _status_dict(s):
             "since": s.since, "until_t": s.until_t}  # fmt: skip
 
 
-def demo_plant(bank, n_valves, duration_s=3600.0, seed=0, faulty_share=0.25, events=None,
-               state_dir=None, alarm_settings=None, jobs=1, **plant_options):  # fmt: skip
+def demo_plant(bank, n_valves, duration_s=DEMO_DURATION_S, seed=0, faulty_share=DEMO_FAULTY_SHARE,
+               events=None, state_dir=None, alarm_settings=None, jobs=1,
+               **plant_options):  # fmt: skip
     """A plant of ``n_valves`` simulated valves on one bank, some of them faulty.
 
     Parameters
@@ -902,7 +905,7 @@ def demo_plant(bank, n_valves, duration_s=3600.0, seed=0, faulty_share=0.25, eve
     bank : ModelBank or ComposedBank
         A calibrated bank; the demo injects only faults it has a model of and
         can observe (:func:`~nnfdi.service.sources.demo_faults`), at strengths
-        from the detection limit its calibration measured on
+        clear of the detection limit its calibration measured
         (:func:`~nnfdi.service.sources.demo_strength_ranges`).
     n_valves : int
     duration_s, seed, faulty_share :

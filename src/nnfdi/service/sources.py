@@ -36,6 +36,13 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from nnfdi.defaults import (
+    DEMO_DURATION_S,
+    DEMO_FAULTY_SHARE,
+    DEMO_LIMIT_MARGIN,
+    DEMO_STRENGTH_RANGE,
+)
+
 __all__ = [
     "SignalSource",
     "ValveConfig",
@@ -268,8 +275,9 @@ def demo_faults(labels, outputs=("X", "F")):
     return [x for x in labels if re.fullmatch(r"f\d+", x) and x not in hidden]
 
 
-def demo_strength_ranges(faults, detection_limits=None, strength_range=(0.3, 1.0)):
-    """The strength range a demo draws each fault from: from the bank's detection limit on.
+def demo_strength_ranges(faults, detection_limits=None, strength_range=DEMO_STRENGTH_RANGE,
+                         margin=DEMO_LIMIT_MARGIN):  # fmt: skip
+    """The strength range a demo draws each fault from: clear of the bank's detection limit.
 
     Parameters
     ----------
@@ -280,17 +288,24 @@ def demo_strength_ranges(faults, detection_limits=None, strength_range=(0.3, 1.0
         (:func:`nnfdi.fdi.learn_detection_limits`): the smallest strength of its
         calibration runs from which it detects each fault. Without it, every
         fault takes ``strength_range``.
-    strength_range : (float, float), default (0.3, 1.0)
+    strength_range : (float, float), default ``nnfdi.defaults.DEMO_STRENGTH_RANGE``
+    margin : float, default ``nnfdi.defaults.DEMO_LIMIT_MARGIN``
+        Factor (>= 1) over the limit. The limit is one detected run on a grid of
+        strengths; a fault injected at it is found or missed by the operating
+        point and the noise.
 
     Returns
     -------
     dict of str to (float, float)
-        Per fault, ``(max(low, limit), high)``. A fault the bank detects at no
-        calibrated strength (limit None) or only above ``high`` is left out:
-        a demo valve with it would be faulty and shown normal, which is the
-        bank's sensitivity, not the service's doing.
+        Per fault, ``(min(high, max(low, margin * limit)), high)``. A fault the
+        bank detects at no calibrated strength (limit None) or only above
+        ``high`` is left out: a demo valve with it would be faulty and shown
+        normal, which is the bank's sensitivity, not the service's doing.
     """
     lo, hi = (float(x) for x in strength_range)
+    margin = float(margin)
+    if not margin >= 1.0:
+        raise ValueError(f"margin must be >= 1; got {margin!r}")
     ranges = {}
     for fault in faults:
         if detection_limits is None or fault not in detection_limits:
@@ -298,11 +313,11 @@ def demo_strength_ranges(faults, detection_limits=None, strength_range=(0.3, 1.0
             continue
         limit = detection_limits[fault]
         if limit is not None and float(limit) <= hi:
-            ranges[fault] = (max(lo, float(limit)), hi)
+            ranges[fault] = (min(hi, max(lo, margin * float(limit))), hi)
     return ranges
 
 
-def bank_demo_faults(bank, strength_range=(0.3, 1.0)):
+def bank_demo_faults(bank, strength_range=DEMO_STRENGTH_RANGE):
     """The faults a demo of ``bank`` injects, each with its strength range.
 
     :func:`demo_faults` of the bank's models and outputs, with the ranges of
@@ -345,15 +360,15 @@ class SimulatorSource:
     valves : list of ValveConfig
     columns : list of str
         ``CV, P1, P2, T1, X, F`` (a bank with ``Ps`` needs another source).
-    duration_s : float, default 3600.0
+    duration_s : float, default ``nnfdi.defaults.DEMO_DURATION_S``
         Length of the records [s].
     seed : int, default 0
-    faulty_share : float, default 0.25
+    faulty_share : float, default ``nnfdi.defaults.DEMO_FAULTY_SHARE``
         Share of the valves with a fault drawn at start.
     faults : sequence of str, optional
         Faults to draw from (default: f1 ... f19 but f8 and f14, which X and F
         do not show, see :func:`demo_faults`).
-    strength_range : (float, float), default (0.3, 1.0)
+    strength_range : (float, float), default ``nnfdi.defaults.DEMO_STRENGTH_RANGE``
     strength_ranges : mapping of str to (float, float), optional
         A range per fault instead of ``strength_range`` (a demo of a calibrated
         bank draws from its detection limits on, :func:`demo_strength_ranges`).
@@ -371,8 +386,9 @@ class SimulatorSource:
 
     realtime = False
 
-    def __init__(self, name, valves, columns, duration_s=3600.0, seed=0, faulty_share=0.25,
-                 faults=None, strength_range=(0.3, 1.0), strength_ranges=None, start_s=None,
+    def __init__(self, name, valves, columns, duration_s=DEMO_DURATION_S, seed=0,
+                 faulty_share=DEMO_FAULTY_SHARE, faults=None, strength_range=DEMO_STRENGTH_RANGE,
+                 strength_ranges=None, start_s=None,
                  jobs=1):  # fmt: skip
         from nnfdi.defaults import DEFAULT_START_S
 
