@@ -73,6 +73,53 @@ def test_model_settings_give_the_narx_parameters():
         ModelSettings(combine_restarts="median")
 
 
+def test_nnfm0_is_trained_with_more_care_than_the_faulty_models():
+    from nnfdi import defaults as D
+    from nnfdi.damadics.records import RecordSettings
+
+    model = ModelSettings()
+    assert model.reference_params() == {
+        "n_restarts": D.REFERENCE_N_RESTARTS,
+        "combine_restarts": D.REFERENCE_COMBINE_RESTARTS,
+    }
+    # at least reference_restarts: more restarts of every model give NNFM(0) as many
+    assert ModelSettings(n_restarts=5, combine_restarts="mean").reference_params() == {}
+    assert ModelSettings(n_restarts=5).reference_params() == {
+        "n_restarts": 5,
+        "combine_restarts": "mean",
+    }
+    assert ModelSettings(reference_restarts=1).reference_params() == {}
+    with pytest.raises(ValueError, match="reference_restarts"):
+        ModelSettings(reference_restarts=0)
+    with pytest.raises(ValueError, match="reference_combine_restarts"):
+        ModelSettings(reference_combine_restarts="median")
+    records = RecordSettings(excitations=("dgen", "multisine"), reference_records=2)
+    assert records.for_reference().excitations == ("dgen", "dgen", "multisine", "multisine")
+    # noise-free records of one excitation would repeat each other
+    quiet = RecordSettings(noise=False, reference_records=3)
+    assert quiet.for_reference() is quiet
+    with pytest.raises(ValueError, match="reference_records"):
+        RecordSettings(reference_records=0)
+
+
+def test_the_bank_gives_nnfm0_its_own_records_and_restarts():
+    from nnfdi.damadics.records import RecordSettings
+    from nnfdi.workflows import train_damadics_bank
+
+    model = ModelSettings(hidden_layer_sizes=(2,), epochs=2, pressure_taps=5, fault_models="fixed",
+                          reference_restarts=2)  # fmt: skip
+    records = RecordSettings(duration_s=200.0, noise=True, reference_records=2)
+    bank = train_damadics_bank("f7", model, records, random_state=3)
+    reference, faulty = (m.model for m in bank.models)
+    assert bank.models[0].data_settings["n_records"] == 2
+    assert bank.models[1].data_settings["n_records"] == 1
+    assert (reference.n_restarts, reference.combine_restarts) == (2, "mean")
+    assert faulty.n_restarts == 1
+    overrides = bank.settings["training"]["overrides"]
+    assert overrides == {"0": {"n_restarts": 2, "combine_restarts": "mean"}}
+    assert bank.settings["data"]["reference_records"] == 2
+
+
 def test_presets_change_the_defaults_and_refuse_unknown_names():
     from nnfdi.workflows import PRESETS, training_settings
 

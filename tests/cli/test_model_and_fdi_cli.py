@@ -6,6 +6,7 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
+from nnfdi import defaults as D
 from nnfdi.cli import app
 from nnfdi.damadics import profile_for_mode, simulate
 from nnfdi.nn import ModelBank
@@ -152,11 +153,11 @@ def test_train_from_a_folder_of_records(tmp_path):
                                  str(folder), "--no-flow-from-position"])  # fmt: skip
     assert result.exit_code == 0, result.output
     (model,) = ModelBank.load(plain).models
-    assert not model.model.flow_from_position and model.model.pressure_taps_ == 20
+    assert not model.model.flow_from_position and model.model.pressure_taps_ == D.PRESSURE_TAPS
     # inputs at lags 0-2, X and F at t-1, predicted P1 and P2 at lags 0-2
     assert [n.n_features_in_ for n in model.model.networks_] == [20, 20]
     result = runner.invoke(app, ["train", "--out", str(plain), "--faults", "none", "--data",
-                                 str(folder), "--pressure-taps", "0",
+                                 str(folder), "--pressure-taps", "0", "--reference-restarts", "1",
                                  "--restarts", "2", "--combine-restarts", "mean"])  # fmt: skip
     assert result.exit_code == 0, result.output
     (model,) = ModelBank.load(plain).models
@@ -183,7 +184,7 @@ def test_train_from_a_folder_of_records(tmp_path):
 def test_select_structure_table(tmp_path):
     out = tmp_path / "table3.csv"
     result = runner.invoke(app, ["select-structure", "--structures", "2,2", "4,2", "--out",
-                                 str(out), "--duration", "300"])  # fmt: skip
+                                 str(out), "--duration", "600"])  # fmt: skip
     assert result.exit_code == 0, result.output
     table = pd.read_csv(out)
     assert list(table["structure"]) == ["(2, 2, 2)", "(4, 2, 2)"]

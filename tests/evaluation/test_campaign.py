@@ -305,8 +305,9 @@ def test_a_failed_model_names_its_bank_and_a_rerun_takes_the_rest_from_the_cache
     from nnfdi.campaign import train_banks
 
     good = {"faults": "f1", "model": _tiny(), "records": _records(3), "random_state": 3}
-    bad = {"faults": "none", "model": _tiny(), "records": _records(3, duration_s=24.0)}
-    banks = [("good", good), ("short", bad)]  # 4 s of record: nothing to learn from
+    bad = {"faults": "none", "model": _tiny(),
+           "records": _records(3, duration_s=24.0, reference_records=1)}  # fmt: skip
+    banks = [("good", good), ("short", bad)]  # 4 s of one record: nothing to learn from
     first = train_banks(banks, out=tmp_path, retries=1)
     assert not first.ok and first.missing == ["short"] and list(first.paths) == ["good"]
     (failure,) = first.failures

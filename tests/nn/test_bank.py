@@ -328,6 +328,40 @@ def test_train_bank_passes_restarts_to_every_model(tmp_path):
         toy_bank(records_for, [0], lm_params=LM, combine_restarts="median")
 
 
+def test_one_model_trains_with_settings_of_its_own(tmp_path):
+    records_for = functools.partial(toy_records_for, n=200)
+    overrides = {0: {"n_restarts": 2, "combine_restarts": "mean"}}
+    b = toy_bank(records_for, [0, 2], lm_params=LM, overrides=overrides)
+    assert b.settings["training"]["overrides"] == {
+        "0": {"n_restarts": 2, "combine_restarts": "mean"}
+    }
+    reference, faulty = (m.model for m in b.models)
+    assert (reference.n_restarts, reference.combine_restarts) == (2, "mean")
+    assert [len(s) for s in reference.restart_mse_] == [2]
+    assert (faulty.n_restarts, faulty.combine_restarts) == (1, "best")
+    # the faulty model is the one a bank without overrides trains, bit for bit
+    plain = toy_bank(records_for, [0, 2], lm_params=LM)
+    np.testing.assert_array_equal(
+        faulty.networks_[0].weights_, plain.models[1].model.networks_[0].weights_
+    )
+    b.save(tmp_path / "bank")
+    rec = records_for(0)[0]
+    np.testing.assert_array_equal(
+        ModelBank.load(tmp_path / "bank").estimates(rec), b.estimates(rec)
+    )
+    # a setting equal to the bank's is no override
+    same = toy_bank(records_for, [0], lm_params=LM, overrides={0: {"n_restarts": 1}})
+    assert same.settings["training"]["overrides"] == {}
+    for bad, match in [
+        ({5: {"n_restarts": 2}}, "not among"),
+        ({0: {"hidden_layer_sizes": (2,)}}, "cannot differ between models"),
+        ({0: {"n_restarts": 0}}, "n_restarts"),
+        ([0], "dict by fault number"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            toy_bank(records_for, [0], lm_params=LM, overrides=bad)
+
+
 def test_bank_of_three_outputs_streams_saves_and_refuses_mixed_outputs(tmp_path):
     records_for = functools.partial(toy_records_for, n=200)
     outputs = ("X", "F", "Ps")

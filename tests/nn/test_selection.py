@@ -23,7 +23,8 @@ def test_default_candidates_are_paper_table_3():
 
 def test_select_structure_table_and_rule(data):
     train, val, test = data
-    sel = select_structure(train, val, test, epochs=5, random_state=0)
+    # 45-sample validation blocks: predictors shorter than the default so that they have a lag
+    sel = select_structure(train, val, test, epochs=5, random_state=0, pressure_taps=20)
     t = sel.table
     assert list(t["structure"]) == ["(6, 3, 2)", "(10, 8, 2)", "(21, 12, 2)", "(26, 26, 2)"]
     assert {"train_mse", "val_mse", "test_mse", "n_weights", "epochs", "stop_reason"} <= set(t)
@@ -35,7 +36,14 @@ def test_select_structure_table_and_rule(data):
 def test_selection_picks_smallest_within_tolerance(data, tol):
     train, val, test = data
     sel = select_structure(
-        train, val, test, candidates=[(8, 4), (2,)], extra_candidates=[(4, 2)], tol=tol, epochs=15
+        train,
+        val,
+        test,
+        candidates=[(8, 4), (2,)],
+        extra_candidates=[(4, 2)],
+        tol=tol,
+        epochs=15,
+        pressure_taps=20,
     )
     t = sel.table
     assert list(t["hidden_layer_sizes"]) == [(8, 4), (2,), (4, 2)]
@@ -87,3 +95,9 @@ def test_pruning_keeps_the_pressure_predictors(data):
     for mode in ("series-parallel", "parallel"):
         est = res.model.predict(rec, mode)
         assert np.isnan(est[:3]).all() and np.isfinite(est[3:]).all()
+
+
+def test_selection_says_when_validation_blocks_are_shorter_than_the_lag(data):
+    train, val, test = data
+    with pytest.raises(ValueError, match="validation blocks are shorter than the models' lag"):
+        select_structure(train, val, test, candidates=[(2,)], epochs=2, pressure_taps=60)

@@ -76,8 +76,8 @@ def train(
         str,
         typer.Option(
             "--preset",
-            help="fast (the defaults) or accurate (mean of 5 networks per output, 60 taps, "
-            "two records per model; about ten times slower). The options below override it.",
+            help="fast (the defaults) or accurate (every model the mean of 5 networks per "
+            "output on two records; about ten times slower). The options below override it.",
         ),
     ] = "fast",
     duration: Annotated[
@@ -128,6 +128,24 @@ def train(
             "--combine-restarts",
             help="best: keep the lowest validation MSE; mean: average all restarts. "
             f"[default: {D.COMBINE_RESTARTS}]",
+        ),
+    ] = None,
+    reference_restarts: Annotated[
+        int | None,
+        typer.Option(
+            "--reference-restarts",
+            min=1,
+            help="Networks per output of NNFM(0), whose residuals set the thresholds, "
+            f"averaged (at least --restarts). [default: {D.REFERENCE_N_RESTARTS}]",
+        ),
+    ] = None,
+    reference_records: Annotated[
+        int | None,
+        typer.Option(
+            "--reference-records",
+            min=1,
+            help="Noisy records of NNFM(0) per excitation, each with its own noise. "
+            f"[default: {D.REFERENCE_RECORDS}]",
         ),
     ] = None,
     fault_models: FaultModelsOpt = None,
@@ -208,6 +226,8 @@ def train(
         pressure_taps=pressure_taps,
         n_restarts=restarts,
         combine_restarts=combine_restarts,
+        reference_restarts=reference_restarts,
+        reference_records=reference_records,
         fault_models=fault_models,
         duration_s=duration,
         excitations=None
@@ -364,7 +384,7 @@ def select_structure(
 ) -> None:
     """Train candidate structures of NNFM(0) and print our Table 3.
 
-    One network per output, 20 pressure taps and one DGen record, as `nnfdi train` trains.
+    One network per output and one DGen record, as `nnfdi train` trains the faulty models.
     """
     from nnfdi._io import write_table
     from nnfdi.damadics.records import RecordSettings

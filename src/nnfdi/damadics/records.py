@@ -10,7 +10,7 @@ that training, calibration and test records never share noise or inputs.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 import pandas as pd
@@ -80,6 +80,13 @@ class RecordSettings:
         for the first seconds).
     random_state : int
         Base seed.
+    reference_records : int
+        Records of NNFM(0) per entry of ``excitations`` when ``noise`` is on,
+        each with its own noise (:meth:`for_reference`); the faulty models get
+        one. NNFM(0)'s residuals set the thresholds: a second noisy record
+        lowers its flow residual on fresh noise (docs/models.md). Noise-free
+        records of one excitation would repeat each other, so without noise
+        NNFM(0) gets one too.
     """
 
     duration_s: float = D.RECORD_DURATION_S
@@ -87,6 +94,7 @@ class RecordSettings:
     noise: bool = True
     discard_s: float = 20.0
     random_state: int = 0
+    reference_records: int = D.REFERENCE_RECORDS
 
     def __post_init__(self) -> None:
         if self.excitations is None:
@@ -106,12 +114,26 @@ class RecordSettings:
             raise ValueError(
                 f"need duration_s > discard_s >= 0, got {self.duration_s} and {self.discard_s}"
             )
+        n = self.reference_records
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+            raise ValueError(f"reference_records must be an int >= 1, got {n!r}")
+        object.__setattr__(self, "reference_records", int(n))
 
     def to_dict(self) -> dict:
         """Plain-data form (for the model bank's data settings)."""
         d = asdict(self)
         d["excitations"] = list(self.excitations)
         return d
+
+    def for_reference(self) -> RecordSettings:
+        """The settings of NNFM(0)'s records: each excitation ``reference_records`` times.
+
+        With noise off, or ``reference_records`` 1, these settings themselves.
+        """
+        if not self.noise or self.reference_records == 1:
+            return self
+        repeated = tuple(e for e in self.excitations for _ in range(self.reference_records))
+        return replace(self, excitations=repeated, reference_records=1)
 
 
 def record_columns(outputs=OUTPUT_COLUMNS) -> list[str]:

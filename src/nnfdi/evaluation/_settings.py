@@ -323,9 +323,11 @@ def smoke_settings(random_state: int = 0) -> ReproductionSettings:
     """
     return ReproductionSettings(
         preset="smoke",
+        # short predictors: the 300 s structure records leave 45-sample validation blocks
         model=_model(
-            hidden_layer_sizes=(6, 3), separate_outputs=False, flow_from_position=False, epochs=8
-        ),
+            hidden_layer_sizes=(6, 3), separate_outputs=False, flow_from_position=False,
+            pressure_taps=20, epochs=8,
+        ),  # fmt: skip
         records=RecordSettings(duration_s=900.0, excitations=("dgen",), noise=False),
         structures=((6, 3), (10, 8)),
         structure_records=RecordSettings(duration_s=300.0, excitations=("dgen",), noise=False),

@@ -180,6 +180,34 @@ def _train_on_campaign(plan, jobs, scheduler, cache, progress):
 
 #: The arguments of :func:`train_bank` that say how it runs, not what the bank is.
 _RUNNING = ("jobs", "progress", "scheduler", "cache")
+#: The settings of :func:`train_bank` that one model may have of its own (``overrides``).
+OVERRIDABLE = ("n_restarts", "combine_restarts", "epochs", "max_fail")
+
+
+def _check_overrides(overrides, fault_numbers, base) -> dict:
+    """``overrides`` as {fault number: {setting: value}}, checked; only real changes kept."""
+    if overrides is None:
+        return {}
+    if not isinstance(overrides, dict):
+        raise ValueError(f"overrides must be a dict by fault number, got {overrides!r}")
+    out = {}
+    for f, changes in overrides.items():
+        if not _is_int(f) or int(f) not in fault_numbers:
+            raise ValueError(f"overrides names model {f!r}, which is not among {fault_numbers}")
+        unknown = sorted(set(changes) - set(OVERRIDABLE))
+        if unknown:
+            raise ValueError(
+                f"overrides of model {f}: {', '.join(unknown)} cannot differ between models "
+                f"(one of {', '.join(OVERRIDABLE)})"
+            )
+        params = {**base, **changes}
+        NARXModel(**params)._validate_params()
+        kept = {k: v for k, v in changes.items() if v != base[k]}
+        if "n_restarts" in kept:
+            kept["n_restarts"] = int(kept["n_restarts"])
+        if kept:
+            out[int(f)] = kept
+    return out
 
 
 def plan_bank(records_for, fault_numbers, **settings) -> BankPlan:
@@ -220,6 +248,7 @@ def train_bank(
     pressure_taps=D.PRESSURE_TAPS,
     n_restarts=D.N_RESTARTS,
     combine_restarts=D.COMBINE_RESTARTS,
+    overrides=None,
     strength_input=False,
     strength_grid=None,
     fractions=(0.7, 0.15, 0.15),
@@ -255,6 +284,13 @@ def train_bank(
     combine_restarts : {"best", "mean"}
         Keep the restart with the lowest validation MSE, or the mean of all
         restarts as one network (``NARXModel``).
+    overrides : dict or None
+        Fault number -> training settings of that model alone, from
+        ``OVERRIDABLE`` (``n_restarts``, ``combine_restarts`` and the
+        Levenberg-Marquardt ``epochs`` and ``max_fail``): for example
+        ``{0: {"n_restarts": 3, "combine_restarts": "mean"}}`` trains NNFM(0),
+        whose residuals set the thresholds, with more care. The structure is
+        one for the whole bank, which its kernel evaluates as one.
     strength_input : bool, default False
         Strength-aware faulty models (``NARXModel(strength_input=True)``):
         ``records_for(i)`` must then give records with a ``strength``
@@ -326,8 +362,8 @@ def train_bank(
 
 def _plan(records_for, fault_numbers, strengths, hidden_layer_sizes, outputs, feedback_outputs,
           input_lags, output_lags, separate_outputs, flow_from_position, pressure_taps,
-          n_restarts, combine_restarts, strength_input, strength_grid, fractions, lm_params,
-          residual_mode, settings, random_state) -> BankPlan:  # fmt: skip
+          n_restarts, combine_restarts, overrides, strength_input, strength_grid, fractions,
+          lm_params, residual_mode, settings, random_state) -> BankPlan:  # fmt: skip
     """:func:`plan_bank` of all of :func:`train_bank`'s settings."""
     fault_numbers = [int(f) for f in fault_numbers]
     if not fault_numbers:
@@ -367,11 +403,13 @@ def _plan(records_for, fault_numbers, strengths, hidden_layer_sizes, outputs, fe
     strength_grid = _check_grid(strength_grid)
     if strength_input and strength_grid is None:
         raise ValueError("strength_input=True needs a strength_grid")
+    overrides = _check_overrides(overrides, fault_numbers, base)
     tasks = [
         (
             f,
             {
                 **base,
+                **overrides.get(f, {}),
                 "strength_input": bool(strength_input and f != 0),
                 "random_state": derive_seed(random_state, f),
             },
@@ -381,6 +419,7 @@ def _plan(records_for, fault_numbers, strengths, hidden_layer_sizes, outputs, fe
     ]
     training = {
         **{k: (list(v) if isinstance(v, tuple) else v) for k, v in base.items()},
+        "overrides": {str(f): dict(o) for f, o in sorted(overrides.items())},
         "strength_input": bool(strength_input),
         "fractions": [float(x) for x in fractions],
         "random_state": int(random_state),

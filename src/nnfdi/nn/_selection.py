@@ -137,6 +137,11 @@ def choose_structure(table, models: dict, tol: float) -> StructureSelection:
     StructureSelection
     """
     best = table["val_mse"].min()
+    if not np.isfinite(best):
+        raise ValueError(
+            "no candidate has a validation MSE: the validation blocks are shorter than the "
+            "models' lag (input lags and pressure taps); give longer records"
+        )
     ok = table[table["val_mse"] <= (1.0 + tol) * best]
     chosen = ok.sort_values(["n_weights", "val_mse"], kind="stable").iloc[0]
     sel = tuple(chosen["hidden_layer_sizes"])

@@ -9,7 +9,7 @@ training envelope).
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from nnfdi import defaults as D
@@ -287,7 +287,9 @@ def training_records(bank) -> list:
         names = set(RecordSettings.__dataclass_fields__)
         try:
             settings = RecordSettings(**{k: v for k, v in data.items() if k in names})
-            return fault_records(0, settings)
+            if "reference_records" not in data:  # a bank from before NNFM(0) had records of its own
+                settings = replace(settings, reference_records=1)
+            return fault_records(0, settings.for_reference())
         except (TypeError, ValueError):
             return []
     if source is None or not Path(source).exists():

@@ -74,6 +74,15 @@ class ModelSettings:
         against runs that early stopping ended too soon); ``"mean"`` keeps the
         mean of all restarts as one wider network, which cancels much of the
         initialisation-dependent error on noisy records (see docs/models.md).
+    reference_restarts : int
+        Networks trained per output of NNFM(0), the reference model whose
+        residuals set the thresholds: at least this many (``n_restarts`` when
+        that is larger; 1 trains it as the faulty models). With
+        ``RecordSettings``'s ``reference_records``, the care that brings its
+        noisy flow residual to 1.5 sensor sigmas, at the cost of NNFM(0)'s
+        training alone (docs/models.md).
+    reference_combine_restarts : {"best", "mean"}
+        How NNFM(0)'s networks are combined when it has more than one.
     residual_mode : {"series-parallel", "parallel"}
         How the bank computes residuals.
     epochs, max_fail : int
@@ -101,6 +110,8 @@ class ModelSettings:
     pressure_taps: int = D.PRESSURE_TAPS
     n_restarts: int = D.N_RESTARTS
     combine_restarts: str = D.COMBINE_RESTARTS
+    reference_restarts: int = D.REFERENCE_N_RESTARTS
+    reference_combine_restarts: str = D.REFERENCE_COMBINE_RESTARTS
     residual_mode: str = "series-parallel"
     epochs: int = 1000
     max_fail: int = 6
@@ -120,10 +131,13 @@ class ModelSettings:
             raise ValueError(
                 f"fault_models must be one of {FAULT_MODELS}, got {self.fault_models!r}"
             )
-        if self.combine_restarts not in COMBINE_RESTARTS:
-            raise ValueError(
-                f"combine_restarts must be one of {COMBINE_RESTARTS}, got {self.combine_restarts!r}"
-            )
+        for name in ("combine_restarts", "reference_combine_restarts"):
+            value = getattr(self, name)
+            if value not in COMBINE_RESTARTS:
+                raise ValueError(f"{name} must be one of {COMBINE_RESTARTS}, got {value!r}")
+        n = self.reference_restarts
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ValueError(f"reference_restarts must be an int >= 1, got {n!r}")
         if self.flow_from_position and not self.separate_outputs:
             raise ValueError(
                 "flow_from_position=True needs separate_outputs=True "
@@ -146,18 +160,28 @@ class ModelSettings:
 
         return {k: getattr(self, k) for k in NARXModel().get_params() if hasattr(self, k)}
 
+    def reference_params(self) -> dict:
+        """The ``NARXModel`` parameters in which NNFM(0) differs from :meth:`narx_params`."""
+        n = max(self.n_restarts, self.reference_restarts)
+        if n == self.n_restarts and (
+            n == 1 or self.combine_restarts == self.reference_combine_restarts
+        ):
+            return {}
+        return {"n_restarts": n, "combine_restarts": self.reference_combine_restarts}
+
 
 #: Named settings of the models and of their training records, as changes to the defaults:
-#: ``fast`` is the defaults themselves; ``accurate`` the mean of 5 networks per output, 60
-#: pressure taps and two noisy DGen records per model, at about ten times the training time
+#: ``fast`` is the defaults themselves (NNFM(0) the mean of 3 networks per output on two noisy
+#: records, the faulty models one network on one record); ``accurate`` every model the mean of
+#: 5 networks per output on two noisy DGen records, at about ten times the training time
 #: (docs/models.md).
 PRESETS = {
     "fast": {},
     "accurate": {
-        "pressure_taps": 60,
         "n_restarts": 5,
         "combine_restarts": "mean",
         "excitations": ("dgen", "dgen"),
+        "reference_records": 1,
     },
 }
 
@@ -187,7 +211,7 @@ def training_settings(
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; choose from {', '.join(PRESETS)}")
     values = {**PRESETS[preset], **{k: v for k, v in changes.items() if v is not None}}
-    record_fields = {"duration_s", "excitations", "discard_s"}
+    record_fields = {"duration_s", "excitations", "discard_s", "reference_records"}
     unknown = set(values) - record_fields - set(ModelSettings.__dataclass_fields__)
     if unknown:
         raise ValueError(f"unknown settings {sorted(unknown)}")

@@ -128,13 +128,15 @@ _records_from_table.reads_own_entry = True  # a model's task carries table[its f
 
 def _simulated_records(fault_number: int, settings: RecordSettings, strengths: dict) -> list:
     """``records_for`` that simulates (a top-level function, so it pickles)."""
+    if fault_number == 0:
+        return fault_records(0, settings.for_reference())
     return fault_records(fault_number, settings, strength=strengths.get(fault_number))
 
 
 def _simulated_graded_records(fault_number: int, settings: RecordSettings) -> list:
     """``records_for`` of strength-aware models: every strength of the grid and a ramp."""
     if fault_number == 0:
-        return fault_records(0, settings)
+        return fault_records(0, settings.for_reference())
     return graded_fault_records(fault_number, settings, STRENGTH_GRID)
 
 
@@ -288,6 +290,7 @@ def _bank_arguments(records_for, numbers, model, used, data_settings, random_sta
         pressure_taps=model.pressure_taps,
         n_restarts=model.n_restarts,
         combine_restarts=model.combine_restarts,
+        overrides={0: model.reference_params()},
         strength_input=graded,
         strength_grid=STRENGTH_GRID if graded else None,
         fractions=model.fractions,
