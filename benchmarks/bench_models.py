@@ -14,13 +14,13 @@ Prints:
   over the test blocks of 4 records with other noise seeds (the same DGen
   inputs, new transducer and CV noise, "fresh noise"): one 1,800-sample
   block estimates a std only to about 2 %;
-- for the default model (two noisy 12000 s DGen records, one noise-free;
-  flow network taking X(t), pressure predictors of 60 taps, the mean of 5
-  restarts per output) with three seeds and their median; on noisy records
-  only, the same trained on one DGen record, with one network per output,
-  with the best of the 5 restarts instead of their mean, and with 20
-  pressure taps; without pressure predictors; and with the flow network
-  taking X(t-1) only;
+- for NNFM(0) as the default bank trains it (two noisy 12000 s DGen records,
+  one noise-free; flow network taking X(t), pressure predictors of 60 taps,
+  the mean of 3 restarts per output) with three seeds and their median; on
+  noisy records only, the same trained on one DGen record, with one network
+  per output, with the best of the 3 restarts instead of their mean, with 20
+  pressure taps, and as the ``accurate`` preset (the mean of 5); without
+  pressure predictors; and with the flow network taking X(t-1) only;
 - the seed-0 default model later in a DGen run, beyond the records' 12000 s:
   the plant drifts slowly (the mean of X - CV rises by about 2 sigma over
   30000 s), and the residuals grow with it;
@@ -73,45 +73,47 @@ LATER_WINDOWS_S = ((12500, 15500), (20000, 30000))
 # label: (changes to ModelSettings, changes to RecordSettings, seeds, noise settings)
 VARIANTS = {
     "default": ({}, {}, SEEDS, (False, True)),
-    "one record": ({}, {"excitations": ("dgen",)}, SEEDS, (True,)),
-    "one network per output": ({"n_restarts": 1}, {}, SEEDS, (True,)),
-    "best of 5 restarts": ({"combine_restarts": "best"}, {}, SEEDS, (True,)),
+    "one record": ({}, {"reference_records": 1}, SEEDS, (True,)),
+    "one network per output": ({"reference_restarts": 1}, {}, SEEDS, (True,)),
+    "best of 3 restarts": ({"reference_combine_restarts": "best"}, {}, SEEDS, (True,)),
     "20 pressure taps": ({"pressure_taps": 20}, {}, SEEDS, (True,)),
-    "no pressure predictors": ({"pressure_taps": 0}, {}, SEEDS[:1], (False, True)),
-    "F from X(t-1)": ({"flow_from_position": False}, {}, SEEDS[:1], (False, True)),
-    # candidates for fast defaults: one network per output, 20 taps, one record per model
-    "(10, 8), 20 taps, 1 network, 1 record": (
-        {"n_restarts": 1, "pressure_taps": 20},
-        {"excitations": ("dgen",)},
-        SEEDS,
-        (False, True),
-    ),
-    "(6, 3), 20 taps, 1 network, 1 record": (
-        {"hidden_layer_sizes": (6, 3), "n_restarts": 1, "pressure_taps": 20},
-        {"excitations": ("dgen",)},
-        SEEDS,
-        (False, True),
-    ),
-    "(10, 8), 20 taps, mean of 3, 1 record": (
-        {"n_restarts": 3, "pressure_taps": 20},
-        {"excitations": ("dgen",)},
+    "mean of 5 (accurate preset)": (
+        {"n_restarts": 5, "combine_restarts": "mean"},
+        {},
         SEEDS,
         (True,),
+    ),  # fmt: skip
+    "no pressure predictors": ({"pressure_taps": 0}, {}, SEEDS[:1], (False, True)),
+    "F from X(t-1)": ({"flow_from_position": False}, {}, SEEDS[:1], (False, True)),
+    # NNFM(0) as the faulty models are trained: one network per output, one record
+    "as the faulty models": (
+        {"reference_restarts": 1},
+        {"reference_records": 1},
+        SEEDS,
+        (False, True),
+    ),  # fmt: skip
+    "(6, 3), 20 taps, 1 network, 1 record": (
+        {"hidden_layer_sizes": (6, 3), "reference_restarts": 1, "pressure_taps": 20},
+        {"reference_records": 1},
+        SEEDS,
+        (False, True),
     ),
 }
 SECTIONS = ("pressure", "noise-free", "noisy", "excitations")
 
 
 def _fit(noise: bool, random_state=0, record_changes=None, **changes):
-    """NNFM(0) as ``train_damadics_bank`` trains it: the seed sets the records' noise too.
+    """NNFM(0) as ``train_damadics_bank`` trains it: its own records and restarts
+    (``for_reference``, ``reference_params``); the seed sets the records' noise too.
 
     Returns the model, its training time [s] and the test blocks of its records.
     """
     m = ModelSettings(**changes)
     records = RecordSettings(noise=noise, random_state=random_state, **(record_changes or {}))
-    train, val, test = split_records(fault_records(0, records), m.fractions)
+    train, val, test = split_records(fault_records(0, records.for_reference()), m.fractions)
     t0 = time.perf_counter()
-    model = NARXModel(**m.narx_params(), random_state=random_state).fit(train, val)
+    params = {**m.narx_params(), **m.reference_params()}
+    model = NARXModel(**params, random_state=random_state).fit(train, val)
     return model, time.perf_counter() - t0, test
 
 

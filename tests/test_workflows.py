@@ -1,5 +1,7 @@
 """Helpers of nnfdi.workflows: fault lists and folders of records."""
 
+import dataclasses
+
 import pandas as pd
 import pytest
 
@@ -118,6 +120,12 @@ def test_the_bank_gives_nnfm0_its_own_records_and_restarts():
     overrides = bank.settings["training"]["overrides"]
     assert overrides == {"0": {"n_restarts": 2, "combine_restarts": "mean"}}
     assert bank.settings["data"]["reference_records"] == 2
+    # noise-free: the mean of restarts brings nothing, and a second record would repeat the first
+    quiet = dataclasses.replace(records, noise=False)
+    bank = train_damadics_bank("f7", model, quiet, random_state=3)
+    assert [m.model.n_restarts for m in bank.models] == [1, 1]
+    assert bank.models[0].data_settings["n_records"] == 1
+    assert bank.settings["training"]["overrides"] == {}
 
 
 def test_presets_change_the_defaults_and_refuse_unknown_names():

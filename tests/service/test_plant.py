@@ -213,9 +213,9 @@ def test_demo_draws_each_fault_clear_of_the_banks_detection_limit(monkeypatch):
     ranges = demo_strength_ranges(["f1", "f7", "f9", "f2", "f3"], limits, (0.3, 0.9), margin=1.0)
     # f1 is detected at no strength and f2 only above the range: left out; f3 has no limit
     assert ranges == {"f7": (0.8, 0.9), "f9": (0.3, 0.9), "f3": (0.3, 0.9)}
-    # the margin lifts the low end over the limit, never past the high end
+    # the margin lifts the low end over the limit; a fault without room above it is left out
     ranges = demo_strength_ranges(["f7", "f9", "f2"], limits, (0.3, 1.0), margin=1.2)
-    assert ranges == {"f7": (pytest.approx(0.96), 1.0), "f9": (0.3, 1.0), "f2": (1.0, 1.0)}
+    assert ranges == {"f7": (pytest.approx(0.96), 1.0), "f9": (0.3, 1.0)}
     with pytest.raises(ValueError, match="margin must be >= 1"):
         demo_strength_ranges(["f7"], limits, margin=0.9)
     bank = small_bank()
@@ -398,3 +398,20 @@ def test_a_cached_demo_bank_without_detection_limits_is_calibrated_again(tmp_pat
         again.calibration["fdi"]["detection_limits"]
         == loaded.calibration["fdi"]["detection_limits"]
     )
+
+
+def test_the_demo_banks_cache_folder_changes_with_the_defaults(tmp_path, monkeypatch):
+    from nnfdi.damadics.records import RecordSettings
+    from nnfdi.service.runner import demo_bank, demo_bank_key
+    from nnfdi.workflows import ModelSettings
+
+    key = demo_bank_key()
+    assert key == demo_bank_key(ModelSettings(), RecordSettings())
+    assert demo_bank_key(ModelSettings(reference_restarts=1)) != key
+    assert demo_bank_key(records=RecordSettings(reference_records=1)) != key
+    bank = small_bank()
+    monkeypatch.setenv("NNFDI_CACHE", str(tmp_path))
+    bank.save(tmp_path / f"demo-bank-{nnfdi.__version__}-{key}")
+    monkeypatch.setattr(nnfdi, "train", lambda *a, **k: pytest.fail("the bank was trained again"))
+    _, folder, trained = demo_bank()
+    assert not trained and folder.name.endswith(key)

@@ -295,7 +295,8 @@ def quick_settings(random_state: int = 0) -> ReproductionSettings:
     """
     return ReproductionSettings(
         preset="quick",
-        model=_model(epochs=40),
+        # short predictors: a 1200 s strength-aware record leaves each strength 89 samples
+        model=_model(epochs=40, pressure_taps=20),
         records=RecordSettings(duration_s=1200.0, excitations=("dgen",), noise=False),
         structure_records=RecordSettings(duration_s=600.0, excitations=("dgen",), noise=False),
         structure_epochs=15,
@@ -325,8 +326,11 @@ def smoke_settings(random_state: int = 0) -> ReproductionSettings:
         preset="smoke",
         # short predictors: the 300 s structure records leave 45-sample validation blocks
         model=_model(
-            hidden_layer_sizes=(6, 3), separate_outputs=False, flow_from_position=False,
-            pressure_taps=20, epochs=8,
+            hidden_layer_sizes=(6, 3),
+            separate_outputs=False,
+            flow_from_position=False,
+            pressure_taps=20,
+            epochs=8,
         ),  # fmt: skip
         records=RecordSettings(duration_s=900.0, excitations=("dgen",), noise=False),
         structures=((6, 3), (10, 8)),

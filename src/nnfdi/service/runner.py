@@ -248,14 +248,34 @@ class PlantService:
         }
 
 
+def demo_bank_key(model=None, records=None, calibration=None):
+    """A short fingerprint of the settings the demo bank is trained and calibrated with.
+
+    The defaults of ``ModelSettings``, ``RecordSettings`` and
+    ``CalibrationSettings`` unless given: a cached demo bank of other defaults
+    (an earlier nnfdi's, or a source tree's being changed) is not reused.
+    """
+    import hashlib
+    import json
+    from dataclasses import asdict
+
+    from nnfdi.damadics.records import RecordSettings
+    from nnfdi.workflows import CalibrationSettings, ModelSettings
+
+    parts = [asdict(x) for x in (model or ModelSettings(), records or RecordSettings(),
+                                 calibration or CalibrationSettings())]  # fmt: skip
+    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:10]
+
+
 def demo_bank(folder=None, jobs=None, progress=None):
     """The calibrated bank of the demo: loaded from ``folder``, or trained there once.
 
     Parameters
     ----------
     folder : str or Path, optional
-        Default: ``$NNFDI_CACHE/demo-bank-<version>`` (``NNFDI_CACHE`` defaults
-        to ``~/.cache/nnfdi``).
+        Default: ``$NNFDI_CACHE/demo-bank-<version>-<key>`` (``NNFDI_CACHE``
+        defaults to ``~/.cache/nnfdi``; the key is :func:`demo_bank_key` of
+        the defaults, so that a change of them trains a new bank).
     jobs : int, optional
         Worker processes of the training.
     progress : callable, optional
@@ -279,7 +299,7 @@ def demo_bank(folder=None, jobs=None, progress=None):
 
     if folder is None:
         cache = Path(os.environ.get("NNFDI_CACHE", Path.home() / ".cache" / "nnfdi"))
-        folder = cache / f"demo-bank-{nnfdi.__version__}"
+        folder = cache / f"demo-bank-{nnfdi.__version__}-{demo_bank_key()}"
     folder = Path(folder)
     if (folder / "bank.json").is_file():
         bank = load_bank(folder)

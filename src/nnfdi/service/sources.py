@@ -297,10 +297,11 @@ def demo_strength_ranges(faults, detection_limits=None, strength_range=DEMO_STRE
     Returns
     -------
     dict of str to (float, float)
-        Per fault, ``(min(high, max(low, margin * limit)), high)``. A fault the
-        bank detects at no calibrated strength (limit None) or only above
-        ``high`` is left out: a demo valve with it would be faulty and shown
-        normal, which is the bank's sensitivity, not the service's doing.
+        Per fault, ``(max(low, margin * limit), high)``. A fault the bank
+        detects at no calibrated strength (limit None), or whose limit times
+        the margin lies above ``high``, is left out: a demo valve with it would
+        be faulty and shown normal, or found only some of the time, which is
+        the bank's sensitivity, not the service's doing.
     """
     lo, hi = (float(x) for x in strength_range)
     margin = float(margin)
@@ -312,8 +313,8 @@ def demo_strength_ranges(faults, detection_limits=None, strength_range=DEMO_STRE
             ranges[fault] = (lo, hi)
             continue
         limit = detection_limits[fault]
-        if limit is not None and float(limit) <= hi:
-            ranges[fault] = (min(hi, max(lo, margin * float(limit))), hi)
+        if limit is not None and margin * float(limit) <= hi:
+            ranges[fault] = (max(lo, margin * float(limit)), hi)
     return ranges
 
 

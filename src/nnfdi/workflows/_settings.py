@@ -76,11 +76,13 @@ class ModelSettings:
         initialisation-dependent error on noisy records (see docs/models.md).
     reference_restarts : int
         Networks trained per output of NNFM(0), the reference model whose
-        residuals set the thresholds: at least this many (``n_restarts`` when
-        that is larger; 1 trains it as the faulty models). With
-        ``RecordSettings``'s ``reference_records``, the care that brings its
-        noisy flow residual to 1.5 sensor sigmas, at the cost of NNFM(0)'s
-        training alone (docs/models.md).
+        residuals set the thresholds, when its records are noisy: at least this
+        many (``n_restarts`` when that is larger; 1 trains it as the faulty
+        models). With ``RecordSettings``'s ``reference_records``, the care that
+        brings its noisy flow residual to 1.5 sensor sigmas, at the cost of
+        NNFM(0)'s training alone. On noise-free records the mean of restarts
+        brings nothing, and NNFM(0) is trained as the faulty models are
+        (docs/models.md).
     reference_combine_restarts : {"best", "mean"}
         How NNFM(0)'s networks are combined when it has more than one.
     residual_mode : {"series-parallel", "parallel"}

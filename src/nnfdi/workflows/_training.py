@@ -268,11 +268,18 @@ def _damadics_arguments(faults, model, records, strengths, data, random_state, m
         used = {}
     else:
         used = {f: strengths.get(f, FAULTS[f"f{f}"].training_strength) for f in numbers if f}
-    return _bank_arguments(records_for, numbers, model, used, data_settings, random_state)
+    # NNFM(0)'s restarts lower the noise in its residual: on noise-free records they bring
+    # nothing (docs/models.md), and a plant's records always have noise
+    noisy = data is not None or records.noise
+    return _bank_arguments(records_for, numbers, model, used, data_settings, random_state, noisy)
 
 
-def _bank_arguments(records_for, numbers, model, used, data_settings, random_state) -> dict:
-    """``nnfdi.nn.train_bank``'s settings for the structure and training of ``model``."""
+def _bank_arguments(records_for, numbers, model, used, data_settings, random_state,
+                    noisy=True) -> dict:  # fmt: skip
+    """``nnfdi.nn.train_bank``'s settings for the structure and training of ``model``.
+
+    With ``noisy`` records, NNFM(0) gets ``model.reference_params()``.
+    """
     graded = model.fault_models == "strength"
     if graded:
         data_settings["strengths"] = list(STRENGTH_GRID)
@@ -290,7 +297,7 @@ def _bank_arguments(records_for, numbers, model, used, data_settings, random_sta
         pressure_taps=model.pressure_taps,
         n_restarts=model.n_restarts,
         combine_restarts=model.combine_restarts,
-        overrides={0: model.reference_params()},
+        overrides={0: model.reference_params() if noisy else {}},
         strength_input=graded,
         strength_grid=STRENGTH_GRID if graded else None,
         fractions=model.fractions,
