@@ -194,6 +194,8 @@ def _check_overrides(overrides, fault_numbers, base) -> dict:
     for f, changes in overrides.items():
         if not _is_int(f) or int(f) not in fault_numbers:
             raise ValueError(f"overrides names model {f!r}, which is not among {fault_numbers}")
+        if not isinstance(changes, dict):
+            raise ValueError(f"overrides of model {f} must be a dict of settings, got {changes!r}")
         unknown = sorted(set(changes) - set(OVERRIDABLE))
         if unknown:
             raise ValueError(
@@ -202,9 +204,9 @@ def _check_overrides(overrides, fault_numbers, base) -> dict:
             )
         params = {**base, **changes}
         NARXModel(**params)._validate_params()
-        kept = {k: v for k, v in changes.items() if v != base[k]}
-        if "n_restarts" in kept:
-            kept["n_restarts"] = int(kept["n_restarts"])
+        # numpy ints are not JSON
+        kept = {k: v if k == "combine_restarts" else int(v)
+                for k, v in changes.items() if v != base[k]}  # fmt: skip
         if kept:
             out[int(f)] = kept
     return out
