@@ -1271,7 +1271,7 @@ def run_demo_server(
     faults : iterable of str, or mapping of str to (float, float)
         Faults to draw from (default :data:`DEMO_FAULTS`; with a bank, pass
         ``nnfdi.service.sources.bank_demo_faults(bank, (0.5, 1.0))``: the
-        faults it can show, each drawn from its detection limit on).
+        faults it can show, each drawn clear of its detection limit).
     config_path : str or Path, optional
         Write there a plant configuration that monitors these valves
         (:func:`demo_config_toml`), for ``nnfdi serve --config``.
