@@ -15,8 +15,9 @@ Prints:
   inputs, new transducer and CV noise, "fresh noise"): one 1,800-sample
   block estimates a std only to about 2 %;
 - for NNFM(0) as the default bank trains it (two noisy 12000 s DGen records,
-  one noise-free; flow network taking X(t), pressure predictors of 60 taps,
-  the mean of 3 restarts per output) with three seeds and their median; on
+  the mean of 3 restarts per output and pressure predictors of 60 taps; on
+  noise-free records one record, one network per output and 20 taps, as the
+  faulty models; the flow network taking X(t)) with three seeds and their median; on
   noisy records only, the same trained on one DGen record, with one network
   per output, with the best of the 3 restarts instead of their mean, with 20
   pressure taps, and as the ``accurate`` preset (the mean of 5); without
@@ -76,7 +77,7 @@ VARIANTS = {
     "one record": ({}, {"reference_records": 1}, SEEDS, (True,)),
     "one network per output": ({"reference_restarts": 1}, {}, SEEDS, (True,)),
     "best of 3 restarts": ({"reference_combine_restarts": "best"}, {}, SEEDS, (True,)),
-    "20 pressure taps": ({"pressure_taps": 20}, {}, SEEDS, (True,)),
+    "20 pressure taps": ({"reference_pressure_taps": 20}, {}, SEEDS, (True,)),
     "mean of 5 (accurate preset)": (
         {"n_restarts": 5, "combine_restarts": "mean"},
         {},
@@ -87,13 +88,13 @@ VARIANTS = {
     "F from X(t-1)": ({"flow_from_position": False}, {}, SEEDS[:1], (False, True)),
     # NNFM(0) as the faulty models are trained: one network per output, one record
     "as the faulty models": (
-        {"reference_restarts": 1},
+        {"reference_restarts": 1, "reference_pressure_taps": 0},
         {"reference_records": 1},
         SEEDS,
         (False, True),
     ),  # fmt: skip
     "(6, 3), 20 taps, 1 network, 1 record": (
-        {"hidden_layer_sizes": (6, 3), "reference_restarts": 1, "pressure_taps": 20},
+        {"hidden_layer_sizes": (6, 3), "reference_restarts": 1, "reference_pressure_taps": 0},
         {"reference_records": 1},
         SEEDS,
         (False, True),
@@ -103,8 +104,9 @@ SECTIONS = ("pressure", "noise-free", "noisy", "excitations")
 
 
 def _fit(noise: bool, random_state=0, record_changes=None, **changes):
-    """NNFM(0) as ``train_damadics_bank`` trains it: its own records and restarts
-    (``for_reference``, ``reference_params``); the seed sets the records' noise too.
+    """NNFM(0) as ``train_damadics_bank`` trains it: on noisy records its own records,
+    restarts and pressure taps (``for_reference``, ``reference_params``); the seed sets the
+    records' noise too.
 
     Returns the model, its training time [s] and the test blocks of its records.
     """
@@ -112,7 +114,7 @@ def _fit(noise: bool, random_state=0, record_changes=None, **changes):
     records = RecordSettings(noise=noise, random_state=random_state, **(record_changes or {}))
     train, val, test = split_records(fault_records(0, records.for_reference()), m.fractions)
     t0 = time.perf_counter()
-    params = {**m.narx_params(), **m.reference_params()}
+    params = {**m.narx_params(), **(m.reference_params() if noise else {})}
     model = NARXModel(**params, random_state=random_state).fit(train, val)
     return model, time.perf_counter() - t0, test
 
@@ -321,7 +323,7 @@ def _other_excitations(n_other: int = 4) -> None:
     other = fault_records(
         0, RecordSettings(duration_s=3000, excitations=kinds[1:] * n_other), purpose="test"
     )
-    for taps in (m.pressure_taps, 0):
+    for taps in (m.reference_pressure_taps, 0):
         params = {**m.narx_params(), "pressure_taps": taps}
         model = NARXModel(**params, random_state=0).fit(train, val)
         own = ", ".join(

@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from nnfdi import defaults as D
 from nnfdi.damadics import FaultProfile, simulate
 from nnfdi.damadics.records import RecordSettings, graded_fault_records
 from nnfdi.fdi import Diagnoser
@@ -128,9 +129,14 @@ def test_bank_grid_residuals_batch_streaming_and_files(bank, tmp_path):
     res = bank.grid_residuals(rec)
     assert res.shape == (len(rec), 3, grid.size, 2)
     y = rec[list(OUTPUT_COLUMNS)].to_numpy()
+    # NNFM(0) has 60 pressure taps on noisy records, the faulty models 2: the bank's residuals
+    # start at its largest lag, and from there equal each model's own
+    lag = bank.max_lag
+    assert [m.model.pressure_taps_ for m in bank.models] == [D.REFERENCE_PRESSURE_TAPS, 2, 2]
+    assert np.isnan(res[:lag]).all()
     for g in (0, 4, grid.size - 1):
         at = bank.models[1].model.at_strength(grid[g]).predict(rec)
-        np.testing.assert_allclose(res[:, 1, g], y - at, rtol=0, atol=1e-12, equal_nan=True)
+        np.testing.assert_allclose(res[lag:, 1, g], (y - at)[lag:], rtol=0, atol=1e-12)
     # NNFM(0) is not strength-aware: the same residual at every strength
     np.testing.assert_array_equal(res[:, 0, 0], res[:, 0, -1])
     st = bank.streamer()

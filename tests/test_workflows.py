@@ -83,16 +83,31 @@ def test_nnfm0_is_trained_with_more_care_than_the_faulty_models():
     assert model.reference_params() == {
         "n_restarts": D.REFERENCE_N_RESTARTS,
         "combine_restarts": D.REFERENCE_COMBINE_RESTARTS,
+        "pressure_taps": D.REFERENCE_PRESSURE_TAPS,
     }
-    # at least reference_restarts: more restarts of every model give NNFM(0) as many
-    assert ModelSettings(n_restarts=5, combine_restarts="mean").reference_params() == {}
-    assert ModelSettings(n_restarts=5).reference_params() == {
+    assert D.REFERENCE_PRESSURE_TAPS > D.PRESSURE_TAPS > 0
+    plain = {"reference_restarts": 1, "reference_pressure_taps": 0}
+    # at least reference_restarts and reference_pressure_taps: more restarts or taps of
+    # every model give NNFM(0) as many
+    same = {"n_restarts": 5, "combine_restarts": "mean", "pressure_taps": 80}
+    assert ModelSettings(**same).reference_params() == {}
+    assert ModelSettings(n_restarts=5, reference_pressure_taps=0).reference_params() == {
         "n_restarts": 5,
         "combine_restarts": "mean",
     }
-    assert ModelSettings(reference_restarts=1).reference_params() == {}
-    with pytest.raises(ValueError, match="reference_restarts"):
-        ModelSettings(reference_restarts=0)
+    assert ModelSettings(**plain).reference_params() == {}
+    assert ModelSettings(reference_restarts=1).reference_params() == {
+        "pressure_taps": D.REFERENCE_PRESSURE_TAPS
+    }
+    # the models of a bank have pressure predictors or none
+    assert ModelSettings(reference_restarts=1, pressure_taps=0).reference_params() == {}
+    for bad, match in [
+        ({"reference_restarts": 0}, "reference_restarts"),
+        ({"reference_pressure_taps": -1}, "reference_pressure_taps"),
+        ({"pressure_taps": 2.5}, "pressure_taps"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            ModelSettings(**bad)
     with pytest.raises(ValueError, match="reference_combine_restarts"):
         ModelSettings(reference_combine_restarts="median")
     records = RecordSettings(excitations=("dgen", "multisine"), reference_records=2)
@@ -109,21 +124,24 @@ def test_the_bank_gives_nnfm0_its_own_records_and_restarts():
     from nnfdi.workflows import train_damadics_bank
 
     model = ModelSettings(hidden_layer_sizes=(2,), epochs=2, pressure_taps=5, fault_models="fixed",
-                          reference_restarts=2)  # fmt: skip
+                          reference_restarts=2, reference_pressure_taps=8)  # fmt: skip
     records = RecordSettings(duration_s=200.0, noise=True, reference_records=2)
     bank = train_damadics_bank("f7", model, records, random_state=3)
     reference, faulty = (m.model for m in bank.models)
     assert bank.models[0].data_settings["n_records"] == 2
     assert bank.models[1].data_settings["n_records"] == 1
     assert (reference.n_restarts, reference.combine_restarts) == (2, "mean")
+    assert (reference.pressure_taps_, faulty.pressure_taps_) == (8, 5)
+    assert bank.max_lag == reference.max_lag_
     assert faulty.n_restarts == 1
     overrides = bank.settings["training"]["overrides"]
-    assert overrides == {"0": {"n_restarts": 2, "combine_restarts": "mean"}}
+    assert overrides == {"0": {"n_restarts": 2, "combine_restarts": "mean", "pressure_taps": 8}}
     assert bank.settings["data"]["reference_records"] == 2
     # noise-free: the mean of restarts brings nothing, and a second record would repeat the first
     quiet = dataclasses.replace(records, noise=False)
     bank = train_damadics_bank("f7", model, quiet, random_state=3)
     assert [m.model.n_restarts for m in bank.models] == [1, 1]
+    assert [m.model.pressure_taps_ for m in bank.models] == [5, 5]
     assert bank.models[0].data_settings["n_records"] == 1
     assert bank.settings["training"]["overrides"] == {}
 

@@ -34,6 +34,7 @@ __all__ = [
     "RECORD_DURATION_S",
     "REFERENCE_COMBINE_RESTARTS",
     "REFERENCE_N_RESTARTS",
+    "REFERENCE_PRESSURE_TAPS",
     "REFERENCE_RECORDS",
     "SEPARATE_OUTPUTS",
     "THRESHOLD_KAPPA",
@@ -51,16 +52,17 @@ SEPARATE_OUTPUTS = True
 #: The flow network (and any later one) also takes the position X(t).
 FLOW_FROM_POSITION = True
 #: Past samples of the one-step predictors of P1 and P2 whose predictions join the regressors.
-PRESSURE_TAPS = 60
+PRESSURE_TAPS = 20
 #: Networks trained per output, and what becomes of them ("best" or "mean").
 N_RESTARTS = 1
 COMBINE_RESTARTS = "best"
 #: NNFM(0), the reference model whose residuals set the thresholds, is trained with more
-#: care than the faulty models: networks per output, what becomes of them, and noisy records
-#: per excitation (each with its own noise).
+#: care than the faulty models: networks per output, what becomes of them, noisy records
+#: per excitation (each with its own noise), and longer pressure predictors.
 REFERENCE_N_RESTARTS = 3
 REFERENCE_COMBINE_RESTARTS = "mean"
 REFERENCE_RECORDS = 2
+REFERENCE_PRESSURE_TAPS = 60
 
 # ---- the training records of each model
 #: Length of each simulated record [s].

@@ -17,10 +17,11 @@ runner = CliRunner()
 @pytest.fixture(scope="module")
 def bank_dir(tmp_path_factory):
     path = tmp_path_factory.mktemp("bank") / "bank"
-    # short pressure predictors: the first estimate comes at t = 4 s, inside
+    # short pressure predictors, NNFM(0)'s too: the first estimate comes at t = 4 s, inside
     # the start-up transient that test_start_leaves_out_the_start_up_transient needs
     args = ["train", "--out", str(path), "--faults", "f1,f18", "--duration", "1200",
-            "--seed", "1", "--jobs", "1", "--pressure-taps", "2"]  # fmt: skip
+            "--seed", "1", "--jobs", "1", "--pressure-taps", "2",
+            "--reference-pressure-taps", "2"]  # fmt: skip
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     return path
@@ -153,7 +154,9 @@ def test_train_from_a_folder_of_records(tmp_path):
                                  str(folder), "--no-flow-from-position"])  # fmt: skip
     assert result.exit_code == 0, result.output
     (model,) = ModelBank.load(plain).models
-    assert not model.model.flow_from_position and model.model.pressure_taps_ == D.PRESSURE_TAPS
+    # plant records are noisy: NNFM(0) has the longer predictors
+    assert not model.model.flow_from_position
+    assert model.model.pressure_taps_ == D.REFERENCE_PRESSURE_TAPS
     # inputs at lags 0-2, X and F at t-1, predicted P1 and P2 at lags 0-2
     assert [n.n_features_in_ for n in model.model.networks_] == [20, 20]
     result = runner.invoke(app, ["train", "--out", str(plain), "--faults", "none", "--data",

@@ -352,8 +352,21 @@ def test_one_model_trains_with_settings_of_its_own(tmp_path):
     # a setting equal to the bank's is no override
     same = toy_bank(records_for, [0], lm_params=LM, overrides={0: {"n_restarts": 1}})
     assert same.settings["training"]["overrides"] == {}
+    # NNFM(0) with longer pressure predictors than the faulty model, in one kernel
+    taps = toy_bank(records_for, [0, 2], lm_params=LM, pressure_taps=2,
+                    overrides={0: {"pressure_taps": 4}})  # fmt: skip
+    assert [m.model.pressure_taps_ for m in taps.models] == [4, 2]
+    est = taps.estimates(rec)
+    for i, m in enumerate(taps.models):
+        Phi, T, idx = m.model.regressors(rec)
+        kept = idx[:, 1] >= taps.max_lag
+        ref = m.model.predict_regressors(Phi, position=T[:, 0])
+        np.testing.assert_allclose(est[idx[kept, 1], i], ref[kept], rtol=0, atol=1e-13)
+    taps.save(tmp_path / "taps")
+    np.testing.assert_array_equal(ModelBank.load(tmp_path / "taps").estimates(rec), est)
     for bad, match in [
         ({5: {"n_restarts": 2}}, "not among"),
+        ({0: {"pressure_taps": 3}}, "pressure predictors or none"),
         ({0: {"hidden_layer_sizes": (2,)}}, "cannot differ between models"),
         ({0: {"n_restarts": 0}}, "n_restarts"),
         ([0], "dict by fault number"),

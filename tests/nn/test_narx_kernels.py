@@ -32,31 +32,42 @@ def test_tanh_block_edges_and_partial_length():
 
 @pytest.fixture(
     scope="module",
-    params=[(0, False), (3, False), (3, True)],
-    ids=["no-predictors", "pressure-taps-3", "with-Ps"],
+    params=[(0, False), (3, False), (3, True), ((3, 5, 2, 4, 1), False)],
+    ids=["no-predictors", "pressure-taps-3", "with-Ps", "taps-per-model"],
 )
 def mixed_bank(request):
     """Joint, separate and flow-from-position models of several shapes, one
     trained where T1 is constant (its column is removed by the networks);
-    without and with pressure predictors (each model has its own); and with
-    a third output Ps that is not fed back."""
+    without and with pressure predictors (each model has its own, of the
+    same or of its own number of taps); and with a third output Ps that is
+    not fed back."""
     taps, with_ps = request.param
+    taps = taps if isinstance(taps, tuple) else (taps,) * 5
     rec = toy_record(300, seed=21)
     train, val, _ = split_records(rec)
     flat = rec.copy()
     flat["T1"] = 0.4
     ftrain, fval, _ = split_records(flat)
-    kw = {"input_lags": (0, 1), "output_lags": (1, 2), "epochs": 8, "pressure_taps": taps}
+    kw = {"input_lags": (0, 1), "output_lags": (1, 2), "epochs": 8}
     if with_ps:
         kw.update(outputs=("X", "F", "Ps"), feedback_outputs=("X", "F"))
     models = [
-        toy_model((4, 2), random_state=1, **kw).fit(train, val),
-        toy_model((3,), separate_outputs=True, random_state=2, **kw).fit(train, val),
-        toy_model((4, 2), random_state=3, **kw).fit(ftrain, fval),
-        toy_model((4, 2), separate_outputs=True, flow_from_position=True, random_state=4, **kw).fit(
+        toy_model((4, 2), random_state=1, pressure_taps=taps[0], **kw).fit(train, val),
+        toy_model((3,), separate_outputs=True, random_state=2, pressure_taps=taps[1], **kw).fit(
             train, val
         ),
-        toy_model((4, 2), separate_outputs=True, random_state=5, **kw).fit(ftrain, fval),
+        toy_model((4, 2), random_state=3, pressure_taps=taps[2], **kw).fit(ftrain, fval),
+        toy_model(
+            (4, 2),
+            separate_outputs=True,
+            flow_from_position=True,
+            random_state=4,
+            pressure_taps=taps[3],
+            **kw,
+        ).fit(train, val),
+        toy_model((4, 2), separate_outputs=True, random_state=5, pressure_taps=taps[4], **kw).fit(
+            ftrain, fval
+        ),
     ]
     assert models[2].networks_[0].input_mask_.sum() < models[0].networks_[0].input_mask_.sum()
     return ModelBank([BankModel(i, m) for i, m in enumerate(models)])
@@ -65,12 +76,17 @@ def mixed_bank(request):
 def test_bank_kernel_equals_numpy_series_parallel(mixed_bank):
     rec = toy_record(150, seed=22)
     est = mixed_bank.estimates(rec, "series-parallel")
+    # the bank estimates from its largest lag on, which a model with fewer taps reaches later
+    # than alone
+    lag = mixed_bank.max_lag
+    assert lag == max(bm.model.max_lag_ for bm in mixed_bank.models)
     for i, bm in enumerate(mixed_bank.models):
         m = bm.model
         Phi, T, idx = m.regressors(rec)
         ref = m.predict_regressors(Phi, position=T[:, 0])
-        np.testing.assert_allclose(est[idx[:, 1], i], ref, rtol=0, atol=1e-13)
-        assert np.isnan(est[: m.max_lag_, i]).all()
+        kept = idx[:, 1] >= lag
+        np.testing.assert_allclose(est[idx[kept, 1], i], ref[kept], rtol=0, atol=1e-13)
+        assert np.isnan(est[:lag, i]).all()
 
 
 def test_bank_kernel_equals_reference_free_run(mixed_bank):
@@ -99,19 +115,20 @@ def test_nan_regressor_gives_nan_estimates(mixed_bank):
     rec = toy_record(60, seed=24)
     rec.loc[30, "P1"] = np.nan
     est = mixed_bank.estimates(rec, "series-parallel")
-    m = mixed_bank.models[0].model
-    # P1(t) enters every model at t = 30 and 31, and the predicted P1 for
+    # P1(t) enters every model at t = 30 and 31, and each model's predicted P1 for its own
     # pressure_taps more samples
-    last = 30 + max(m.input_lags_) + m.pressure_taps_
-    assert np.isnan(est[30 : last + 1]).all()
-    assert np.isfinite(est[last + 1]).all()
+    for i, bm in enumerate(mixed_bank.models):
+        m = bm.model
+        last = 30 + max(m.input_lags_) + m.pressure_taps_
+        assert np.isnan(est[30 : last + 1, i]).all()
+        assert np.isfinite(est[last + 1, i]).all()
 
 
-def test_models_with_different_pressure_taps_do_not_share_a_bank():
+def test_models_with_and_without_pressure_predictors_do_not_share_a_bank():
     train, val, _ = split_records(toy_record(200, seed=25))
-    a = toy_model((3,), epochs=2, pressure_taps=2).fit(train, val)
+    a = toy_model((3,), epochs=2, pressure_taps=0).fit(train, val)
     b = toy_model((3,), epochs=2, pressure_taps=4).fit(train, val)
-    with pytest.raises(ValueError, match="pressure_taps"):
+    with pytest.raises(ValueError, match="pressure predictors"):
         ModelBank([BankModel(0, a), BankModel(1, b)])
 
 

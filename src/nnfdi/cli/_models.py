@@ -148,6 +148,15 @@ def train(
             f"[default: {D.REFERENCE_RECORDS}]",
         ),
     ] = None,
+    reference_pressure_taps: Annotated[
+        int | None,
+        typer.Option(
+            "--reference-pressure-taps",
+            min=0,
+            help="Past samples of NNFM(0)'s pressure predictors on noisy records "
+            f"(at least --pressure-taps). [default: {D.REFERENCE_PRESSURE_TAPS}]",
+        ),
+    ] = None,
     fault_models: FaultModelsOpt = None,
     outputs: Annotated[
         str | None,
@@ -228,6 +237,7 @@ def train(
         combine_restarts=combine_restarts,
         reference_restarts=reference_restarts,
         reference_records=reference_records,
+        reference_pressure_taps=reference_pressure_taps,
         fault_models=fault_models,
         duration_s=duration,
         excitations=None

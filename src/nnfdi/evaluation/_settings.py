@@ -296,7 +296,7 @@ def quick_settings(random_state: int = 0) -> ReproductionSettings:
     return ReproductionSettings(
         preset="quick",
         # short predictors: a 1200 s strength-aware record leaves each strength 89 samples
-        model=_model(epochs=40, pressure_taps=20),
+        model=_model(epochs=40, pressure_taps=20, reference_pressure_taps=20),
         records=RecordSettings(duration_s=1200.0, excitations=("dgen",), noise=False),
         structure_records=RecordSettings(duration_s=600.0, excitations=("dgen",), noise=False),
         structure_epochs=15,
@@ -330,6 +330,7 @@ def smoke_settings(random_state: int = 0) -> ReproductionSettings:
             separate_outputs=False,
             flow_from_position=False,
             pressure_taps=20,
+            reference_pressure_taps=20,
             epochs=8,
         ),  # fmt: skip
         records=RecordSettings(duration_s=900.0, excitations=("dgen",), noise=False),

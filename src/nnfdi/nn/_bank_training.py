@@ -181,7 +181,7 @@ def _train_on_campaign(plan, jobs, scheduler, cache, progress):
 #: The arguments of :func:`train_bank` that say how it runs, not what the bank is.
 _RUNNING = ("jobs", "progress", "scheduler", "cache")
 #: The settings of :func:`train_bank` that one model may have of its own (``overrides``).
-OVERRIDABLE = ("n_restarts", "combine_restarts", "epochs", "max_fail")
+OVERRIDABLE = ("n_restarts", "combine_restarts", "pressure_taps", "epochs", "max_fail")
 
 
 def _check_overrides(overrides, fault_numbers, base) -> dict:
@@ -204,6 +204,12 @@ def _check_overrides(overrides, fault_numbers, base) -> dict:
             )
         params = {**base, **changes}
         NARXModel(**params)._validate_params()
+        if (_check_taps(params["pressure_taps"]) > 0) != (base["pressure_taps"] > 0):
+            raise ValueError(
+                f"overrides of model {f}: pressure_taps={params['pressure_taps']!r}, but the "
+                f"bank's models have pressure_taps={base['pressure_taps']}; the models of a bank "
+                "all have pressure predictors or none"
+            )
         # numpy ints are not JSON
         kept = {k: v if k == "combine_restarts" else int(v)
                 for k, v in changes.items() if v != base[k]}  # fmt: skip
@@ -288,11 +294,13 @@ def train_bank(
         restarts as one network (``NARXModel``).
     overrides : dict or None
         Fault number -> training settings of that model alone, from
-        ``OVERRIDABLE`` (``n_restarts``, ``combine_restarts`` and the
-        Levenberg-Marquardt ``epochs`` and ``max_fail``): for example
-        ``{0: {"n_restarts": 3, "combine_restarts": "mean"}}`` trains NNFM(0),
-        whose residuals set the thresholds, with more care. The structure is
-        one for the whole bank, which its kernel evaluates as one.
+        ``OVERRIDABLE`` (``n_restarts``, ``combine_restarts``,
+        ``pressure_taps`` and the Levenberg-Marquardt ``epochs`` and
+        ``max_fail``): for example ``{0: {"n_restarts": 3, "combine_restarts":
+        "mean", "pressure_taps": 60}}`` trains NNFM(0), whose residuals set
+        the thresholds, with more care. The rest of the structure is one for
+        the whole bank, which its kernel evaluates as one, and its models all
+        have pressure predictors or none.
     strength_input : bool, default False
         Strength-aware faulty models (``NARXModel(strength_input=True)``):
         ``records_for(i)`` must then give records with a ``strength``

@@ -31,14 +31,16 @@ def _flatten_networks(models, d):
     kernel's regressor rows, where ``o`` is the first model with the same
     predictor as ``m`` (each model of a bank has its own predictor; the
     strengths of a strength-aware model share one) and ``K`` is the number of
-    predicted regressors of a model. Networks that share their first layer's
+    predicted regressors of a model. Predictors may have different numbers of
+    taps: each is stored over the largest, zero-padded, and the kernel runs
+    over a model's own taps. Networks that share their first layer's
     weighted sum come after the others in their pack
     (``_shared_first_layers``).
     """
     position = any(getattr(m, "flow_from_position", False) for m in models)
     width = d + 1 if position else d
     il, ol = models[0].input_lags_, models[0].output_lags_
-    taps = models[0].pressure_taps_
+    taps = max(m.pressure_taps_ for m in models)
     ny, nb = len(models[0].outputs_), models[0].n_feedback_
     base = 4 * len(il) + nb * len(ol)
     K = d - base
@@ -128,11 +130,22 @@ def _flatten_networks(models, d):
     header[NK.H_PRED_OWNER] = int_at
     header[NK.H_NY], header[NK.H_NFB] = ny, nb
     ints.append(np.asarray(owner, dtype=np.int64))
+    header[NK.H_PRED_TAPS] = int_at + len(models)
+    ints.append(np.array([m.pressure_taps_ for m in models], dtype=np.int64))
     lags = np.array([*il, *ol], dtype=np.int64)
     ic = np.concatenate([header, lags, *table, *ints]).astype(np.int64)
-    coefs = [m.pressure_predictor_.ravel() for m in models if taps]
+    coefs = [_padded_predictor(m.pressure_predictor_, taps).ravel() for m in models if taps]
     fc = np.concatenate([*floats, yoff.ravel(), ygain.ravel(), *coefs])
     return np.ascontiguousarray(fc), np.ascontiguousarray(ic)
+
+
+def _padded_predictor(coef, taps):
+    """``(2, taps + 1)`` coefficients: a model's own taps, zeros, then its constant."""
+    own = coef.shape[1] - 1
+    out = np.zeros((coef.shape[0], taps + 1))
+    out[:, :own] = coef[:, :own]
+    out[:, taps] = coef[:, own]
+    return out
 
 
 def _predictor_owners(models):
@@ -197,8 +210,9 @@ class NARXEvaluator:
     Parameters
     ----------
     models : list of NARXModel
-        Fitted models with identical ``input_lags``, ``output_lags``,
-        ``pressure_taps``, outputs and fed-back outputs.
+        Fitted models with identical ``input_lags``, ``output_lags``, outputs
+        and fed-back outputs, and all with pressure predictors (of any number
+        of taps) or all without.
 
     Attributes
     ----------
@@ -215,11 +229,16 @@ class NARXEvaluator:
         if len(models) == 0:
             raise ValueError("at least one model is needed")
         il, ol = models[0].input_lags_, models[0].output_lags_
-        taps = models[0].pressure_taps_
+        taps = max(m.pressure_taps_ for m in models)
         outputs, nb = models[0].outputs_, models[0].n_feedback_
         for m in models:
-            if m.input_lags_ != il or m.output_lags_ != ol or m.pressure_taps_ != taps:
-                raise ValueError("all models must share input_lags, output_lags and pressure_taps")
+            if m.input_lags_ != il or m.output_lags_ != ol:
+                raise ValueError("all models must share input_lags and output_lags")
+            if (m.pressure_taps_ > 0) != (taps > 0):
+                raise ValueError(
+                    "models with pressure predictors (pressure_taps > 0) and models without "
+                    "them cannot share a bank"
+                )
             if m.outputs_ != outputs or m.n_feedback_ != nb:
                 raise ValueError(
                     f"all models must share their outputs and fed-back outputs; "

@@ -52,15 +52,17 @@ H_WIDTH = 7  # regressor width D (the last column is X(t) when H_POSITION)
 H_POSITION = 8  # 1: some network takes X(t) as regressor column D - 1
 H_BUFFER = 9  # scratch length of a layer of a pack (max width * nets)
 H_YOFF = 10  # offset in fc of yoff (M, Y); ygain (M, Y) follows it
-H_TAPS = 11  # taps N of the pressure predictors (0: none)
-H_PREDICTOR = 12  # offset in fc of their coefficients (M, 2, N + 1)
+H_TAPS = 11  # largest taps N of the pressure predictors (0: none)
+H_PREDICTOR = 12  # offset in fc of their coefficients (M, 2, N + 1): a model's own taps
+#                   first, zeros up to N, then the constant
 H_ROW = 13  # length of a regressor row: D + 1, then M blocks of 2 * n_in_lags
 H_PRED_ROWS = 14  # rows of each model's predicted P1, P2 (lags 0..largest input lag); 0: none
 H_PRED_OWNER = 15  # offset in ic of each model's predictor owner (M): the first model with
 #                    the same predictor, which alone computes the predictions all of them read
 H_NY = 16  # outputs per model (Y): X, F, and any others such as Ps'
 H_NFB = 17  # fed-back outputs (the first NFB of them, whose past values are regressors)
-HEADER = 18
+H_PRED_TAPS = 18  # offset in ic of each model's own taps (M), at most N
+HEADER = 19
 # ---- one row per pack in the table after the lags ----
 P_NETS = 0  # networks in the pack (P)
 P_LAYERS = 1  # weight layers
@@ -156,6 +158,7 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
     Lp = ic[H_PRED_ROWS]
     ph0 = yhat0 + M * Ly * NB
     owner0 = ic[H_PRED_OWNER]
+    taps0 = ic[H_PRED_TAPS]
     if taps > 0:
         # every sample, also before the lags are filled: shift each model's
         # predicted P1, P2 by one row and predict them at t from u(t-1..t-taps)
@@ -165,10 +168,13 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
             base = ph0 + m * Lp * 2
             _shift_rows(st, base, Lp, 2)
             c0 = ic[H_PREDICTOR] + m * 2 * (taps + 1)
+            # a model's own taps only: a NaN input leaves its predictions as soon as it
+            # leaves its own taps, as in the model evaluated alone
+            n_taps = ic[taps0 + m]
             for q in range(2):
                 cq = c0 + q * (taps + 1)
                 acc = fc[cq + taps]
-                for k in range(taps):
+                for k in range(n_taps):
                     acc += fc[cq + k] * st[k * 4 + 1 + q]
                 st[base + q] = acc
     if active:

@@ -8,6 +8,7 @@ and the constants they use (``FAULT_MODELS``, ``FED_BACK_OUTPUTS``, ``PLANT_HOLD
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass
 
@@ -62,7 +63,8 @@ class ModelSettings:
         predictions join the regressors (0: none). The transducer noise on
         the measured pressures passes into the X estimate through the plug
         force; the predictions carry a fraction of it, the smaller the more
-        taps (see docs/models.md).
+        taps (see docs/models.md). NNFM(0) has ``reference_pressure_taps``
+        on noisy records.
     n_restarts : int
         Networks trained per output of each model, from different
         initialisations, at ``n_restarts`` times the training time; with
@@ -85,6 +87,13 @@ class ModelSettings:
         (docs/models.md).
     reference_combine_restarts : {"best", "mean"}
         How NNFM(0)'s networks are combined when it has more than one.
+    reference_pressure_taps : int
+        Taps of NNFM(0)'s pressure predictors when its records are noisy: at
+        least this many (``pressure_taps`` when that is larger; none when
+        ``pressure_taps`` is 0, since the models of a bank have predictors or
+        none). Longer predictors pass less of the pressure transducers' noise
+        into its regressors; the faulty models keep ``pressure_taps``, with
+        which they isolate better (docs/strength.md).
     residual_mode : {"series-parallel", "parallel"}
         How the bank computes residuals.
     epochs, max_fail : int
@@ -114,6 +123,7 @@ class ModelSettings:
     combine_restarts: str = D.COMBINE_RESTARTS
     reference_restarts: int = D.REFERENCE_N_RESTARTS
     reference_combine_restarts: str = D.REFERENCE_COMBINE_RESTARTS
+    reference_pressure_taps: int = D.REFERENCE_PRESSURE_TAPS
     residual_mode: str = "series-parallel"
     epochs: int = 1000
     max_fail: int = 6
@@ -137,9 +147,14 @@ class ModelSettings:
             value = getattr(self, name)
             if value not in COMBINE_RESTARTS:
                 raise ValueError(f"{name} must be one of {COMBINE_RESTARTS}, got {value!r}")
-        n = self.reference_restarts
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            raise ValueError(f"reference_restarts must be an int >= 1, got {n!r}")
+        for name, least in (
+            ("reference_restarts", 1),
+            ("pressure_taps", 0),
+            ("reference_pressure_taps", 0),
+        ):
+            n = getattr(self, name)
+            if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < least:
+                raise ValueError(f"{name} must be an int >= {least}, got {n!r}")
         if self.flow_from_position and not self.separate_outputs:
             raise ValueError(
                 "flow_from_position=True needs separate_outputs=True "
@@ -164,12 +179,16 @@ class ModelSettings:
 
     def reference_params(self) -> dict:
         """The ``NARXModel`` parameters in which NNFM(0) differs from :meth:`narx_params`."""
+        changes = {}
         n = max(self.n_restarts, self.reference_restarts)
-        if n == self.n_restarts and (
-            n == 1 or self.combine_restarts == self.reference_combine_restarts
+        if n != self.n_restarts or (
+            n > 1 and self.combine_restarts != self.reference_combine_restarts
         ):
-            return {}
-        return {"n_restarts": n, "combine_restarts": self.reference_combine_restarts}
+            changes = {"n_restarts": n, "combine_restarts": self.reference_combine_restarts}
+        taps = max(self.pressure_taps, self.reference_pressure_taps) if self.pressure_taps else 0
+        if taps != self.pressure_taps:
+            changes["pressure_taps"] = taps
+        return changes
 
 
 #: Named settings of the models and of their training records, as changes to the defaults:
@@ -184,6 +203,7 @@ PRESETS = {
         "combine_restarts": "mean",
         "excitations": ("dgen", "dgen"),
         "reference_records": 1,
+        "pressure_taps": D.REFERENCE_PRESSURE_TAPS,
     },
 }
 
