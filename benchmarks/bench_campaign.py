@@ -111,9 +111,12 @@ def _train_settings():
     from nnfdi.damadics.records import RecordSettings
     from nnfdi.workflows import ModelSettings
 
+    # a small bank, NNFM(0) trained as the faulty models
     model = ModelSettings(hidden_layer_sizes=(6, 4), pressure_taps=2, n_restarts=1,
-                          combine_restarts="best", epochs=60)  # fmt: skip
-    records = RecordSettings(duration_s=2000.0, excitations=("dgen",), noise=True, random_state=3)
+                          combine_restarts="best", reference_restarts=1,
+                          reference_pressure_taps=0, epochs=60)  # fmt: skip
+    records = RecordSettings(duration_s=2000.0, excitations=("dgen",), noise=True, random_state=3,
+                             reference_records=1)  # fmt: skip
     return model, records
 
 

@@ -45,7 +45,14 @@ from nnfdi.workflows import (
 # strength-aware ones (size estimation included)
 MODELS = {
     "default": ModelSettings(fault_models="fixed"),
-    "single": ModelSettings(pressure_taps=20, n_restarts=1, fault_models="fixed"),
+    # one network per output on one record, 20 taps, NNFM(0) as the faulty models
+    "single": ModelSettings(
+        pressure_taps=20,
+        n_restarts=1,
+        fault_models="fixed",
+        reference_restarts=1,
+        reference_pressure_taps=0,
+    ),  # fmt: skip
 }
 
 

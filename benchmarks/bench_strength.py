@@ -69,10 +69,13 @@ from nnfdi.workflows import (
 
 SECTIONS = ("train", "models", "sweep", "speed")
 #: The bank of this benchmark: (6, 3) networks, the CLI's defaults before ``nnfdi.defaults``
-#: (kept so that its figures compare with the earlier runs; the defaults are (10, 8)).
+#: (kept so that its figures compare with the earlier runs; the defaults are (10, 8)), NNFM(0)
+#: trained as the faulty models.
 CLI_MODEL = {"hidden_layer_sizes": (6, 3), "pressure_taps": 20, "n_restarts": 1,
-             "combine_restarts": "best"}  # fmt: skip
-CLI_RECORDS = RecordSettings(duration_s=12000.0, excitations=("dgen",), noise=True)
+             "combine_restarts": "best", "reference_restarts": 1,
+             "reference_pressure_taps": 0}  # fmt: skip
+CLI_RECORDS = RecordSettings(duration_s=12000.0, excitations=("dgen",), noise=True,
+                             reference_records=1)  # fmt: skip
 
 
 def _banks(out: Path, jobs: int, outputs: str, kinds: list[str]) -> dict:
