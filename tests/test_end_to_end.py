@@ -22,13 +22,14 @@ TRAINED = (*FAULTS, "f14")
 
 @pytest.fixture(scope="module")
 def bank():
-    # One network per output, 20 pressure taps and one record per model: the
-    # chain is the same as with the defaults' mean of five restarts on two
-    # records, at a tenth of the training time.
+    # One network per output, 20 pressure taps and one record per model, NNFM(0) too: the
+    # chain is the same as with NNFM(0)'s mean of three restarts on two records and 60 taps,
+    # at a fraction of the training time.
     bank = train_damadics_bank(
         ",".join(TRAINED),
-        ModelSettings(pressure_taps=20, n_restarts=1),
-        records=RecordSettings(duration_s=2000.0, excitations=("dgen",)),
+        ModelSettings(pressure_taps=20, n_restarts=1, reference_restarts=1,
+                      reference_pressure_taps=0),  # fmt: skip
+        records=RecordSettings(duration_s=2000.0, excitations=("dgen",), reference_records=1),
         random_state=3,
     )
     calibrate_damadics_bank(

@@ -17,7 +17,8 @@ from nnfdi.workflows import (
     train_damadics_bank,
 )
 
-RECORDS = RecordSettings(duration_s=3000.0, excitations=("dgen",))
+# NNFM(0) trained as the faulty models (one network, one record, 20 taps): a tenth of the time
+RECORDS = RecordSettings(duration_s=3000.0, excitations=("dgen",), reference_records=1)
 CALIBRATION = CalibrationSettings(
     run_duration_s=500.0, onset_s=200.0, modes=False, strengths=(0.3, 0.6, 1.0),
     fault_free=RecordSettings(duration_s=1200.0, excitations=("dgen",)),
@@ -27,7 +28,8 @@ CALIBRATION = CalibrationSettings(
 def _bank(outputs):
     bank = train_damadics_bank(
         "f1,f14",
-        ModelSettings(hidden_layer_sizes=(6, 3), pressure_taps=20, n_restarts=1, outputs=outputs),
+        ModelSettings(hidden_layer_sizes=(6, 3), pressure_taps=20, n_restarts=1, outputs=outputs,
+                      reference_restarts=1, reference_pressure_taps=0),  # fmt: skip
         records=RECORDS,
         random_state=2,
     )

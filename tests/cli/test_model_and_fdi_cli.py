@@ -198,8 +198,10 @@ def test_select_structure_table(tmp_path):
 def test_train_simulate_and_diagnose_with_ps(tmp_path):
     # --outputs X,F,Ps: f14, which only Ps' sees, is detected and named
     bank = tmp_path / "bank-ps"
+    # NNFM(0) trained as the faulty model, at a fraction of the time of its defaults' care
     args = ["train", "--out", str(bank), "--faults", "f14", "--duration", "2000",
-            "--outputs", "X,F,Ps", "--excitations", "dgen"]  # fmt: skip
+            "--outputs", "X,F,Ps", "--excitations", "dgen", "--reference-restarts", "1",
+            "--reference-records", "1", "--reference-pressure-taps", "0"]  # fmt: skip
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     info = json.loads(runner.invoke(app, ["bank-info", str(bank), "--json"]).output)
