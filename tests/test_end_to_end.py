@@ -27,8 +27,9 @@ def bank():
     # at a fraction of the training time.
     bank = train_damadics_bank(
         ",".join(TRAINED),
-        ModelSettings(pressure_taps=20, n_restarts=1, reference_restarts=1,
-                      reference_pressure_taps=0),  # fmt: skip
+        ModelSettings(
+            pressure_taps=20, n_restarts=1, reference_restarts=1, reference_pressure_taps=0
+        ),  # fmt: skip
         records=RecordSettings(duration_s=2000.0, excitations=("dgen",), reference_records=1),
         random_state=3,
     )

@@ -28,8 +28,14 @@ CALIBRATION = CalibrationSettings(
 def _bank(outputs):
     bank = train_damadics_bank(
         "f1,f14",
-        ModelSettings(hidden_layer_sizes=(6, 3), pressure_taps=20, n_restarts=1, outputs=outputs,
-                      reference_restarts=1, reference_pressure_taps=0),  # fmt: skip
+        ModelSettings(
+            hidden_layer_sizes=(6, 3),
+            pressure_taps=20,
+            n_restarts=1,
+            outputs=outputs,
+            reference_restarts=1,
+            reference_pressure_taps=0,
+        ),  # fmt: skip
         records=RECORDS,
         random_state=2,
     )
