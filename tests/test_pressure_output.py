@@ -17,7 +17,7 @@ from nnfdi.workflows import (
     train_damadics_bank,
 )
 
-# NNFM(0) trained as the faulty models (one network, one record, 20 taps): a tenth of the time
+# NNFM(0) trained as the faulty models (one network, one record, 20 taps): a third of the time
 RECORDS = RecordSettings(duration_s=3000.0, excitations=("dgen",), reference_records=1)
 CALIBRATION = CalibrationSettings(
     run_duration_s=500.0, onset_s=200.0, modes=False, strengths=(0.3, 0.6, 1.0),
@@ -35,7 +35,7 @@ def _bank(outputs):
             outputs=outputs,
             reference_restarts=1,
             reference_pressure_taps=0,
-        ),  # fmt: skip
+        ),
         records=RECORDS,
         random_state=2,
     )
