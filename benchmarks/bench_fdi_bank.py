@@ -52,7 +52,7 @@ MODELS = {
         fault_models="fixed",
         reference_restarts=1,
         reference_pressure_taps=0,
-    ),  # fmt: skip
+    ),
 }
 
 
