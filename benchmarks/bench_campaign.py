@@ -35,30 +35,25 @@ HERE = Path(__file__).resolve()
 
 
 # --------------------------------------------------------------------------- children
-def _client(workers: int):
-    """A LocalCluster of ``workers`` processes, 1 thread each (also for 1 worker)."""
-    import logging
-
-    from distributed import Client, LocalCluster
-
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.CRITICAL)  # fmt: skip
-    return cluster, Client(cluster)
-
-
 def _backend(kind: str):
-    """(scheduler, jobs, closer) of a condition: pool2, here, dask1, dask2."""
+    """(scheduler, jobs, closer) of a condition: pool2, here, dask1, dask2, dask2-spawn.
+
+    ``daskN`` is the LocalCluster a user gets (:func:`nnfdi.campaign.open_client`, with its
+    dashboard and its start method); ``daskN-spawn`` the same with spawned workers, Dask's
+    default start method.
+    """
     if kind == "here":
         return None, 1, lambda: None
     if kind == "pool2":
         return None, 2, lambda: None
-    cluster, client = _client(int(kind[-1]))
+    from nnfdi.campaign import open_client
 
-    def close():
-        client.close()
-        cluster.close()
-
-    return client, int(kind[-1]), close
+    workers, _, method = kind.removeprefix("dask").partition("-")
+    if method:
+        os.environ["DASK_DISTRIBUTED__WORKER__MULTIPROCESSING_METHOD"] = method
+    opened = open_client(int(workers), "local", announce=lambda line: None)
+    client = opened.__enter__()
+    return client, int(workers), lambda: opened.__exit__(None, None, None)
 
 
 def child_sweep(args) -> dict:
@@ -171,7 +166,7 @@ def _measure(part: str, kinds: tuple[str, ...], repeat: int, extra: list[str]) -
             row = json.loads(done.stdout.strip().splitlines()[-1])
             row["cpu"] = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
             out[kind].append(row)
-            print(f"  {part:<9} {kind:<5} {row['seconds']:8.2f} s  (cpu of all processes "
+            print(f"  {part:<9} {kind:<11} {row['seconds']:8.2f} s  (cpu of all processes "
                   f"{row['cpu']:7.2f} s)", flush=True)  # fmt: skip
     return out
 
@@ -219,8 +214,11 @@ def main() -> None:
     parser.add_argument("--bank", help="a calibrated bank for the sweep (default: train one)")
     parser.add_argument("--preset", default="smoke", choices=("smoke", "quick", "full"))
     parser.add_argument("--repeat", type=int, default=3)
-    parser.add_argument("--kinds", default="pool2,dask1,dask2",
-                        help="conditions of the simulate, train and reproduce parts")  # fmt: skip
+    parser.add_argument(
+        "--kinds",
+        default="pool2,dask1,dask2",
+        help="conditions: pool2 (in-process for the sweep), dask1, dask2, dask2-spawn, ...",
+    )
     parser.add_argument("--out", default=str(Path(tempfile.gettempdir()) / "nnfdi-bench"))
     parser.add_argument("--json", help="write the measurements to this file")
     parser.add_argument("--child", help=argparse.SUPPRESS)
@@ -247,7 +245,8 @@ def main() -> None:
         n = len(grid["faults"]) * len(grid["strengths"]) * grid["seeds"]
         print(f"sweep of {n} runs with {bank}", flush=True)
         extra = [*common, "--bank", bank, "--grid", json.dumps(grid)]
-        results["sweep"] = _measure("sweep", ("here", "dask1", "dask2"), args.repeat, extra)
+        sweep_kinds = tuple(dict.fromkeys("here" if k == "pool2" else k for k in kinds))
+        results["sweep"] = _measure("sweep", sweep_kinds, args.repeat, extra)
         results["sweep_runs"] = n
     if "simulate" in parts:
         results["simulate"] = _measure("simulate", kinds, args.repeat, common)
@@ -261,45 +260,48 @@ def main() -> None:
         Path(args.json).write_text(json.dumps(results, indent=1))
 
 
-def _conditions(results: dict, part: str, key: str) -> tuple[dict, float]:
-    """Medians of ``key`` per condition of a part (nan for one left out of --kinds), and the
-    current pool's (or in-process) median."""
-    m = {"dask1": math.nan, "dask2": math.nan,
-         **{k: _median(v, key) for k, v in results[part].items()}}  # fmt: skip
-    return m, m.get("pool2", m.get("here", math.nan))
+NAMES = {
+    "here": "in-process",
+    "pool2": "current pool (2)",
+    "dask1": "1 worker",
+    "dask2": "2 workers",
+    "dask1-spawn": "1 worker, spawned",
+    "dask2-spawn": "2 workers, spawned",
+}
+
+
+def _kinds(results: dict) -> list[str]:
+    """The conditions measured, in the order of --kinds."""
+    seen: dict[str, None] = {}
+    for part in ("sweep", "simulate", "train", "reproduce"):
+        seen.update(dict.fromkeys(results.get(part, {})))
+    return list(seen)
 
 
 def _report(results: dict) -> None:
     print(f"\nmedians; load average before {results['load_before']}, after "
           f"{results['load_after']} (2 cores shared with other work)")  # fmt: skip
-    print("| part | in-process / current pool | 1 worker | 2 workers | speed-up 1 -> 2 | "
-          "2 workers vs current pool |")  # fmt: skip
-    print("|---|---|---|---|---|---|")
-    for part in ("sweep", "simulate", "train", "reproduce"):
-        if part not in results:
-            continue
-        m, base = _conditions(results, part, "seconds")
-        name = f"sweep ({results['sweep_runs']} runs)" if part == "sweep" else part
-        vs = f"{m['dask2'] / base - 1:+.0%}" if "pool2" in m else "-"
-        print(f"| {name} | {base:.1f} s | {m['dask1']:.1f} s | {m['dask2']:.1f} s | "
-              f"{m['dask1'] / m['dask2']:.2f} | {vs} |")  # fmt: skip
-    print("\nCPU seconds of all processes (medians): the work done, whatever the load")
-    print("| part | in-process / current pool | 1 worker | 2 workers |")
-    print("|---|---|---|---|")
-    for part in ("sweep", "simulate", "train", "reproduce"):
-        if part not in results:
-            continue
-        c, base = _conditions(results, part, "cpu")
-        print(f"| {part} | {base:.1f} | {c['dask1']:.1f} | {c['dask2']:.1f} |")
+    kinds = _kinds(results)
+    for key, what in (("seconds", "wall seconds"), ("cpu", "CPU seconds of all processes")):
+        print(f"\n{what} (medians), and each condition against the current pool / in-process")
+        print("| part | " + " | ".join(NAMES.get(k, k) for k in kinds) + " |")
+        print("|---" * (len(kinds) + 1) + "|")
+        for part in ("sweep", "simulate", "train", "reproduce"):
+            if part not in results:
+                continue
+            m = {k: _median(v, key) for k, v in results[part].items()}
+            base = m.get("pool2", m.get("here", math.nan))
+            name = f"sweep ({results['sweep_runs']} runs)" if part == "sweep" else part
+            cells = [f"{m[k]:.1f} ({m[k] / base - 1:+.0%})" if k in m else "-" for k in kinds]
+            print(f"| {name} | " + " | ".join(cells) + " |")
     if "reproduce" in results:
         print("\nreproduction stages (medians, s)")
-        stages = list(next(iter(results["reproduce"].values()))[0]["stages"])
-        print("| stage | current pool (2) | 1 worker | 2 workers |")
-        print("|---|---|---|---|")
+        runs = results["reproduce"]
+        stages = list(next(iter(runs.values()))[0]["stages"])
+        print("| stage | " + " | ".join(NAMES.get(k, k) for k in runs) + " |")
+        print("|---" * (len(runs) + 1) + "|")
         for stage in stages:
-            cells = [statistics.median(r["stages"].get(stage, 0.0) for r in results["reproduce"][k])
-                     if k in results["reproduce"] else math.nan
-                     for k in ("pool2", "dask1", "dask2")]  # fmt: skip
+            cells = [statistics.median(r["stages"].get(stage, 0.0) for r in runs[k]) for k in runs]
             print(f"| {stage} | " + " | ".join(f"{c:.1f}" for c in cells) + " |")
 
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -56,11 +58,15 @@ def fails_for(x: int, bad: int) -> dict:
 
 #: The lines open_client announced (the dashboard's link, or why there is none).
 ANNOUNCED: list[str] = []
+#: This process's pid, set by the fixture just before it starts the cluster.
+_OPENED_BY: int | None = None
 
 
 @pytest.fixture(scope="module")
 def client():
     """One LocalCluster of 2 worker processes (1 thread each) for the tests of this module."""
+    global _OPENED_BY
+    _OPENED_BY = os.getpid()
     with open_client(jobs=2, announce=ANNOUNCED.append) as c:
         yield c
 
@@ -446,6 +452,29 @@ def test_the_announced_line_links_the_dashboard_or_says_why_not(client):
     assert dashboard_problem("3.9.2") is None
     assert "nnfdi[dashboard]" in dashboard_problem(None)
     assert dashboard_problem("2.4.3").startswith("the scheduler has bokeh 2.4.3; the dashboard")
+
+
+def opened_by():
+    """The pid the module's fixture stored before it opened the cluster (None in a fresh import)."""
+    return _OPENED_BY
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="workers are forked on Linux only")
+def test_local_workers_are_forked_on_linux_unless_the_user_sets_a_method(client, monkeypatch):
+    import dask
+
+    from nnfdi.campaign._runner import _start_method
+
+    monkeypatch.delenv("DASK_DISTRIBUTED__WORKER__MULTIPROCESSING_METHOD", raising=False)
+    assert _start_method() == "fork"
+    monkeypatch.setenv("DASK_DISTRIBUTED__WORKER__MULTIPROCESSING_METHOD", "spawn")
+    assert _start_method() == "spawn"
+    monkeypatch.delenv("DASK_DISTRIBUTED__WORKER__MULTIPROCESSING_METHOD")
+    with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}):
+        assert _start_method() == "forkserver"
+    # a forked worker holds this process's state of the moment it started, which a spawned
+    # worker, importing this module anew, would not
+    assert set(client.run(opened_by).values()) == {os.getpid()}
 
 
 # --------------------------------------------------------------------------- reproduction

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import logging
+import os
 import sys
 import time
 import traceback
@@ -299,9 +300,10 @@ def open_client(
         ``scheduler`` None or ``"local"`` gives the in-process path (None).
     scheduler : None, "local", "in-process", str or distributed.Client
         None or ``"local"``: a ``LocalCluster`` of ``jobs`` processes, started
-        here and closed on exit; ``"in-process"``: None whatever ``jobs``; an
-        address (``tcp://host:8786``, or ``host:8786``): that running
-        scheduler; a ``Client``: used as it is (not closed).
+        here (forked on Linux, see Notes) and closed on exit; ``"in-process"``:
+        None whatever ``jobs``; an address (``tcp://host:8786``, or
+        ``host:8786``): that running scheduler; a ``Client``: used as it is
+        (not closed).
     announce : callable, optional
         Called with one line naming the backend and the dashboard link
         (default: printed on stderr); ``lambda line: None`` for silence.
@@ -314,6 +316,13 @@ def open_client(
     Yields
     ------
     distributed.Client or None
+
+    Notes
+    -----
+    The workers of a local cluster are forked on Linux, so that they start with this
+    process's modules imported instead of importing them again; other platforms, and a start
+    method set in Dask's configuration or in
+    ``DASK_DISTRIBUTED__WORKER__MULTIPROCESSING_METHOD``, keep Dask's own.
 
     Raises
     ------
@@ -328,6 +337,7 @@ def open_client(
         yield None
         return
     try:
+        import dask
         from distributed import Client, LocalCluster
     except ImportError:
         raise CampaignError(
@@ -335,16 +345,16 @@ def open_client(
         ) from None
     if scheduler is None or scheduler == LOCAL:
         n = int(jobs)
-        with (
-            LocalCluster(
+        # the method only for starting these workers: the user's configuration is left as it was
+        with dask.config.set({"distributed.worker.multiprocessing-method": _start_method()}):
+            cluster = LocalCluster(
                 n_workers=n,
                 threads_per_worker=1,
                 processes=True,
                 dashboard_address=":0",
                 silence_logs=logging.CRITICAL,  # failures are reported with their settings
-            ) as cluster,
-            Client(cluster) as client,
-        ):
+            )
+        with cluster, Client(cluster) as client:
             announce(f"Dask LocalCluster of {n} workers; {_dashboard_text(client)}")
             yield client
         return
@@ -360,6 +370,24 @@ def open_client(
         yield client
     finally:
         client.close()
+
+
+def _start_method() -> str:
+    """How a LocalCluster starts its workers: fork where the platform forks safely (Linux).
+
+    A forked worker starts with this process's modules already imported, where a spawned one
+    imports nnfdi and its dependencies anew (the start-up times are in docs/campaigns.md).
+    macOS and Windows keep Dask's configured method (spawn by default).
+    A method set by the user (``DASK_DISTRIBUTED__WORKER__MULTIPROCESSING_METHOD=spawn``, or
+    Dask's configuration set to anything but its default) is respected.
+    """
+    import dask
+
+    configured = dask.config.get("distributed.worker.multiprocessing-method", "spawn")
+    user_set = "DASK_DISTRIBUTED__WORKER__MULTIPROCESSING_METHOD" in os.environ
+    if user_set or configured != "spawn" or not sys.platform.startswith("linux"):
+        return configured
+    return "fork"
 
 
 def _backend_name(client) -> str:
@@ -404,6 +432,24 @@ def _progress(progress, description: str, total: int) -> Iterator[Callable[[int]
 
 
 # --------------------------------------------------------------------------- running
+def _gather(client, futures: list) -> list[tuple[Any, Any, BaseException | None]]:
+    """(future, value, None) for each finished future, or (future, None, error) for one whose
+    result was lost between the worker and the client."""
+    if not futures:
+        return []
+    try:
+        return [(f, v, None) for f, v in zip(futures, client.gather(futures), strict=True)]
+    except Exception:  # noqa: BLE001 - find which one, and keep the others
+        pass
+    out = []
+    for fut in futures:
+        try:
+            out.append((fut, fut.result(), None))
+        except Exception as exc:  # noqa: BLE001 - lost between worker and client
+            out.append((fut, None, exc))
+    return out
+
+
 def _call(function, kwargs):
     """What a worker runs: ``function(**kwargs)``."""
     return function(**kwargs)
@@ -509,19 +555,23 @@ def run_tasks(
         if on_task is not None:
             on_task(i, t, exc is None)
 
-    with _progress(progress, description, n) as advance:
+    with contextlib.ExitStack() as stack:
+        client = None
+        if todo:
+            # before the progress bar's thread starts: a local cluster forks its workers, and a
+            # thread that holds a lock at the fork leaves it held in the child
+            client = stack.enter_context(open_client(jobs, scheduler, announce, connect_timeout))
+            out.backend = _backend_name(client)
+        advance = stack.enter_context(_progress(progress, description, n))
         advance(done)
         if on_task is not None:
             for i in out.cached:
                 on_task(i, tasks[i], True)
-        if todo:
-            with open_client(jobs, scheduler, announce, connect_timeout) as client:
-                out.backend = _backend_name(client)
-                if client is None:
-                    _run_here(tasks, todo, retries, finished)
-                else:
-                    out.dashboard = client.dashboard_link
-                    _run_on_dask(client, tasks, todo, retries, finished)
+        if todo and client is None:
+            _run_here(tasks, todo, retries, finished)
+        elif todo:
+            out.dashboard = client.dashboard_link
+            _run_on_dask(client, tasks, todo, retries, finished)
     out.failures.sort(key=lambda f: f.index)
     out.seconds = time.perf_counter() - t0
     return out
@@ -545,35 +595,29 @@ def _run_on_dask(client, tasks, todo, retries, finished) -> None:
     from distributed import as_completed
 
     token = uuid.uuid4().hex[:8]
-    futures = []
-    index = {}
-    for i in todo:
-        t = tasks[i]
-        fut = client.submit(
-            _call,
-            t.function,
-            dict(t.kwargs),
-            key=f"{t.function.__name__ if hasattr(t.function, '__name__') else 'task'}-{i}-{token}",
-            retries=int(retries),
-            pure=False,
-        )
-        futures.append(fut)
-        index[fut.key] = i
+    # One submission and one gather per batch of finished tasks: each call of the client is a
+    # round trip to its event loop (about 9 ms here), which one call per task paid twice.
+    keys = [f"{getattr(tasks[i].function, '__name__', 'task')}-{i}-{token}" for i in todo]
+    futures = client.map(
+        _call,
+        [tasks[i].function for i in todo],
+        [dict(tasks[i].kwargs) for i in todo],
+        key=keys,
+        retries=int(retries),
+        pure=False,
+    )
+    index = dict(zip(keys, todo, strict=True))
     try:
-        for fut in as_completed(futures):
-            i = index[fut.key]
-            if fut.status == "finished":
-                try:
-                    value = fut.result()
-                except Exception as exc:  # noqa: BLE001 - lost between worker and client
-                    finished(i, exc=exc)
-                else:
-                    finished(i, value)
-            else:
-                exc = fut.exception()
-                tb = "".join(traceback.format_tb(fut.traceback())) if fut.traceback() else ""
-                finished(i, exc=exc, tb=tb)
-            fut.release()
+        for batch in as_completed(futures).batches():
+            ready = [fut for fut in batch if fut.status == "finished"]
+            for fut, value, exc in _gather(client, ready):
+                finished(index[fut.key], value, exc=exc)
+            for fut in batch:
+                if fut.status != "finished":
+                    exc = fut.exception()
+                    tb = "".join(traceback.format_tb(fut.traceback())) if fut.traceback() else ""
+                    finished(index[fut.key], exc=exc, tb=tb)
+                fut.release()
     except BaseException:
         client.cancel(futures)
         raise
