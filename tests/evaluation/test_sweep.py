@@ -128,3 +128,21 @@ def test_bad_grids_are_refused_before_any_run(bank_path, tmp_path):
     raw.save(tmp_path / "raw")
     with pytest.raises(ValueError, match="calibrat"):
         run_sweep(tmp_path / "raw", out=tmp_path)
+
+
+def test_the_sweep_command_prints_the_dashboard_line_as_text(bank_path, tmp_path):
+    """The line naming the cluster is printed as it is: Rich markup in it ("[dashboard]",
+    the name of the extra) is not interpreted."""
+    from typer.testing import CliRunner
+
+    from nnfdi.campaign._runner import dashboard_problem
+    from nnfdi.cli import app
+
+    args = ["sweep", "--bank", str(bank_path), "--out", str(tmp_path / "out"), "--faults", "f1",
+            "--strengths", "0.9", "--onsets", "200", "--after", "100", "--seeds", "1",
+            "--jobs", "2", "--no-cache"]  # fmt: skip
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    line = next(x for x in result.output.splitlines() if x.startswith("Dask LocalCluster of 2"))
+    assert line.endswith("/status") or line.endswith(dashboard_problem(None))
+    assert "[dashboard]" in dashboard_problem(None)

@@ -50,10 +50,13 @@ def _campaign(jobs: int | None, scheduler: str):
     The dashboard's link goes to stderr (silenced by --quiet); an unreachable address is
     one line.
     """
+    from rich.markup import escape
+
     from nnfdi.campaign import IN_PROCESS, open_client
 
     where = IN_PROCESS if scheduler.strip().lower() == "pool" else scheduler
-    return open_client(jobs, where, announce=note)
+    # the line is text, not markup: "nnfdi[dashboard]" in it is the extra's name
+    return open_client(jobs, where, announce=lambda line: note(escape(line)))
 
 
 def _listed(text: str, kind, option: str, what: str) -> tuple:
