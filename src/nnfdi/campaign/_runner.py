@@ -373,7 +373,7 @@ def open_client(
 
 
 def _start_method() -> str:
-    """How a LocalCluster starts its workers: fork where the platform forks safely (Linux).
+    """How a LocalCluster starts its workers: fork on Linux, Dask's own method elsewhere.
 
     A forked worker starts with this process's modules already imported, where a spawned one
     imports nnfdi and its dependencies anew (the start-up times are in docs/campaigns.md).
