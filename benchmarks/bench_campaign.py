@@ -21,6 +21,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -51,9 +52,9 @@ def _backend(kind: str):
     workers, _, method = kind.removeprefix("dask").partition("-")
     if method:
         os.environ["DASK_DISTRIBUTED__WORKER__MULTIPROCESSING_METHOD"] = method
-    opened = open_client(int(workers), "local", announce=lambda line: None)
-    client = opened.__enter__()
-    return client, int(workers), lambda: opened.__exit__(None, None, None)
+    stack = contextlib.ExitStack()
+    client = stack.enter_context(open_client(int(workers), "local", announce=lambda line: None))
+    return client, int(workers), stack.close
 
 
 def child_sweep(args) -> dict:
