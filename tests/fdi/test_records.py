@@ -134,7 +134,7 @@ def test_wrong_sampling_period(bank):
 def test_time_not_increasing(bank):
     rec = make_record(100)
     rec.loc[60, "t"] = 59.0
-    with pytest.raises(SamplingPeriodError, match="increase"):
+    with pytest.raises(SamplingPeriodError, match=r"step 59 -> 60 is 0 s$"):
         Diagnoser(bank).run(rec)
     rec = make_record(100)
     rec.loc[60, "t"] = np.nan
@@ -142,7 +142,10 @@ def test_time_not_increasing(bank):
         Diagnoser(bank).run(rec)
     monitor = Diagnoser(bank).monitor()
     monitor.update(tuple(rec.iloc[5]))
-    with pytest.raises(SamplingPeriodError, match="increase"):
+    with pytest.raises(
+        SamplingPeriodError,
+        match=r"^time t = 4 s does not increase \(the previous sample is at 5 s\); expected",
+    ):
         monitor.update(tuple(rec.iloc[4]))
 
 

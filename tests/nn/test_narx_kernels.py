@@ -5,7 +5,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from nnfdi.nn import BankModel, ModelBank, split_records
+from nnfdi.nn import BankModel, ModelBank, NARXModel, split_records
+from nnfdi.nn import _narx_kernels as NK
+from nnfdi.nn._evaluator import NARXEvaluator
 from nnfdi.nn._narx_kernels import _tanh_block
 
 from ._data import toy_model, toy_record
@@ -145,3 +147,69 @@ def test_resync_restarts_the_free_run_and_keeps_the_predicted_pressures(mixed_ba
             st_.resync()
         out.append(st_.update(U[t], Y[t]))
     np.testing.assert_array_equal(np.array(out)[50:], batch[50:])
+
+
+@pytest.fixture(scope="module")
+def strength_aware_models():
+    """Two strength-aware models (separate outputs, flow from position, pressure
+    predictors) and a plain model of the same shape."""
+    recs = []
+    for s, level in enumerate((0.2, 0.5, 0.9)):
+        rec = toy_record(200, seed=40 + s, fault=1)
+        rec["strength"] = level
+        recs.append(rec)
+    kw = {"input_lags": (0, 1), "output_lags": (1,), "separate_outputs": True,
+          "flow_from_position": True, "pressure_taps": 2, "epochs": 6}  # fmt: skip
+    aware = [toy_model((4, 3), strength_input=True, random_state=r, **kw).fit(recs) for r in (6, 7)]
+    plain = toy_model((4, 3), random_state=8, **kw).fit(split_records(toy_record(300))[0])
+    return aware, plain
+
+
+@pytest.mark.parametrize(
+    ("counts", "tiled"),
+    [((3, 3), True), ((3, 2), False)],
+    ids=["followers-in-blocks", "followers-gathered"],
+)
+@pytest.mark.parametrize("mode", ["series-parallel", "parallel"])
+def test_networks_sharing_a_first_layer_equal_each_model_alone(
+    strength_aware_models, counts, tiled, mode
+):
+    # strength-aware models held at grid strengths share their first layer's weighted sum;
+    # with as many strengths per model the followers are laid out in blocks of the leaders
+    aware, plain = strength_aware_models
+    grids = [(0.1, 0.5, 0.8), (0.1, 0.5, 0.8)[: counts[1]]]
+    held = [m.at_strength(g) for m, grid in zip(aware, grids, strict=True) for g in grid]
+    models = [plain, *held]
+    ev = NARXEvaluator(models)
+    pt0 = NK.HEADER + ev.ic[NK.H_N_IN_LAGS] + ev.ic[NK.H_N_OUT_LAGS]
+    packs = ev.ic[pt0 : pt0 + NK.PACK_FIELDS * ev.ic[NK.H_PACKS]].reshape(-1, NK.PACK_FIELDS)
+    # the X networks and the F networks: 3 leaders each (the plain model and one per aware model)
+    assert list(packs[:, NK.P_LEADERS]) == [3, 3]
+    assert list(packs[:, NK.P_TILE]) == ([2, 2] if tiled else [0, 0])
+    rec = toy_record(120, seed=44)
+    start = 10
+    est = ev.estimates(
+        rec[["CV", "P1", "P2", "T1"]].to_numpy(), rec[["X", "F"]].to_numpy(), mode, start=start
+    )
+    for i, m in enumerate(models):
+        if mode == "parallel":
+            ref = narx_parallel_reference(m, rec, start=start)
+            np.testing.assert_allclose(est[:, i], ref, rtol=0, atol=1e-12, equal_nan=True)
+        else:
+            Phi, T, idx = m.regressors(rec)
+            ref = m.predict_regressors(Phi, position=T[:, 0])
+            kept = idx[:, 1] >= start
+            np.testing.assert_allclose(est[idx[kept, 1], i], ref[kept], rtol=0, atol=1e-13)
+
+
+def test_evaluator_identity_follows_the_models_not_the_layout(strength_aware_models):
+    # a monitor's saved state names its bank by this identity: equal for the same models,
+    # different for other weights or another order, whatever the flattened layout
+    aware, plain = strength_aware_models
+    models = [plain, *(aware[0].at_strength(g) for g in (0.2, 0.6))]
+    ev = NARXEvaluator(models)
+    assert NARXEvaluator([NARXModel.from_dict(m.to_dict()) for m in models]).identity == ev.identity
+    assert NARXEvaluator(models[::-1]).identity != ev.identity
+    assert NARXEvaluator([plain, *(aware[0].at_strength(g) for g in (0.2, 0.7))]).identity != (
+        ev.identity
+    )

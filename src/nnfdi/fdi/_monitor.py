@@ -433,7 +433,8 @@ class Monitor:
         if header.get("fingerprint") != self.fingerprint():
             raise MonitorStateError(
                 f"{path}: saved by another bank or configuration (thresholds, signatures, "
-                "settings or weights differ); start without it or with the bank that wrote it"
+                "settings or weights differ, or an older nnfdi wrote it); start without it or "
+                "with the bank that wrote it"
             )
         try:
             self._restore(header, arrays)

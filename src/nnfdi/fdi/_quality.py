@@ -271,14 +271,15 @@ class QualityTracker:
         flags : list of int
             ``FLAG_*`` bits per signal.
         """
-        if all(v != v for v in row):  # no value at all: an absent sample
+        if row[0] != row[0] and all(v != v for v in row):  # no value at all: an absent sample
             return self.absent()
         lo, hi = -self.range_tolerance, 1.0 + self.range_tolerance
         flags = [0] * self.n_signals
         invalid = frozen = False
         last, runs, limits = self._last, self._runs, self.frozen_limits
+        isfinite = math.isfinite
         for j, v in enumerate(row):
-            if not math.isfinite(v):
+            if not isfinite(v):
                 flags[j] = FLAG_NOT_FINITE
                 invalid = True
                 runs[j] = 0

@@ -83,13 +83,13 @@ def _grid_steps(step, dt):
     if np.any(step <= 0):
         i = int(np.argmax(step <= 0))
         raise SamplingPeriodError(
-            f"time must increase strictly; step {i} -> {i + 1} is {step[i]!r} s"
+            f"time must increase strictly; step {i} -> {i + 1} is {float(step[i]):g} s"
         )
     if off.any():
         i = int(np.argmax(off))
         raise SamplingPeriodError(
-            f"time step {step[i]!r} s (sample {i + 1}) is not a multiple of the "
-            f"sampling period dt = {dt!r} s"
+            f"time step {float(step[i]):g} s (sample {i + 1}) is not a multiple of the "
+            f"sampling period dt = {float(dt):g} s"
         )
     return k.astype(np.int64)
 
@@ -298,7 +298,8 @@ class SampleReader:
                     f"sample lacks field(s) {absent}; required: {list(columns)}"
                 ) from exc
         else:
-            raw = list(sample)
+            # a NumPy row converts to Python floats in one call
+            raw = sample.tolist() if isinstance(sample, np.ndarray) else list(sample)
             if len(raw) != len(columns):
                 raise MissingColumnError(
                     f"sample has {len(raw)} values; expected {len(columns)}: {list(columns)}"
@@ -315,6 +316,11 @@ class SampleReader:
         step = t - self._last_t
         if abs(step - self.dt) <= _GRID_TOL * self.dt:
             return 0
+        if step <= 0:
+            raise SamplingPeriodError(
+                f"time t = {t:g} s does not increase (the previous sample is at "
+                f"{self._last_t:g} s); expected a later time"
+            )
         n_absent = int(_grid_steps(np.array([step]), self.dt)[0]) - 1
         if n_absent and not self.fill_gaps:
             raise TimeGapError(
@@ -351,7 +357,9 @@ class SampleReader:
         if not math.isfinite(t):
             raise SamplingPeriodError(f"time t of the sample is {t!s}; expected a finite time in s")
         n_absent = self._absent_before(t)
-        gap = [(list(self._held), self.quality.absent()[0]) for _ in range(n_absent)]
+        gap = []
+        if n_absent:
+            gap = [(list(self._held), self.quality.absent()[0]) for _ in range(n_absent)]
         self._last_t = t
         state, flags = self.quality.update(row[1:])
         held = self._held

@@ -50,12 +50,10 @@ class BankStreamer:
             self._ev.resync(self._state)
 
     def fingerprint(self):
-        """str: SHA-256 of the flattened bank this streamer evaluates (its identity)."""
+        """str: SHA-256 of the models this streamer evaluates and of its mode (its identity)."""
         import hashlib
 
-        digest = hashlib.sha256()
-        for array in (self._ev.fc, self._ev.ic):
-            digest.update(np.ascontiguousarray(array).tobytes())
+        digest = hashlib.sha256(self._ev.identity.encode())
         digest.update(bytes([self.parallel]))
         return digest.hexdigest()
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 
 from . import _narx_kernels as NK
@@ -67,7 +69,7 @@ def _flatten_networks(models, d):
     floats, ints, table = [], [], []
     float_at, buffer = 0, 1
     for (stage, tail), nets in sorted(packs.items(), key=lambda kv: kv[0]):
-        nets, lead, n_leaders = _shared_first_layers(nets, models, base, K)
+        nets, lead, n_leaders, tile = _shared_first_layers(nets, models, base, K)
         P = len(nets)
         nin = max(int(net.input_mask_.sum()) for _, _, net in nets)
         sizes = (nin, *tail)
@@ -94,7 +96,7 @@ def _flatten_networks(models, d):
                 bp[:, n] = b
         row = np.zeros(NK.PACK_FIELDS, dtype=np.int64)
         row[NK.P_NETS], row[NK.P_LAYERS], row[NK.P_STAGE] = P, len(sizes) - 1, stage
-        row[NK.P_LEADERS] = n_leaders
+        row[NK.P_LEADERS], row[NK.P_TILE] = n_leaders, tile
         for field, arr in (
             (NK.P_LEAD, np.asarray(lead, dtype=np.int64)),
             (NK.P_SIZES, np.array(sizes, dtype=np.int64)),
@@ -139,6 +141,34 @@ def _flatten_networks(models, d):
     return np.ascontiguousarray(fc), np.ascontiguousarray(ic)
 
 
+def _identity(models):
+    """SHA-256 of what the bank kernel computes from, model by model: lags, outputs,
+    pressure predictor and networks (weights, input columns, scalings).
+
+    Independent of how ``_flatten_networks`` lays the networks out, so that a
+    saved monitor state still resumes after a change of the kernel's layout.
+    """
+    digest = hashlib.sha256()
+    for m in models:
+        head = (tuple(m.input_lags_), tuple(m.output_lags_), tuple(m.outputs_), m.n_feedback_,
+                m.pressure_taps_, bool(getattr(m, "flow_from_position", False)))  # fmt: skip
+        digest.update(repr(head).encode())
+        if m.pressure_taps_:
+            digest.update(np.ascontiguousarray(m.pressure_predictor_, dtype=np.float64).tobytes())
+        for net in m.networks_:
+            for array in (
+                net.weights_,
+                np.asarray(net.layer_sizes_, dtype=np.int64),
+                np.asarray(net.input_mask_, dtype=bool),
+                net.x_scaler_.x_offset_,
+                net.x_scaler_.gain_,
+                net.y_scaler_.x_offset_,
+                net.y_scaler_.gain_,
+            ):
+                digest.update(np.ascontiguousarray(array).tobytes())
+    return digest.hexdigest()
+
+
 def _padded_predictor(coef, taps):
     """``(2, taps + 1)`` coefficients: a model's own taps, zeros, then its constant."""
     own = coef.shape[1] - 1
@@ -166,13 +196,22 @@ def _shared_first_layers(nets, models, base, K):
     A strength-aware model held at each strength of a grid gives such networks
     (``fix_input`` changes the first layer's biases only).
 
+    When every leader that has followers has the same number of them (a bank
+    of strength-aware models on one grid), those leaders come first and the
+    followers are laid out in blocks that repeat them in order, so that the
+    kernel copies a block of sums at once instead of gathering each one.
+
     Returns
     -------
     nets : list
-        Leaders first, in their original order, then the followers.
+        Leaders first, then the followers.
     lead : list of int
         Per network of ``nets``, the position of its leader (its own for a leader).
     n_leaders : int
+    tile : int
+        The length of a block of followers (the follower at position
+        ``L + k`` is led by position ``k % tile``), or 0 when the followers
+        are not laid out in blocks.
     """
     keys = []
     for mi, _, net in nets:
@@ -189,15 +228,25 @@ def _shared_first_layers(nets, models, base, K):
                 np.ascontiguousarray(W1).tobytes(),
             )
         )
-    first = {}
+    first, groups = {}, {}
     for n, key in enumerate(keys):
-        first.setdefault(key, n)
+        leader = first.setdefault(key, n)
+        if leader != n:
+            groups.setdefault(leader, []).append(n)
     leaders = [n for n in range(len(nets)) if first[keys[n]] == n]
-    followers = [n for n in range(len(nets)) if first[keys[n]] != n]
+    counts = {len(followers) for followers in groups.values()}
+    if len(counts) == 1:
+        led = [n for n in leaders if n in groups]
+        leaders = led + [n for n in leaders if n not in groups]
+        followers = [groups[n][b] for b in range(counts.pop()) for n in led]
+        tile = len(led)
+    else:
+        followers = [n for n in range(len(nets)) if first[keys[n]] != n]
+        tile = 0
     order = leaders + followers
     position = {n: k for k, n in enumerate(order)}
     lead = [position[first[keys[n]]] for n in order]
-    return [nets[n] for n in order], lead, len(leaders)
+    return [nets[n] for n in order], lead, len(leaders), tile
 
 
 class NARXEvaluator:
@@ -220,6 +269,9 @@ class NARXEvaluator:
         The outputs every model estimates, in order.
     fc, ic : ndarray of float64, int64
         The flattened bank (layout in ``nnfdi.nn._narx_kernels``).
+    identity : str
+        SHA-256 of the models' lags, outputs, predictors and networks, in
+        order (not of the layout of ``fc`` and ``ic``).
     state_size : int
         Length of one stream's state: past inputs, past measured outputs and
         the past outputs each model sees.
@@ -251,6 +303,7 @@ class NARXEvaluator:
         self.max_lag = _max_lag(il, ol, taps)
         self.n_models = len(models)
         self.fc, self.ic = _flatten_networks(models, _n_regressors(il, ol, taps, nb))
+        self.identity = _identity(models)
         self._Lu, self._Ly = int(self.ic[NK.H_LU]), int(self.ic[NK.H_LY])
         self.state_size = state_length(self.ic)
 

@@ -16,7 +16,9 @@ there are no zero blocks. Networks whose first layer differs only in its
 biases (a strength-aware model at the strengths of the bank's grid) share
 it: the first ``L`` networks of a pack (the leaders) compute the weighted
 sum of their inputs, and every other network takes its leader's sum and adds
-its own biases.
+its own biases. When the followers come in blocks that repeat the first
+leaders in order (``P_TILE``: a bank of strength-aware models on one grid),
+each block of sums is copied at once.
 
 Batch (``_narx_run``) and streaming (``bank_step``, called by the monitor's
 fused kernel) run the same per-sample code, ``_bank_sample``, so their
@@ -75,7 +77,8 @@ P_W = 7  # offset in fc of the layers: W (n_in, n_out, P), then b (n_out, P)
 P_STAGE = 8  # 0, or 1 for networks that take X(t) (evaluated after stage 0)
 P_LEADERS = 9  # networks 0..L-1 compute their first layer; the others share a leader's
 P_LEAD = 10  # offset in ic of each network's leader (P); a leader is its own
-PACK_FIELDS = 11
+P_TILE = 11  # T > 0: the followers are blocks of T that repeat leaders 0..T-1 in order; 0: not
+PACK_FIELDS = 12
 
 
 @njit(cache=True, error_model="numpy")
@@ -229,6 +232,7 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
             # in a free run every network sees its own model's regressors: no sharing
             L = P if parallel else ic[row + P_LEADERS]
             lo = ic[row + P_LEAD]
+            tile = ic[row + P_TILE]
             for j in range(nin):
                 for n in range(L):
                     m = ic[mo + n] if parallel else 0
@@ -241,26 +245,49 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
                 no = ic[so + l + 1]
                 bo = off + ni * no * P
                 width = L if l == 0 else P
-                if width == P:
-                    for c in range(no * P):
-                        dst[c] = fc[bo + c]
-                else:
-                    for c in range(no * P):
-                        dst[c] = 0.0
-                for j in range(ni):
-                    for i in range(no):
+                # each sum runs bias first (last for a shared sum), then the inputs in order,
+                # the same in every caller
+                if P == 1:
+                    # a network alone in its pack (a bank's NNFM(0), restarts merged): the
+                    # loop over its units vectorises
+                    d = dst[:no]
+                    d[:] = fc[bo : bo + no]
+                    for j in range(ni):
+                        w = fc[off + j * no : off + (j + 1) * no]
+                        sj = src[j]
+                        for i in range(no):
+                            d[i] += w[i] * sj
+                # one unit's row of the pack at a time, through slices: LLVM then sees
+                # contiguous rows and vectorises them (index arithmetic on the whole buffers
+                # ran twice as slow)
+                for i in range(no if P > 1 else 0):
+                    d = dst[i * P : i * P + width]
+                    if width == P:
+                        d[:] = fc[bo + i * P : bo + i * P + width]
+                    else:
+                        d[:] = 0.0
+                    for j in range(ni):
                         w0 = off + (j * no + i) * P
-                        d0 = i * P
-                        s0 = j * P
+                        w = fc[w0 : w0 + width]
+                        s = src[j * P : j * P + width]
                         for n in range(width):
-                            dst[d0 + n] += fc[w0 + n] * src[s0 + n]
+                            d[n] += w[n] * s[n]
                 if width < P:
                     for i in range(no):
                         d0 = i * P
-                        for n in range(L, P):
-                            dst[d0 + n] = dst[d0 + ic[lo + n]]
+                        if tile > 0:
+                            sums = dst[d0 : d0 + tile]
+                            for n0 in range(d0 + L, d0 + P, tile):
+                                block = dst[n0 : n0 + tile]
+                                for n in range(tile):
+                                    block[n] = sums[n]
+                        else:
+                            for n in range(L, P):
+                                dst[d0 + n] = dst[d0 + ic[lo + n]]
+                        d = dst[d0 : d0 + P]
+                        bias = fc[bo + d0 : bo + d0 + P]
                         for n in range(P):
-                            dst[d0 + n] += fc[bo + d0 + n]
+                            d[n] += bias[n]
                 if l < n_layers - 1:
                     _tanh_block(dst, no * P, work)
                 off = bo + no * P
