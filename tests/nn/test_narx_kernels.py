@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from nnfdi.nn import BankModel, ModelBank, NARXModel, split_records
+from nnfdi.nn import BankModel, ModelBank, NARXModel, _evaluator, split_records
 from nnfdi.nn import _narx_kernels as NK
 from nnfdi.nn._evaluator import NARXEvaluator
 from nnfdi.nn._narx_kernels import _tanh_block
@@ -202,12 +202,21 @@ def test_networks_sharing_a_first_layer_equal_each_model_alone(
             np.testing.assert_allclose(est[idx[kept, 1], i], ref[kept], rtol=0, atol=1e-13)
 
 
-def test_evaluator_identity_follows_the_models_not_the_layout(strength_aware_models):
+def test_evaluator_identity_follows_the_models_not_the_layout(strength_aware_models, monkeypatch):
     # a monitor's saved state names its bank by this identity: equal for the same models,
     # different for other weights or another order, whatever the flattened layout
     aware, plain = strength_aware_models
     models = [plain, *(aware[0].at_strength(g) for g in (0.2, 0.6))]
     ev = NARXEvaluator(models)
+    pt0 = NK.HEADER + ev.ic[NK.H_N_IN_LAGS] + ev.ic[NK.H_N_OUT_LAGS]
+    assert ev.ic[pt0 + NK.P_TILE] == 1  # the X pack: the aware model's follower in a block
+    # the same models flattened without the blocks (the followers' sums gathered instead)
+    shared = _evaluator._shared_first_layers
+    monkeypatch.setattr(_evaluator, "_shared_first_layers", lambda *a: (*shared(*a)[:3], 0))
+    gathered = NARXEvaluator(models)
+    monkeypatch.undo()
+    assert not np.array_equal(gathered.ic, ev.ic)
+    assert gathered.identity == ev.identity
     assert NARXEvaluator([NARXModel.from_dict(m.to_dict()) for m in models]).identity == ev.identity
     assert NARXEvaluator(models[::-1]).identity != ev.identity
     assert NARXEvaluator([plain, *(aware[0].at_strength(g) for g in (0.2, 0.7))]).identity != (

@@ -357,9 +357,7 @@ class SampleReader:
         if not math.isfinite(t):
             raise SamplingPeriodError(f"time t of the sample is {t!s}; expected a finite time in s")
         n_absent = self._absent_before(t)
-        gap = []
-        if n_absent:
-            gap = [(list(self._held), self.quality.absent()[0]) for _ in range(n_absent)]
+        gap = [(list(self._held), self.quality.absent()[0]) for _ in range(n_absent)]
         self._last_t = t
         state, flags = self.quality.update(row[1:])
         held = self._held

@@ -257,21 +257,22 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
                         sj = src[j]
                         for i in range(no):
                             d[i] += w[i] * sj
-                # one unit's row of the pack at a time, through slices: LLVM then sees
-                # contiguous rows and vectorises them (index arithmetic on the whole buffers
-                # ran twice as slow)
-                for i in range(no if P > 1 else 0):
-                    d = dst[i * P : i * P + width]
-                    if width == P:
-                        d[:] = fc[bo + i * P : bo + i * P + width]
-                    else:
-                        d[:] = 0.0
-                    for j in range(ni):
-                        w0 = off + (j * no + i) * P
-                        w = fc[w0 : w0 + width]
-                        s = src[j * P : j * P + width]
-                        for n in range(width):
-                            d[n] += w[n] * s[n]
+                else:
+                    # one unit's row of the pack at a time, through slices: LLVM then sees
+                    # contiguous rows and vectorises them (index arithmetic on the whole buffers
+                    # ran twice as slow)
+                    for i in range(no):
+                        d = dst[i * P : i * P + width]
+                        if width == P:
+                            d[:] = fc[bo + i * P : bo + i * P + width]
+                        else:
+                            d[:] = 0.0
+                        for j in range(ni):
+                            w0 = off + (j * no + i) * P
+                            w = fc[w0 : w0 + width]
+                            s = src[j * P : j * P + width]
+                            for n in range(width):
+                                d[n] += w[n] * s[n]
                 if width < P:
                     for i in range(no):
                         d0 = i * P
