@@ -37,11 +37,17 @@ def test_columns_agree():
     assert len(KERNEL_COLUMNS) == len(REFERENCE_COLUMNS)
 
 
+# One fault of each DABLib component (valve, servomotor, positioner, external) in the default
+# suite; the other faults and signs in CI's slow step, since the readable reference takes about
+# 1.5 s per fault
+DEFAULT_SUITE_CASES = {("f1", 1), ("f10", 1), ("f12", -1), ("f16", 1)}
+
+
 def _faults_and_signs():
     for label, info in FAULTS.items():
-        yield label, 1
-        if info.signed:
-            yield label, -1
+        for direction in (1, -1) if info.signed else (1,):
+            marks = () if (label, direction) in DEFAULT_SUITE_CASES else pytest.mark.slow
+            yield pytest.param(label, direction, marks=marks, id=f"{label}-{direction}")
 
 
 @pytest.mark.parametrize(("fault", "direction"), list(_faults_and_signs()))
