@@ -14,12 +14,15 @@ Prints, per block of ``--block`` s (default 20,000 s) of a ``--duration`` s (def
   (m = p V / (R T0)) every 200 s: what remains once the chamber's drift is removed;
 - the positioner's recovery after a +175 kPa step of P1 (CV 0.5), started from the
   plant's state at several ages of the run: the time until X' is back within 0.002;
-- with ``--bank``: NNFM(0)'s max |residual| of X' and F' per block for both runs, and the
-  default decision over a ``--noisy-hours`` (48) h noisy fault-free record (a bank
+- with ``--bank``: NNFM(0)'s max |residual| of X' and F' per block for both runs (at age
+  0), and the default decision over ``--noisy-hours`` (48) h noisy fault-free records, one
+  per seed of ``--seeds``, with the decision's own NNFM(0) residuals per block (a bank
   without calibration is calibrated in memory first, which takes minutes).
 
 Run: ``python benchmarks/bench_long_run.py [--duration 200000] [--block 20000]
-[--bank PATH] [--noisy-hours 48] [--seed 0] [--jobs N]``.
+[--bank PATH] [--noisy-hours 48] [--seeds 0,1] [--jobs N]``. With a bank trained with
+``nnfdi train --reference-ageing``, the decision follows the chamber's age, and the
+estimate is printed against the true age.
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ import pandas as pd
 from nnfdi.damadics import series_inputs, simulate
 from nnfdi.damadics._params import GAS_R, GAS_T0_K
 from nnfdi.damadics.inputs import dgen_inputs
-from nnfdi.damadics.simulator import BASE_COLUMNS, _run, chamber_volume, gas_ratio
+from nnfdi.damadics.simulator import BASE_COLUMNS, _run, chamber_age, chamber_volume, gas_ratio
 
 REF_WINDOW = (1000, 1100)  # reference 100 s window of the input pattern
 P2_PERIOD_S = math.pi  # DGen's P2 = 2.6e6 + 2.6e4 sin(2 t)
@@ -193,17 +196,35 @@ def _print_bank(args, runs) -> None:
     print(f"thresholds S_k0 (X', F'): {np.round(np.asarray(thresholds.thresholds_), 4).tolist()}")
 
     duration = int(args.noisy_hours * 3600)
-    record = simulate(duration, noise=True, seed=args.seed)[list(BASE_COLUMNS)]
-    t0 = time.perf_counter()
-    result = diagnose_record(bank, record)
-    d = result.diagnosis
-    print(
-        f"\n{args.noisy_hours:g} h noisy fault-free record (seed {args.seed}), default decision "
-        f"({time.perf_counter() - t0:.0f} s): detected={d.detected}, detection time "
-        f"{d.detection_time}, diagnosis {d.most_probable} (group {d.group_name})"
-    )
-    nb = _residual_blocks(model, record, args.block)
-    print("  NNFM(0) max |residual| per block on it: " + ", ".join(f"{f:.3f}" for _, f in nb))
+    states = runs["DABLib"][1]
+    if bank.ageing_model is not None:
+        print("an age-aware NNFM(0): the decision estimates the chamber age (true age from the")
+        print("noise-free run's gas ratio at the same time)")
+    for seed in args.seeds:
+        record = simulate(duration, noise=True, seed=seed)[list(BASE_COLUMNS)]
+        t0 = time.perf_counter()
+        result = diagnose_record(bank, record)
+        d = result.diagnosis
+        print(
+            f"\n{args.noisy_hours:g} h noisy fault-free record (seed {seed}), default decision "
+            f"({time.perf_counter() - t0:.0f} s): detected={d.detected}, detection time "
+            f"{d.detection_time}, diagnosis {d.most_probable} (group {d.group_name}); "
+            f"{int(result.alarm.sum())} samples beyond a threshold"
+        )
+        # the decision's own NNFM(0) residuals: at the estimated age with an ageing model
+        r0 = result.residuals[:, 0]
+        blocks = range(0, len(r0), args.block)
+        peaks = [np.nanmax(np.abs(r0[max(lo, 20) : lo + args.block]), axis=0) for lo in blocks]
+        print("  NNFM(0) max |rX|, |rF| per block: "
+              + ", ".join(f"{x:.3f}/{f:.3f}" for x, f in peaks))  # fmt: skip
+        if result.chamber_age is not None:
+            ends = [min(lo + args.block, len(r0)) - 1 for lo in blocks]
+            true = [
+                float(chamber_age(np.interp(t, states["t"], states["gas_ratio"]))) for t in ends
+            ]
+            print("  chamber age at block ends, estimated / true: "
+                  + ", ".join(f"{result.chamber_age[t]:.3f}/{a:.3f}" for t, a in
+                              zip(ends, true, strict=True)))  # fmt: skip
 
 
 def main() -> None:
@@ -212,9 +233,10 @@ def main() -> None:
     parser.add_argument("--block", type=int, default=20000, help="block length [s]")
     parser.add_argument("--bank", default=None, help="bank directory (nnfdi train --out)")
     parser.add_argument("--noisy-hours", type=float, default=48.0)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seeds", default="0", help="seeds of the noisy records, e.g. 0,1")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     args = parser.parse_args()
+    args.seeds = [int(v) for v in args.seeds.split(",") if v.strip()]
     if args.duration < max(AGES_S) + 200 or args.block < 200:
         parser.error(f"--duration must be at least {max(AGES_S) + 200} s and --block 200 s")
 

@@ -10,6 +10,11 @@ CLI can build its options from it.
 """
 
 __all__ = [
+    "AGE_CANDIDATES",
+    "AGE_MAX_STEP",
+    "AGE_UPDATE_S",
+    "AGEING_MAX_AGE",
+    "AGEING_SEGMENTS",
     "CHECKPOINT_EVERY",
     "DEMO_DURATION_S",
     "DEMO_FAULTY_SHARE",
@@ -32,6 +37,7 @@ __all__ = [
     "OUTPUT_LAGS",
     "PRESSURE_TAPS",
     "RECORD_DURATION_S",
+    "REFERENCE_AGEING",
     "REFERENCE_COMBINE_RESTARTS",
     "REFERENCE_N_RESTARTS",
     "REFERENCE_PRESSURE_TAPS",
@@ -113,3 +119,22 @@ DEMO_STRENGTH_RANGE = (0.3, 1.0)
 #: The limit is the smallest calibrated strength that was detected, in one run: near it a
 #: fault is found or missed by the operating point and the noise, so the demo keeps clear.
 DEMO_LIMIT_MARGIN = 1.25
+
+# ---- the plant's age (a bank with an age-aware NNFM(0), ``ModelBank.ageing_model``)
+#: Period of the chamber-age estimate, and the samples it uses [s].
+AGE_UPDATE_S = 1000.0
+#: Largest change of the age estimate per period: DABLib's chamber ages by about 0.004 to
+#: 0.005 per 1000 s under DGen's inputs, so the estimate can follow it four times over, and a
+#: fault moves the estimate little before it is detected.
+AGE_MAX_STEP = 0.02
+#: Candidate ages per period, from the estimate to AGE_MAX_STEP above it (each costs one
+#: evaluation of NNFM(0) over the period).
+AGE_CANDIDATES = 3
+#: NNFM(0) models the plant at every age of its chamber (``ModelBank.ageing_model``), trained
+#: on records of plants held at many ages (``nnfdi.damadics.records.ageing_records``).
+REFERENCE_AGEING = False
+#: Segments of one age in each of the age-aware NNFM(0)'s training records.
+AGEING_SEGMENTS = 6
+#: Oldest chamber age of those records: a gas-law ratio of 0.4, which DABLib's chamber
+#: reaches after about 200,000 s under DGen's inputs.
+AGEING_MAX_AGE = 0.85

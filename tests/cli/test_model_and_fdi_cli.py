@@ -223,3 +223,32 @@ def test_train_simulate_and_diagnose_with_ps(tmp_path):
     assert result.exit_code == 2 and "Ps" in result.output
     result = runner.invoke(app, ["train", "--out", str(tmp_path / "b"), "--outputs", "X,Pz"])
     assert result.exit_code == 2 and "unknown output" in result.output
+
+
+def test_train_with_reference_ageing_and_diagnose_shows_the_age(tmp_path):
+    path = tmp_path / "aged"
+    args = ["train", "--out", str(path), "--faults", "f18", "--duration", "1200", "--seed", "2",
+            "--jobs", "1", "--structure", "4,3", "--pressure-taps", "2",
+            "--reference-pressure-taps", "2", "--reference-ageing"]  # fmt: skip
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert ModelBank.load(path).ageing_model is not None
+    result = runner.invoke(app, ["calibrate", "--bank", str(path)])
+    assert result.exit_code == 0, result.output
+    df = simulate(2400, seed=13, held_gas_ratio=0.9)
+    record = tmp_path / "aged.csv"
+    df[df["t"] >= 20].to_csv(record, index=False)
+    base = ["diagnose", "--bank", str(path), "--data", str(record)]
+    result = runner.invoke(app, [*base, "--json", "--out", str(tmp_path / "table.csv")])
+    assert result.exit_code == 0, result.output
+    d = json.loads(result.output)
+    assert 0.0 <= d["chamber_age"] <= 0.04  # two periods of at most 0.02
+    table = pd.read_csv(tmp_path / "table.csv")
+    assert table["chamber_age"].iloc[-1] == d["chamber_age"]
+    assert "estimated chamber age at the end" in runner.invoke(app, base).output
+    data = tmp_path / "plant"
+    data.mkdir()
+    df[df["t"] >= 20].to_csv(data / "normal.csv", index=False)
+    refused = runner.invoke(app, ["train", "--out", str(tmp_path / "p"), "--faults", "none",
+                                  "--data", str(data), "--reference-ageing"])  # fmt: skip
+    assert refused.exit_code != 0 and "simulated records" in refused.output

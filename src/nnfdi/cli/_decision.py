@@ -187,9 +187,13 @@ def diagnose(
     if out_path is not None:
         write_table(result.table, out_path)
     d = result.diagnosis.to_dict()
+    if result.chamber_age is not None and len(result.chamber_age):
+        d["chamber_age"] = float(result.chamber_age[-1])
     if as_json:
         print(json.dumps(d, default=_json_default))
         return
+    if "chamber_age" in d:
+        out.print(f"estimated chamber age at the end: {d['chamber_age']:.2f}", highlight=False)
     if d["detected"]:
         out.print(
             escape(

@@ -157,6 +157,16 @@ def train(
             f"(at least --pressure-taps). [default: {D.REFERENCE_PRESSURE_TAPS}]",
         ),
     ] = None,
+    reference_ageing: Annotated[
+        bool | None,
+        typer.Option(
+            "--reference-ageing/--no-reference-ageing",
+            help="NNFM(0) models the plant at every age of its servomotor chamber (DABLib's "
+            "ages over long runs) and the diagnosis estimates the age online; simulated "
+            f"records only. [default: {'on' if D.REFERENCE_AGEING else 'off'}]",
+            show_default=False,
+        ),
+    ] = None,
     fault_models: FaultModelsOpt = None,
     outputs: Annotated[
         str | None,
@@ -238,6 +248,7 @@ def train(
         reference_restarts=reference_restarts,
         reference_records=reference_records,
         reference_pressure_taps=reference_pressure_taps,
+        reference_ageing=reference_ageing,
         fault_models=fault_models,
         duration_s=duration,
         excitations=None

@@ -30,6 +30,7 @@ from nnfdi.schema import (
 
 __all__ = [
     "DEFAULT_EXCITATIONS",
+    "ageing_records",
     "EXCITATIONS",
     "PURPOSES",
     "RecordSettings",
@@ -248,7 +249,7 @@ def fault_records(
     return out
 
 
-def _record(settings, kind, duration_s, profiles, seed):
+def _record(settings, kind, duration_s, profiles, seed, held_gas_ratio=None):
     """One simulated record of ``settings``' noise, the start-up dropped."""
     df = simulate(
         duration_s,
@@ -257,8 +258,58 @@ def _record(settings, kind, duration_s, profiles, seed):
         noise=settings.noise,
         seed=seed,
         extended=True,
+        held_gas_ratio=held_gas_ratio,
     )
     return record_frame(df[df["t"] >= settings.discard_s]).reset_index(drop=True)
+
+
+def ageing_records(settings: RecordSettings | None = None, purpose: str = "train"):
+    """Records of the fault-free plant at many chamber ages, for an age-aware NNFM(0).
+
+    Each record of ``settings`` (one per excitation, as :func:`fault_records` gives
+    NNFM(0)) is cut into ``AGEING_SEGMENTS`` segments, each of a plant held at one age
+    (``simulate(held_gas_ratio=...)``). The ages of all the segments are evenly spaced
+    over [0, ``AGEING_MAX_AGE``] and dealt to the segments in an order drawn from the
+    records' seed, so that every record sees young and old plants. Ages change at
+    200 s boundaries.
+
+    Parameters
+    ----------
+    settings : RecordSettings, optional
+        Durations, excitations, noise and base seed.
+    purpose : {"train", "calibrate", "test"}
+        Selects disjoint seeds.
+
+    Returns
+    -------
+    list of DataFrame
+        Columns ``t, CV, P1, P2, T1, X, F, Ps`` and ``strength``, the chamber
+        age of each sample (``nnfdi.damadics.simulator.chamber_age``), the
+        start-up dropped.
+    """
+    from nnfdi.damadics.simulator import CHUNK_STEPS, STEPS_PER_SECOND, gas_ratio_at_age
+
+    settings = settings or RecordSettings()
+    chunk_s = CHUNK_STEPS / STEPS_PER_SECOND
+    n_seg = D.AGEING_SEGMENTS
+    segment_s = chunk_s * max(int(settings.duration_s / n_seg // chunk_s), 1)
+    n_records = len(settings.excitations)
+    ages = np.linspace(0.0, D.AGEING_MAX_AGE, n_seg * n_records)
+    order = np.random.default_rng(record_seed(settings.random_state, 0, purpose, 999)).permutation(
+        ages.size
+    )
+    ages = ages[order]
+    out = []
+    for index, kind in enumerate(settings.excitations):
+        seed = record_seed(settings.random_state, 0, purpose, index)
+        own = ages[index * n_seg : (index + 1) * n_seg]
+        schedule = [(k * segment_s, float(gas_ratio_at_age(a))) for k, a in enumerate(own)]
+        df = _record(settings, kind, settings.duration_s, [], seed, held_gas_ratio=schedule)
+        segment = np.minimum((df["t"].to_numpy() // segment_s).astype(int), n_seg - 1)
+        df["strength"] = own[segment]
+        df.attrs.update({"excitation": kind, "fault_number": 0, "seed": seed, "ages": list(own)})
+        out.append(df)
+    return out
 
 
 def graded_fault_records(

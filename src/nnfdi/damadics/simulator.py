@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 import os
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
@@ -36,12 +37,15 @@ from nnfdi.damadics.inputs import InputError, InputSignals, dgen_inputs, series_
 
 __all__ = [
     "BASE_COLUMNS",
+    "CHAMBER_AGE_SPAN",
     "EXTENDED_COLUMNS",
     "KERNEL_COLUMNS",
     "STATE_COLUMNS",
     "SimulationConfig",
+    "chamber_age",
     "chamber_volume",
     "gas_ratio",
+    "gas_ratio_at_age",
     "plan_simulation",
     "resolve_inputs",
     "run_config",
@@ -117,6 +121,7 @@ class SimulationConfig:
     seed: int = 0
     extended: bool = False
     name: str = ""
+    held_gas_ratio: float | Sequence[tuple[float, float]] | None = None
 
 
 def _noise_rng(seed: int, label: str) -> np.random.Generator:
@@ -141,6 +146,7 @@ def simulate(
     extended: bool = False,
     steps_per_sample: int = STEPS_PER_SECOND,
     progress: ProgressCallback | None = None,
+    held_gas_ratio: float | Sequence[tuple[float, float]] | None = None,
 ) -> pd.DataFrame:
     """Simulate the DAMADICS actuator (DABLib v1.22) and sample its outputs.
 
@@ -169,6 +175,16 @@ def simulate(
         benchmark's sampling). Mainly for tests.
     progress : callable, optional
         Called as ``progress(simulated_s, total_s)`` after each chunk.
+    held_gas_ratio : float, sequence of (start_s, ratio) or None
+        None (the default): DABLib's plant, whose chamber ages over long runs
+        (its gas-law ratio p V / (m R T0) falls from 1, docs/simulator.md,
+        "Long runs"). A ratio in (0, 1]: a plant of that age, whose chamber
+        air mass is set to p V / (R T0 ratio) at t = 0 and every 200 s
+        (the ageing in between is below 0.1 %). Pairs ``(start_s, ratio)``,
+        the first at 0 and the starts increasing: that ratio from each
+        start on, taking effect at the first 200 s boundary at or after it.
+        For the training records of a model of the ageing plant; it changes
+        DABLib's states, so the benchmark's records leave it None.
 
     Returns
     -------
@@ -206,7 +222,9 @@ def simulate(
     steps_per_sample = int(steps_per_sample)
     n_samples = _sample_count(duration_s, steps_per_sample, signals, seed)
 
-    out = _run(signals, profiles, n_samples, steps_per_sample, noise, int(seed), progress)
+    hold = _gas_ratio_hold(held_gas_ratio, profiles)
+    out = _run(signals, profiles, n_samples, steps_per_sample, noise, int(seed), progress,
+               on_chunk=hold)  # fmt: skip
     columns = KERNEL_COLUMNS if extended else BASE_COLUMNS
     df = pd.DataFrame(out[:, : len(columns)], columns=list(columns))
     if steps_per_sample == STEPS_PER_SECOND:
@@ -224,7 +242,48 @@ def simulate(
             "faults": [_profile_dict(p) for p in profiles],
         }
     )
+    if hold is not None:
+        df.attrs["held_gas_ratio"] = [list(pair) for pair in hold.schedule]
     return df
+
+
+class _GasRatioHold:
+    """``on_chunk`` hook that puts the chamber's air mass back on a gas-law ratio."""
+
+    def __init__(self, schedule, profiles):
+        self.schedule = schedule
+        self.starts = np.array([t for t, _ in schedule])
+        self.profiles = profiles
+
+    def __call__(self, t_s, state, memory):
+        ratio = self.schedule[int(np.searchsorted(self.starts, t_s, side="right")) - 1][1]
+        f10 = fault_vector(t_s, self.profiles)[9] if self.profiles else 0.0
+        state[3] = state[2] * chamber_volume(memory, f10) / (GAS_R * GAS_T0_K * ratio)
+
+
+def _gas_ratio_hold(held, profiles):
+    """The hook of ``simulate(held_gas_ratio=...)``, None for DABLib's own plant."""
+    if held is None:
+        return None
+    if isinstance(held, numbers.Real) and not isinstance(held, bool):
+        held = [(0.0, held)]
+    try:
+        schedule = [(float(t), float(r)) for t, r in held]
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"held_gas_ratio must be a ratio or a sequence of (start_s, ratio) pairs, got {held!r}"
+        ) from None
+    starts = [t for t, _ in schedule]
+    if (
+        not schedule
+        or starts[0] != 0.0
+        or any(b <= a for a, b in zip(starts[:-1], starts[1:], strict=True))
+    ):
+        raise ValueError(f"held_gas_ratio's start times must begin at 0 and increase, got {starts}")
+    bad = [r for _, r in schedule if not 0.0 < r <= 1.0]
+    if bad:
+        raise ValueError(f"held_gas_ratio's ratios must be in (0, 1], got {bad}")
+    return _GasRatioHold(schedule, profiles)
 
 
 def _sample_count(duration_s, steps_per_sample: int, signals: InputSignals, seed) -> int:
@@ -268,6 +327,34 @@ def gas_ratio(state: np.ndarray, memory: np.ndarray, f10: float = 0.0) -> float:
     1 when the chamber's pressure and air mass agree; see :func:`state_trace`.
     """
     return float(state[2] * chamber_volume(memory, f10) / (state[3] * GAS_R * GAS_T0_K))
+
+
+#: Gas-law ratio lost over the chamber age 0 to 1: age 1 is a ratio of 0.3, which DABLib's
+#: chamber reaches after about 300,000 s under DGen's inputs, where its drift levels off.
+CHAMBER_AGE_SPAN = 0.7
+
+
+def chamber_age(ratio):
+    """The chamber age in [0, 1] of a gas-law ratio p V / (m R T0) (1: a new plant).
+
+    The age is ``(1 - ratio) / CHAMBER_AGE_SPAN``, clipped to [0, 1]: the input of an
+    age-aware NNFM(0) (``ModelBank.ageing_model``).
+
+    Examples
+    --------
+    >>> from nnfdi.damadics.simulator import chamber_age, gas_ratio_at_age
+    >>> round(float(chamber_age(0.65)), 6), round(float(gas_ratio_at_age(0.5)), 6)
+    (0.5, 0.65)
+    """
+    return np.clip((1.0 - np.asarray(ratio, dtype=np.float64)) / CHAMBER_AGE_SPAN, 0.0, 1.0)
+
+
+def gas_ratio_at_age(age):
+    """The gas-law ratio p V / (m R T0) of a chamber age in [0, 1] (see :func:`chamber_age`)."""
+    a = np.asarray(age, dtype=np.float64)
+    if np.any(~np.isfinite(a)) or np.any(a < 0) or np.any(a > 1):
+        raise ValueError(f"chamber ages must be in [0, 1], got {age!r}")
+    return 1.0 - CHAMBER_AGE_SPAN * a
 
 
 STATE_COLUMNS = ("t", "s1", "s2", "p_Pa", "m_kg", "v_m_s", "xi_m", "X_m", "gas_ratio")
@@ -584,6 +671,7 @@ def run_config(config: SimulationConfig, progress: ProgressCallback | None = Non
         seed=config.seed,
         extended=config.extended,
         progress=progress,
+        held_gas_ratio=config.held_gas_ratio,
     )
     df.attrs["name"] = config.name
     return df

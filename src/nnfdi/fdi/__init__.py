@@ -64,6 +64,13 @@ StrengthEstimator
 StrengthTrack
     Its per-sample output over a record.
 
+The plant's age
+---------------
+ChamberAgeTracker
+    Online estimate of the age of DABLib's servomotor chamber for a bank with
+    an age-aware NNFM(0) (``ModelBank.ageing_model``), so that NNFM(0) follows a
+    plant that ages over long runs.
+
 Data quality
 ------------
 QUALITY_STATES
@@ -91,6 +98,7 @@ OutOfRangeError, NotCalibratedError, CalibrationError (all ValueError),
 MissingSampleWarning (UserWarning).
 """
 
+from ._ageing import ChamberAgeTracker
 from ._calibration import CalibrationSummary, calibrate, read_calibration, write_calibration
 from ._detection import Detection, ThresholdDetector, three_valued_residuals
 from ._diagnoser import SCHEMES, Diagnoser, Diagnosis, DiagnosisResult
@@ -126,6 +134,8 @@ from .base import (
 )
 
 __all__ = [
+    # the plant's age
+    "ChamberAgeTracker",
     # calibration
     "calibrate",
     "CalibrationSummary",

@@ -52,6 +52,12 @@ def _probability_getter(idx):
     return operator.itemgetter(*idx)
 
 
+def _is_parallel(mode, bank):
+    """Whether the bank's residuals are computed in free run (``mode`` or its default)."""
+    mode = getattr(bank, "residual_mode", "series-parallel") if mode is None else mode
+    return mode == "parallel"
+
+
 def _none_if_nan(value):
     if value is None:
         return None
@@ -245,6 +251,17 @@ class _Plan:
         self.group_or_empty_list = self.group_names + [""]
         self.isolated_or_empty_list = self.labels + [""]
         self._strength_plan(d, bank, detector)
+        self.age_tracker = None
+        # the age estimate needs NNFM(0)'s thresholds and one-step-ahead residuals (a free
+        # run's residuals depend on more than the samples of a period)
+        if (
+            getattr(bank, "ageing_model", None) is not None
+            and detector is not None
+            and not _is_parallel(d.mode, bank)
+        ):
+            from ._ageing import ChamberAgeTracker
+
+            self.age_tracker = ChamberAgeTracker(bank, self.thresholds, dt=self.dt)
 
     def _quality_plan(self, d, bank):
         """Refill length and frozen limits of the data-quality stage."""
@@ -526,9 +543,16 @@ class DiagnosisResult:
         estimated strength, its interval and growth
         (:class:`~nnfdi.fdi.StrengthTrack`); ``residuals`` are then the
         residuals at the estimates. None for fixed-strength banks.
+    chamber_age : ndarray of shape (n_samples,) or None
+        For a bank with an age-aware NNFM(0) (``ModelBank.ageing_model``), the
+        estimated age of the plant's chamber each sample was decided at
+        (``nnfdi.fdi.ChamberAgeTracker``); NNFM(0)'s ``residuals`` are those
+        at it. None otherwise.
     diagnosis : Diagnosis
         Final diagnosis.
     """
+
+    chamber_age = None
 
     def __init__(
         self, plan, timepts, residuals, outputs, missing_record=None, strengths=None, quality=None
@@ -659,7 +683,8 @@ class DiagnosisResult:
             models also ``strength_<label>`` per such model (its estimate,
             whether a candidate or not), and ``strength``, ``strength_low``,
             ``strength_high`` and ``growth_per_hour`` (NaN until significant)
-            of the most probable fault once a fault is detected.
+            of the most probable fault once a fault is detected. With an
+            age-aware NNFM(0), ``chamber_age``: the estimate of each sample.
         """
         if self._table is None:
             data = {
@@ -680,6 +705,8 @@ class DiagnosisResult:
             data["most_probable"] = self.most_probable
             if self.strengths is not None:
                 data.update(self._strength_columns())
+            if self.chamber_age is not None:
+                data["chamber_age"] = self.chamber_age
             self._table = pd.DataFrame(data)
         return self._table
 
@@ -712,6 +739,11 @@ class DiagnosisResult:
             "n_missing": int(self.missing.sum()),
             "quality": self._quality_summary(),
             "fault_labels": list(self.fault_labels),
+            **(
+                {}
+                if self.chamber_age is None or not len(self.chamber_age)
+                else {"chamber_age": float(self.chamber_age[-1])}
+            ),
             "settings": {
                 "scheme": plan.scheme_name,
                 "window": plan.window,
@@ -955,6 +987,12 @@ class Diagnoser:
             refill_samples=plan.refill_samples,
             envelope=plan.envelope,
         )
+        ages = None
+        if plan.age_tracker is not None:
+            from nnfdi.nn._regressors import record_arrays
+
+            U, Y = record_arrays(prepared.frame, self.bank.outputs)
+            ages = plan.age_tracker.track(U, Y, residuals)
         if prepared.n_nan or prepared.n_filled:
             warnings.warn(
                 f"{prepared.n_nan} sample(s) with NaN or out-of-range values and "
@@ -963,13 +1001,15 @@ class Diagnoser:
                 stacklevel=2,
             )
         residuals = plan.check_residuals(residuals)
-        return self._run(
+        result = self._run(
             plan,
             residuals,
             prepared.frame["t"].to_numpy(),
             prepared.missing,
             (prepared.quality, prepared.quality_flags),
         )
+        result.chamber_age = ages
+        return result
 
     def run_residuals(self, residuals, timepts=None):
         """Diagnose precomputed residuals of the bank's models.

@@ -219,6 +219,11 @@ class Monitor:
             self._strength_stream = plan.estimator.stream()
             self._streamed_shape = (plan.n_models, plan.estimator.grid.size, plan.n_outputs)
         self._nan_streamed = np.full(self._streamed_shape, np.nan)
+        self._age_stream = None
+        if plan.age_tracker is not None:
+            from ._ageing import AgeStream
+
+            self._age_stream = AgeStream(plan.age_tracker, plan.n_outputs)
         self.reset()
 
     def reset(self):
@@ -254,6 +259,20 @@ class Monitor:
         self._last_r = None
         if self._strength_stream is not None:
             self._strength_stream.reset()
+        if self._age_stream is not None:
+            self._age_stream.reset()
+
+    @property
+    def chamber_age(self):
+        """float or None: the estimated age of the plant's chamber the next sample is decided
+        at, for a bank with an age-aware NNFM(0) (``nnfdi.fdi.ChamberAgeTracker``)."""
+        return None if self._age_stream is None else self._age_stream.age
+
+    def _age_push(self, values, r):
+        """Give one sample to the age estimate; a new estimate changes NNFM(0) in place."""
+        changed = self._age_stream.push(values, r[0] if r.ndim == 2 else r[0, 0])
+        if changed is not None:
+            self._streamer.write_parameters(*changed)
 
     @property
     def n_samples(self):
@@ -374,6 +393,10 @@ class Monitor:
                 arrays["streamer_counter"] = streamer["counter"]
         if self._strength_stream is not None:
             arrays["strength_fbuf"], arrays["strength_ibuf"] = self._strength_stream.state_arrays()
+        if self._age_stream is not None:
+            arrays["age_scalars"], arrays["age_values"], arrays["age_r0"] = (
+                self._age_stream.state_arrays()
+            )
         header["has_last_strength"] = self._last_strength is not None
         if self._last_strength is not None:
             for name, value in zip(_STRENGTH_FIELDS, self._last_strength, strict=True):
@@ -468,6 +491,9 @@ class Monitor:
         if self._strength_stream is not None:
             stream = self._strength_stream
             stream.load_state_arrays(arrays["strength_fbuf"], arrays["strength_ibuf"])
+        if self._age_stream is not None:
+            saved = (arrays["age_scalars"], arrays["age_values"], arrays["age_r0"])
+            self._streamer.write_parameters(*self._age_stream.load_state_arrays(*saved))
         if header["has_last_strength"]:
             self._last_strength = tuple(arrays[f"last_{name}"] for name in _STRENGTH_FIELDS)
         self._reader.load_state_dict(header["reader"])
@@ -476,7 +502,9 @@ class Monitor:
         self._t = None if header["t"] is None else float(header["t"])
 
     def _start_streamer(self):
-        self._streamer = self._diagnoser.bank.streamer(mode=self._diagnoser.mode)
+        # with an age estimate the streamer's NNFM(0) changes in place: a copy of the bank's own
+        own = {"private": True} if self._age_stream is not None else {}
+        self._streamer = self._diagnoser.bank.streamer(mode=self._diagnoser.mode, **own)
         streamer = self._streamer
         # a bank of nnfdi.nn NARX models: evaluated inside the decision kernel, the strength
         # estimate of strength-aware models too
@@ -507,6 +535,8 @@ class Monitor:
                              self._offsets)  # fmt: skip
         self._last_r = grid_r
         self._last_strength = stream.last_sample()
+        if self._age_stream is not None:
+            self._age_push(values, grid_r)
 
     def _streamer_update(self, values):
         r = self._streamer.update(np.array(values[:4]), np.array(values[4:]))
@@ -568,25 +598,37 @@ class Monitor:
         if self._fused is not None:
             fc, ic, nst, ctl, r = self._fused
             bufs = (self._fbuf, self._ibuf, self._offsets)
+            ageing = self._age_stream is not None
             for j, (gap_values, gap_state) in enumerate(gap):
                 held = np.array(gap_values, dtype=np.float64)
                 _fused_kernel(held, True, fc, ic, nst, ctl, r, *bufs)
                 d = self._decision(last_t + (j + 1) * dt, QUALITY_STATES[gap_state])
+                if ageing:
+                    self._age_push(held, r)
                 if gap_decisions is not None:
                     gap_decisions.append(d)
-            _fused_kernel(np.array(values, dtype=np.float64), suspended, fc, ic, nst, ctl, r, *bufs)
+            current = np.array(values, dtype=np.float64)
+            _fused_kernel(current, suspended, fc, ic, nst, ctl, r, *bufs)
             self._last_r = r
-            return self._decision(t, quality)
+            decision = self._decision(t, quality)
+            if ageing:
+                self._age_push(current, r)
+            return decision
         for j, (gap_values, gap_state) in enumerate(gap):
             self._streamer_update(gap_values)
             d = self._step(self._nan_streamed, last_t + (j + 1) * dt, QUALITY_STATES[gap_state])
+            if self._age_stream is not None:
+                self._age_push(np.array(gap_values, dtype=np.float64), self._nan_streamed)
             if gap_decisions is not None:
                 gap_decisions.append(d)
         r = self._streamer_update(values)
         if suspended:
             r = self._nan_streamed
         self._last_r = r
-        return self._step(r, t, quality)
+        decision = self._step(r, t, quality)
+        if self._age_stream is not None:
+            self._age_push(np.array(values, dtype=np.float64), r)
+        return decision
 
     def update_residuals(self, residuals, t=None):
         """Process one sample of precomputed residuals.

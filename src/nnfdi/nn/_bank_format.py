@@ -25,10 +25,11 @@ __all__ = ["BANK_FORMAT", "BANK_FORMAT_VERSION", "BankFormatError", "read_bank",
 
 #: Name written in ``bank.json`` to identify the format.
 BANK_FORMAT = "nnfdi-model-bank"
-#: Version of the bank format written by this code (2: strength-aware models and their
-#: ``strength_grid``; 3: models of any outputs, ``outputs`` and ``feedback_outputs`` in
-#: their parameters). Files of versions 1 and 2 are still read (models of X and F).
-BANK_FORMAT_VERSION = 3
+#: Newest version of the bank format (2: strength-aware models and their ``strength_grid``;
+#: 3: models of any outputs, ``outputs`` and ``feedback_outputs`` in their parameters; 4: an
+#: age-aware NNFM(0), ``ageing_model``). A bank without an ageing model is written as
+#: version 3. Files of every version from 1 are read (1 and 2: models of X and F).
+BANK_FORMAT_VERSION = 4
 
 _JSON_NAME = "bank.json"
 _NPZ_NAME = "arrays.npz"
@@ -65,6 +66,12 @@ def write_bank(bank, path):
                 "model": d["meta"],
             }
         )
+    ageing = None
+    if getattr(bank, "ageing_model", None) is not None:
+        d = bank.ageing_model.to_dict()
+        for name, arr in d["arrays"].items():
+            arrays["ageing/" + name] = arr
+        ageing = {"array_prefix": "ageing/", "model": d["meta"]}
     calibration = _encode(bank.calibration, arrays, "calibration", "calibration")
     index = {}
     for name, arr in arrays.items():
@@ -75,7 +82,8 @@ def write_bank(bank, path):
         index[name] = {"dtype": arr.dtype.str, "shape": list(arr.shape), "sha256": _sha(arr)}
     doc = {
         "format": BANK_FORMAT,
-        "format_version": BANK_FORMAT_VERSION,
+        # a bank without an age-aware NNFM(0) stays readable by the nnfdi that wrote version 3
+        "format_version": BANK_FORMAT_VERSION if ageing else 3,
         "created_by": _creator(),
         "residual_mode": bank.residual_mode,
         "strength_grid": None
@@ -84,6 +92,7 @@ def write_bank(bank, path):
         "settings": _check_json(bank.settings, "settings"),
         "calibration": calibration,
         "models": models_meta,
+        **({} if ageing is None else {"ageing_model": ageing}),
         "arrays": index,
     }
     text = json.dumps(doc, indent=1, allow_nan=False)
@@ -145,12 +154,18 @@ def read_bank(path, bank_class):
                 )
             )
         calibration = _decode(doc["calibration"], arrays)
+        ageing = doc.get("ageing_model")
+        if ageing is not None:
+            prefix = ageing["array_prefix"]
+            arrs = {n[len(prefix) :]: a for n, a in arrays.items() if n.startswith(prefix)}
+            ageing = NARXModel.from_dict({"meta": ageing["model"], "arrays": arrs})
         return bank_class(
             models,
             residual_mode=doc["residual_mode"],
             calibration=calibration,
             settings=doc["settings"],
             strength_grid=doc.get("strength_grid"),
+            ageing_model=ageing,
         )
     except (KeyError, TypeError, ValueError, AttributeError, IndexError) as e:
         if isinstance(e, BankFormatError):

@@ -92,6 +92,15 @@ class BankStreamer:
             ny, m = self._ny, self._ev.n_models
             self._fast = (np.empty((1, 1, 4)), np.empty((1, 1, ny)), np.empty((1, 1, m, ny)))
 
+    def write_parameters(self, positions, values):
+        """Change entries of the flattened bank in place (see ``ModelBank.age_parameters``).
+
+        Only for a streamer of its own (``ModelBank.streamer(private=True)``):
+        the buffer is shared with the bank otherwise. The next samples, and
+        the step of :meth:`one_stream_kernel`, use the new values.
+        """
+        self._ev.fc[positions] = values
+
     def one_stream_kernel(self):
         """Buffers of the compiled one-stream step, for callers that fuse it.
 
@@ -220,6 +229,10 @@ class GradedBankStreamer:
     def load_state_dict(self, state):
         """See ``BankStreamer.load_state_dict``."""
         self._inner.load_state_dict(state)
+
+    def write_parameters(self, positions, values):
+        """See ``BankStreamer.write_parameters``."""
+        self._inner.write_parameters(positions, values)
 
     def update(self, u, y):
         """Process one sample; residuals of shape ``(n_models, n_grid, n_outputs)``."""

@@ -150,13 +150,16 @@ class BankPlan:
         missing = [fault_label(f) for f in self.fault_numbers if f not in by_number]
         if missing:
             raise ValueError(f"no result for the model(s) {', '.join(missing)}")
-        models = []
+        models, ageing = [], None
         for f, s in zip(self.fault_numbers, self.strengths, strict=True):
             _, mdict, ds = by_number[f]
-            models.append(BankModel(fault_number=f, model=NARXModel.from_dict(mdict), strength=s,
+            model = NARXModel.from_dict(mdict)
+            if f == 0 and model.strength_input:
+                ageing, model = model, model.at_strength(0.0)
+            models.append(BankModel(fault_number=f, model=model, strength=s,
                                     data_settings=ds))  # fmt: skip
         return ModelBank(models, residual_mode=self.residual_mode, settings=self.settings,
-                         strength_grid=self.strength_grid)  # fmt: skip
+                         strength_grid=self.strength_grid, ageing_model=ageing)  # fmt: skip
 
 
 def _train_on_campaign(plan, jobs, scheduler, cache, progress):
@@ -259,6 +262,7 @@ def train_bank(
     overrides=None,
     strength_input=False,
     strength_grid=None,
+    reference_ageing=False,
     fractions=(0.7, 0.15, 0.15),
     lm_params=None,
     residual_mode="series-parallel",
@@ -308,6 +312,10 @@ def train_bank(
     strength_grid : sequence of float or None
         Strengths at which the bank evaluates the strength-aware models
         (needed with ``strength_input``).
+    reference_ageing : bool, default False
+        An age-aware NNFM(0), the bank's ``ageing_model``: ``records_for(0)``
+        must then give records with a ``strength`` column holding the age of
+        the plant's chamber (``nnfdi.damadics.simulator.chamber_age``).
     fractions : sequence of float, default (0.7, 0.15, 0.15)
         Contiguous train / validation / test split of each record.
     lm_params : dict or None
@@ -372,8 +380,9 @@ def train_bank(
 
 def _plan(records_for, fault_numbers, strengths, hidden_layer_sizes, outputs, feedback_outputs,
           input_lags, output_lags, separate_outputs, flow_from_position, pressure_taps,
-          n_restarts, combine_restarts, overrides, strength_input, strength_grid, fractions,
-          lm_params, residual_mode, settings, random_state) -> BankPlan:  # fmt: skip
+          n_restarts, combine_restarts, overrides, strength_input, strength_grid,
+          reference_ageing, fractions, lm_params, residual_mode, settings,
+          random_state) -> BankPlan:  # fmt: skip
     """:func:`plan_bank` of all of :func:`train_bank`'s settings."""
     fault_numbers = [int(f) for f in fault_numbers]
     if not fault_numbers:
@@ -413,6 +422,10 @@ def _plan(records_for, fault_numbers, strengths, hidden_layer_sizes, outputs, fe
     strength_grid = _check_grid(strength_grid)
     if strength_input and strength_grid is None:
         raise ValueError("strength_input=True needs a strength_grid")
+    if not isinstance(reference_ageing, (bool, np.bool_)):
+        raise ValueError(f"parameter 'reference_ageing' must be a bool, got {reference_ageing!r}")
+    if reference_ageing and 0 not in fault_numbers:
+        raise ValueError("reference_ageing=True needs the fault-free model (fault number 0)")
     overrides = _check_overrides(overrides, fault_numbers, base)
     tasks = [
         (
@@ -420,7 +433,8 @@ def _plan(records_for, fault_numbers, strengths, hidden_layer_sizes, outputs, fe
             {
                 **base,
                 **overrides.get(f, {}),
-                "strength_input": bool(strength_input and f != 0),
+                "strength_input": bool(strength_input and f != 0)
+                or bool(reference_ageing and f == 0),
                 "random_state": derive_seed(random_state, f),
             },
             tuple(fractions),
@@ -431,6 +445,7 @@ def _plan(records_for, fault_numbers, strengths, hidden_layer_sizes, outputs, fe
         **{k: (list(v) if isinstance(v, tuple) else v) for k, v in base.items()},
         "overrides": {str(f): dict(o) for f, o in sorted(overrides.items())},
         "strength_input": bool(strength_input),
+        **({"reference_ageing": True} if reference_ageing else {}),
         "fractions": [float(x) for x in fractions],
         "random_state": int(random_state),
         "seeds": {str(f): derive_seed(random_state, f) for f in fault_numbers},

@@ -11,7 +11,9 @@ evaluated together by one compiled kernel, in batch and in streaming.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import copy
+import numbers
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -100,6 +102,15 @@ class ModelBank:
         Unsigned strengths at which the strength-aware models
         (``NARXModel(strength_input=True)``) are evaluated; needed when the
         bank has such a model, ignored otherwise.
+    ageing_model : NARXModel or None
+        An age-aware NNFM(0): a ``NARXModel(strength_input=True)`` of the
+        fault-free plant whose last input is the age of the plant's
+        servomotor chamber in [0, 1] (``nnfdi.damadics.simulator.chamber_age``) instead
+        of a fault strength. The bank's NNFM(0) is then this model at age 0,
+        and :meth:`at_age` gives the bank of an older plant; the decision
+        block estimates the age online (``nnfdi.fdi.ChamberAgeTracker``).
+        None (a bank without one): NNFM(0) is the fault-free model at every
+        age.
 
     Attributes
     ----------
@@ -111,6 +122,7 @@ class ModelBank:
         The grid, None for a bank of fixed-strength models only.
     graded : ndarray of shape (n_models,), bool
         Which models are strength-aware.
+    ageing_model : NARXModel or None
 
     Notes
     -----
@@ -128,6 +140,7 @@ class ModelBank:
         calibration=None,
         settings=None,
         strength_grid=None,
+        ageing_model=None,
     ):
         models = list(models)
         if not models:
@@ -151,7 +164,20 @@ class ModelBank:
         if self.graded.any() and self.strength_grid is None:
             raise ValueError("a bank with strength-aware models needs a strength_grid")
         if any(g and m.fault_number == 0 for m, g in zip(models, self.graded, strict=True)):
-            raise ValueError("the fault-free model NNFM(0) cannot be strength-aware")
+            raise ValueError(
+                "the fault-free model NNFM(0) cannot be strength-aware (an age-aware NNFM(0) "
+                "is the bank's ageing_model)"
+            )
+        self.ageing_model = ageing_model
+        if ageing_model is not None:
+            if not isinstance(ageing_model, NARXModel) or not ageing_model.strength_input:
+                raise ValueError("ageing_model must be a NARXModel with strength_input=True")
+            if 0 not in nums:
+                raise ValueError("a bank with an ageing_model needs an NNFM(0)")
+            # NNFM(0) is the ageing model at age 0, computed here, so that the bank at any
+            # age (at_age) differs from this one in NNFM(0)'s first-layer biases only
+            i0 = nums.index(0)
+            models[i0] = replace(models[i0], model=ageing_model.at_strength(0.0))
         virtual, columns = [], []
         for bm, graded in zip(models, self.graded, strict=True):
             if graded:
@@ -163,7 +189,9 @@ class ModelBank:
             n_grid = 1 if self.strength_grid is None else self.strength_grid.size
             columns.append([first + min(g, len(members) - 1) for g in range(n_grid)])
         self._columns = np.array(columns, dtype=np.int64)
+        self._virtual = virtual
         self._evaluator = NARXEvaluator(virtual)
+        self._age_fold = None
 
     # ------------------------------------------------------------------ description
     def __len__(self):
@@ -306,13 +334,17 @@ class ModelBank:
         U, Y = record_arrays(record, self.outputs)
         return Y[:, None, :] - self.estimates(record, mode, start)
 
-    def streamer(self, mode=None):
+    def streamer(self, mode=None, private=False):
         """Sample-by-sample residual computation (see ``BankStreamer``).
 
         Parameters
         ----------
         mode : {"series-parallel", "parallel"} or None
             None uses ``residual_mode``.
+        private : bool, default False
+            The streamer gets its own copy of the flattened bank, which its
+            user may change in place (the age-dependent parameters of
+            :meth:`age_parameters`) without changing this bank.
 
         Returns
         -------
@@ -320,9 +352,80 @@ class ModelBank:
             The latter for a bank with strength-aware models: residuals per
             model and strength.
         """
+        evaluator = self._evaluator
+        if private:
+            evaluator = copy.copy(evaluator)
+            evaluator.fc = evaluator.fc.copy()
         if self.strength_grid is not None:
-            return GradedBankStreamer(self._evaluator, self._mode(mode), self._columns)
-        return BankStreamer(self._evaluator, self._mode(mode))
+            return GradedBankStreamer(evaluator, self._mode(mode), self._columns)
+        return BankStreamer(evaluator, self._mode(mode))
+
+    # ------------------------------------------------------------------ the plant's age
+    def at_age(self, age):
+        """The bank of a plant whose chamber has aged to ``age``.
+
+        Parameters
+        ----------
+        age : float in [0, 1]
+            Chamber age (``nnfdi.damadics.simulator.chamber_age``).
+
+        Returns
+        -------
+        ModelBank
+            The same models and calibration, NNFM(0) the ageing model at
+            ``age``; this bank itself at age 0.
+        """
+        if self.ageing_model is None:
+            raise ValueError("at_age needs a bank with an ageing_model")
+        age = _check_age(age)
+        if age == 0.0:
+            return self
+        i0 = self.index_of(0)
+        models = list(self.models)
+        models[i0] = replace(models[i0], model=self.ageing_model.at_strength(age))
+        bank = ModelBank(models, residual_mode=self.residual_mode, calibration=self.calibration,
+                         settings=self.settings, strength_grid=self.strength_grid)  # fmt: skip
+        bank.ageing_model = self.ageing_model
+        return bank
+
+    def age_parameters(self, age):
+        """Where and what NNFM(0)'s parameters at ``age`` are in the flattened bank.
+
+        Parameters
+        ----------
+        age : float in [0, 1]
+
+        Returns
+        -------
+        positions : ndarray of int64
+            The entries of the bank kernel's ``fc`` buffer that depend on the
+            age (NNFM(0)'s first-layer biases).
+        values : ndarray of float64
+            Their values at ``age``: writing them into a copy of this bank's
+            ``fc`` gives exactly the buffer of :meth:`at_age`.
+        """
+        if self.ageing_model is None:
+            raise ValueError("age_parameters needs a bank with an ageing_model")
+        age = _check_age(age)
+        return self._age_parameters(NARXEvaluator([self.ageing_model.at_strength(age)]).fc)
+
+    def _age_parameters(self, alone_fc):
+        """:meth:`age_parameters` from the flattened NNFM(0) alone at that age."""
+        if self._age_fold is None:
+            # the age-dependent entries of the whole bank and of NNFM(0) alone come in the
+            # same order (NNFM(0)'s networks in their stage order), so that the small
+            # evaluator of NNFM(0) gives the values to write
+            at_one = self.ageing_model.at_strength(1.0)
+            virtual = list(self._virtual)
+            virtual[int(self._columns[self.index_of(0), 0])] = at_one
+            full = np.flatnonzero(self._evaluator.fc != NARXEvaluator(virtual).fc)
+            alone0 = NARXEvaluator([self.ageing_model.at_strength(0.0)]).fc
+            own = np.flatnonzero(alone0 != NARXEvaluator([at_one]).fc)
+            if full.size != own.size:
+                raise RuntimeError("NNFM(0)'s age-dependent parameters could not be located")
+            self._age_fold = (full, own)
+        full, own = self._age_fold
+        return full, alone_fc[own]
 
     # ------------------------------------------------------------------ persistence
     def save(self, path):
@@ -370,6 +473,12 @@ class ModelBank:
 
 
 # ----------------------------------------------------------------------------- helpers
+def _check_age(age) -> float:
+    if isinstance(age, bool) or not isinstance(age, numbers.Real) or not 0.0 <= age <= 1.0:
+        raise ValueError(f"age must be a real in [0, 1], got {age!r}")
+    return float(age)
+
+
 def _check_grid(grid):
     if grid is None:
         return None

@@ -111,6 +111,13 @@ class ModelSettings:
         X first: the benchmark's X and F by default; ``("X", "F", "Ps")`` adds
         DABLib's chamber-pressure transducer Ps', the only output f14 acts on.
         X and F are fed back (``FED_BACK_OUTPUTS``), Ps' never.
+    reference_ageing : bool
+        NNFM(0) models the plant at every age of its servomotor chamber, which
+        DABLib's formulation ages over long runs (docs/simulator.md, "Long
+        runs"): trained on records of plants held at many ages
+        (``nnfdi.damadics.records.ageing_records``), with the age as its last
+        input, and the decision estimates the age online
+        (``nnfdi.fdi.ChamberAgeTracker``). Simulated records only.
     """
 
     hidden_layer_sizes: tuple[int, ...] = D.HIDDEN_LAYER_SIZES
@@ -130,6 +137,7 @@ class ModelSettings:
     fractions: tuple[float, float, float] = (0.7, 0.15, 0.15)
     fault_models: str = "strength"
     outputs: tuple[str, ...] = OUTPUT_COLUMNS
+    reference_ageing: bool = D.REFERENCE_AGEING
 
     def __post_init__(self):
         from nnfdi.nn import COMBINE_RESTARTS
@@ -139,6 +147,9 @@ class ModelSettings:
         object.__setattr__(self, "outputs", outputs)
         check_outputs(outputs, self.feedback_outputs)
 
+        if not isinstance(self.reference_ageing, bool):
+            raise ValueError(f"reference_ageing must be a bool, got {self.reference_ageing!r}")
+        object.__setattr__(self, "reference_ageing", bool(self.reference_ageing))
         if self.fault_models not in FAULT_MODELS:
             raise ValueError(
                 f"fault_models must be one of {FAULT_MODELS}, got {self.fault_models!r}"

@@ -20,6 +20,7 @@ from nnfdi.damadics.inputs import read_table
 from nnfdi.damadics.records import (
     STRENGTH_COLUMN,
     RecordSettings,
+    ageing_records,
     fault_records,
     graded_fault_records,
     record_columns,
@@ -126,17 +127,28 @@ def _records_from_table(
 _records_from_table.reads_own_entry = True  # a model's task carries table[its fault] only
 
 
-def _simulated_records(fault_number: int, settings: RecordSettings, strengths: dict) -> list:
+def _reference_records(settings: RecordSettings, ageing: bool) -> list:
+    """NNFM(0)'s records: of the plant at many chamber ages for an age-aware NNFM(0)."""
+    if ageing:
+        return ageing_records(settings.for_reference())
+    return fault_records(0, settings.for_reference())
+
+
+def _simulated_records(
+    fault_number: int, settings: RecordSettings, strengths: dict, ageing: bool = False
+) -> list:
     """``records_for`` that simulates (a top-level function, so it pickles)."""
     if fault_number == 0:
-        return fault_records(0, settings.for_reference())
+        return _reference_records(settings, ageing)
     return fault_records(fault_number, settings, strength=strengths.get(fault_number))
 
 
-def _simulated_graded_records(fault_number: int, settings: RecordSettings) -> list:
+def _simulated_graded_records(
+    fault_number: int, settings: RecordSettings, ageing: bool = False
+) -> list:
     """``records_for`` of strength-aware models: every strength of the grid and a ramp."""
     if fault_number == 0:
-        return fault_records(0, settings.for_reference())
+        return _reference_records(settings, ageing)
     return graded_fault_records(fault_number, settings, STRENGTH_GRID)
 
 
@@ -238,6 +250,11 @@ def _damadics_arguments(faults, model, records, strengths, data, random_state, m
         raise ValueError("strengths apply to fixed-strength models (fault_models='fixed')")
     for f, s in strengths.items():
         FaultProfile(fault_info(f).label, s)  # validates the range
+    if data is not None and model.reference_ageing:
+        raise ValueError(
+            f"{data}: an age-aware NNFM(0) (reference_ageing) is trained on simulated records "
+            "of DABLib's ageing chamber, not on a plant's records"
+        )
     if data is not None:
         table = read_records(data, model.outputs, mapping=mapping)
         absent = [f for f in numbers if f not in table]
@@ -257,11 +274,14 @@ def _damadics_arguments(faults, model, records, strengths, data, random_state, m
         data_settings = {"source": str(data)}
     else:
         records = records or RecordSettings(random_state=random_state)
+        ageing = bool(model.reference_ageing)
         if graded:
-            records_for = functools.partial(_simulated_graded_records, settings=records)
+            records_for = functools.partial(
+                _simulated_graded_records, settings=records, ageing=ageing
+            )
         else:
             records_for = functools.partial(
-                _simulated_records, settings=records, strengths=strengths
+                _simulated_records, settings=records, strengths=strengths, ageing=ageing
             )
         data_settings = {"source": "simulator", **records.to_dict()}
     if graded:
@@ -300,6 +320,7 @@ def _bank_arguments(records_for, numbers, model, used, data_settings, random_sta
         overrides={0: model.reference_params() if noisy else {}},
         strength_input=graded,
         strength_grid=STRENGTH_GRID if graded else None,
+        reference_ageing=model.reference_ageing and data_settings.get("source") == "simulator",
         fractions=model.fractions,
         lm_params={"epochs": model.epochs, "max_fail": model.max_fail},
         residual_mode=model.residual_mode,

@@ -1,0 +1,251 @@
+"""Online estimate of the plant's chamber age, for a bank with an age-aware NNFM(0).
+
+DABLib's servomotor chamber ages over long runs: its gas-law ratio p V / (m R T0) falls by
+about 0.4 % per 1000 s, and the slower chamber moves NNFM(0)'s residuals past their
+thresholds after 30,000 to 50,000 s (docs/simulator.md, "Long runs"). A bank trained with
+an age-aware NNFM(0) (``ModelBank.ageing_model``) models the plant at every age; this stage
+estimates the age from the data, so that NNFM(0) follows the plant as it ages, while a fault
+does not move the estimate:
+
+- the estimate is updated once per period (``update_s``, 1000 s by default), from the
+  period's samples only, by least squares of NNFM(0)'s residuals (scaled by its thresholds)
+  over a few candidate ages;
+- it only grows, and by at most ``max_step`` per period: DABLib's chamber only ages, at
+  about a quarter of that rate under DGen's inputs;
+- a period in which one of NNFM(0)'s residuals exceeds its threshold, or with fewer than
+  half of its samples decided (data quality), leaves the estimate where it is.
+
+The batch decision (:meth:`ChamberAgeTracker.track`) and the monitor (its streaming twin in
+``_monitor``) make the same choices from the same samples.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nnfdi import defaults as D
+from nnfdi.nn._evaluator import NARXEvaluator
+
+__all__ = ["AgeStream", "ChamberAgeTracker"]
+
+
+class ChamberAgeTracker:
+    """The age estimate of a bank's ageing model, period by period.
+
+    Parameters
+    ----------
+    bank : ModelBank
+        A bank with an ``ageing_model``; NNFM(0) is model 0.
+    scale : array-like of shape (n_outputs,)
+        NNFM(0)'s thresholds S_k0: the residuals' scale in the least squares
+        and the limit beyond which a period does not update the estimate.
+    dt : float
+        Sampling period [s].
+    update_s : float
+        Period of the estimate and length of the samples it uses [s].
+    max_step : float
+        Largest change of the age per period.
+    n_candidates : int >= 2
+        Candidate ages per period, from the current estimate to
+        ``max_step`` above it, evenly spaced.
+
+    Attributes
+    ----------
+    n_update : int
+        Samples per period.
+    history : int
+        Samples before a period that its regressors need (the bank's ``max_lag``).
+    """
+
+    def __init__(
+        self,
+        bank,
+        scale,
+        dt=1.0,
+        update_s=D.AGE_UPDATE_S,
+        max_step=D.AGE_MAX_STEP,
+        n_candidates=D.AGE_CANDIDATES,
+    ):
+        if bank.ageing_model is None:
+            raise ValueError("a ChamberAgeTracker needs a bank with an ageing_model")
+        scale = np.asarray(scale, dtype=np.float64)
+        if scale.ndim != 1 or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
+            raise ValueError(f"scale must be positive finite thresholds, got {scale!r}")
+        if not update_s > 0 or not dt > 0 or not 0 < max_step <= 1 or int(n_candidates) < 2:
+            raise ValueError(
+                "need update_s > 0, dt > 0, 0 < max_step <= 1 and n_candidates >= 2; got "
+                f"{update_s!r}, {dt!r}, {max_step!r}, {n_candidates!r}"
+            )
+        self.bank = bank
+        self.scale = scale
+        self.n_update = max(int(round(update_s / dt)), 1)
+        self.max_step = float(max_step)
+        self.n_candidates = int(n_candidates)
+        self.history = int(bank.max_lag)
+        self._i0 = bank.index_of(0)
+
+    def candidates(self, age):
+        """The ages tried after a period whose estimate was ``age``."""
+        steps = np.linspace(0.0, self.max_step, self.n_candidates)
+        return np.unique(np.minimum(age + steps, 1.0))
+
+    def next_age(self, age, U, Y, r0):
+        """The estimate after one period.
+
+        Parameters
+        ----------
+        age : float
+            The estimate during the period.
+        U, Y : ndarray of shape (n, 4), (n, n_outputs)
+            Inputs and measured outputs of the period's last ``n <= history +
+            n_update`` samples, those before the period first.
+        r0 : ndarray of shape (n_update, n_outputs)
+            NNFM(0)'s residuals at ``age`` over the period (NaN where no
+            decision was made).
+
+        Returns
+        -------
+        float
+        """
+        return self._choose(age, U, Y, r0)[0]
+
+    def _choose(self, age, U, Y, r0):
+        """:meth:`next_age`, and the flattened NNFM(0) at the new age when it changed."""
+        ok = np.all(np.isfinite(r0), axis=1)
+        if 2 * int(ok.sum()) < self.n_update or np.any(np.abs(r0[ok]) > self.scale):
+            return age, None
+        ages = self.candidates(age)
+        # the current age's cost comes from the residuals the decision used; each other
+        # candidate is NNFM(0) alone, which evaluates fastest
+        costs, buffers = [np.mean((r0[ok] / self.scale) ** 2)], [None]
+        for a in ages[1:]:
+            evaluator = NARXEvaluator([self.bank.ageing_model.at_strength(float(a))])
+            est = evaluator.estimates(U, Y, "series-parallel")[-len(r0) :, 0]
+            costs.append(np.mean(((Y[-len(r0) :] - est)[ok] / self.scale) ** 2))
+            buffers.append(evaluator.fc)
+        if not np.all(np.isfinite(costs)):
+            return age, None
+        best = int(np.argmin(costs))
+        return float(ages[best]), buffers[best]
+
+    def track(self, U, Y, residuals):
+        """The estimate over a whole record, and NNFM(0)'s residuals at it.
+
+        Parameters
+        ----------
+        U, Y : ndarray of shape (n_samples, 4), (n_samples, n_outputs)
+            The record's inputs and outputs on its regular grid (held values
+            where samples are missing).
+        residuals : ndarray of shape (n_samples, n_models, [n_grid,] n_outputs)
+            The bank's residuals at age 0, NaN where no decision is made;
+            NNFM(0)'s are replaced in place by its residuals at the estimate.
+
+        Returns
+        -------
+        ndarray of shape (n_samples,)
+            The age estimate each sample was decided with.
+        """
+        n = len(U)
+        ages = np.zeros(n)
+        age, b = 0.0, self.n_update
+        # a view: the periods already decided hold their residuals at their own estimate
+        own = residuals[:, self._i0, 0] if residuals.ndim == 4 else residuals[:, self._i0]
+        while b < n:
+            lo = max(b - self.n_update - self.history, 0)
+            age = self.next_age(age, U[lo:b], Y[lo:b], own[b - self.n_update : b])
+            if age != 0.0:
+                hi = min(b + self.n_update, n)
+                r0 = self.residuals_at(age, U, Y, b, hi)
+                r0[np.isnan(own[b:hi, 0])] = np.nan
+                residuals[b:hi, self._i0] = r0[:, None, :] if residuals.ndim == 4 else r0
+            ages[b:] = age
+            b += self.n_update
+        return ages
+
+    def residuals_at(self, age, U, Y, lo, hi):
+        """NNFM(0)'s residuals at ``age`` for the samples ``lo:hi``.
+
+        NNFM(0) at ``age`` alone: a network alone in its pack is evaluated the same way
+        in any bank, so these are the residuals the monitor's kernel computes with the
+        whole bank, bit for bit (``tests/fdi/test_ageing.py`` checks it).
+        """
+        evaluator = NARXEvaluator([self.bank.ageing_model.at_strength(float(age))])
+        start = max(lo - self.history, 0)
+        est = evaluator.estimates(U[start:hi], Y[start:hi], "series-parallel")
+        return Y[lo:hi] - est[lo - start :, 0]
+
+
+class AgeStream:
+    """The streaming twin of :meth:`ChamberAgeTracker.track`, sample by sample.
+
+    Parameters
+    ----------
+    tracker : ChamberAgeTracker
+    n_outputs : int
+
+    Attributes
+    ----------
+    age : float
+        The current estimate (the age the next sample is decided at).
+    count : int
+        Samples pushed since the last reset.
+    """
+
+    def __init__(self, tracker, n_outputs):
+        self.tracker = tracker
+        self._length = tracker.history + tracker.n_update
+        self._values = np.full((self._length, 4 + n_outputs), np.nan)
+        self._r0 = np.full((tracker.n_update, n_outputs), np.nan)
+        self.reset()
+
+    def reset(self):
+        """Back to age 0, no samples."""
+        self.age = 0.0
+        self.count = 0
+        self._values[:] = np.nan
+        self._r0[:] = np.nan
+
+    def push(self, values, r0):
+        """Take one sample; at the end of a period, the new estimate.
+
+        Parameters
+        ----------
+        values : ndarray of shape (4 + n_outputs,)
+            CV, P1, P2, T1 and the outputs the bank saw (held values of a
+            missing sample).
+        r0 : ndarray of shape (n_outputs,)
+            NNFM(0)'s residuals of the sample at :attr:`age` (NaN: not decided).
+
+        Returns
+        -------
+        tuple of ndarray or None
+            ``(positions, values)`` to write into the bank kernel's ``fc``
+            (``ModelBank.age_parameters``) when the estimate changed, else None.
+        """
+        tracker = self.tracker
+        self._values[self.count % self._length] = values
+        self._r0[self.count % tracker.n_update] = r0
+        self.count += 1
+        if self.count % tracker.n_update:
+            return None
+        n = min(self.count, self._length)
+        rows = (self.count - n + np.arange(n)) % self._length
+        window = self._values[rows]
+        new, alone = tracker._choose(self.age, window[:, :4], window[:, 4:], self._r0)
+        if new == self.age:
+            return None
+        self.age = new
+        return tracker.bank._age_parameters(alone)
+
+    def state_arrays(self):
+        """The state as arrays: ``(scalars, values, r0)``, scalars ``[age, count]``."""
+        return np.array([self.age, float(self.count)]), self._values.copy(), self._r0.copy()
+
+    def load_state_arrays(self, scalars, values, r0):
+        """Resume from :meth:`state_arrays`; returns the ``(positions, values)`` of the age."""
+        if values.shape != self._values.shape or r0.shape != self._r0.shape or scalars.size != 2:
+            raise ValueError("the saved age estimate does not fit this bank")
+        self.age, self.count = float(scalars[0]), int(scalars[1])
+        np.copyto(self._values, values)
+        np.copyto(self._r0, r0)
+        return self.tracker.bank.age_parameters(self.age)

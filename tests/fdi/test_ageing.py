@@ -1,0 +1,214 @@
+"""The age-aware NNFM(0) and the online estimate of the chamber's age (docs/reliability.md).
+
+DABLib's chamber ages over long runs; a bank whose NNFM(0) takes the chamber age as an
+input (``ModelBank.ageing_model``) follows it with an age estimated from the data
+(``ChamberAgeTracker``). These tests use a small bank trained on short records: they check
+the mechanics (batch and stream agree bit for bit, restarts, the file format, the rules of
+the estimate), not the accuracy, which ``benchmarks/bench_long_run.py`` measures.
+"""
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+from nnfdi.damadics import FaultProfile, simulate
+from nnfdi.damadics.records import RecordSettings, ageing_records, record_frame
+from nnfdi.damadics.simulator import chamber_age, gas_ratio_at_age
+from nnfdi.fdi import Diagnoser, ThresholdDetector, write_calibration
+from nnfdi.fdi._ageing import ChamberAgeTracker
+from nnfdi.nn import BankFormatError, ModelBank
+from nnfdi.workflows import ModelSettings, train_damadics_bank
+
+SMALL = ModelSettings(hidden_layer_sizes=(4, 3), pressure_taps=2, n_restarts=1,
+                      combine_restarts="best", reference_restarts=1, reference_pressure_taps=2,
+                      epochs=60, reference_ageing=True)  # fmt: skip
+RECORDS = RecordSettings(duration_s=3000.0, excitations=("dgen",), noise=True, random_state=5,
+                         reference_records=2)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def ageing_bank():
+    bank = train_damadics_bank("none", SMALL, RECORDS, random_state=5)
+    calibration = record_frame(simulate(1500, seed=7), outputs=("X", "F")).iloc[20:]
+    write_calibration(bank, ThresholdDetector().fit(bank.residuals(calibration)[:, 0, :]))
+    return bank
+
+
+def _record(duration_s, held=None, seed=8, faults=None):
+    df = simulate(duration_s, faults, seed=seed, held_gas_ratio=held)
+    return record_frame(df, outputs=("X", "F"))
+
+
+def _run(bank, record):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return Diagnoser(bank, scheme="single-stage").run(record)
+
+
+def test_held_gas_ratio_changes_the_plant_and_checks_its_input():
+    free = simulate(1200, noise=False)
+    young = simulate(1200, noise=False, held_gas_ratio=1.0)
+    old = simulate(1200, noise=False, held_gas_ratio=0.5)
+    # in 1200 s DABLib's own chamber ages by about 0.4 %: a plant held young is nearly it
+    assert np.abs(young["X"] - free["X"]).max() < 0.01
+    assert np.abs(old["X"] - free["X"]).max() > 0.05
+    assert young.attrs["held_gas_ratio"] == [[0.0, 1.0]]
+    switched = simulate(1200, noise=False, held_gas_ratio=[(0, 1.0), (600, 0.5)])
+    np.testing.assert_array_equal(switched["X"][:600], young["X"][:600])
+    assert not np.array_equal(switched["X"][700:], young["X"][700:])
+    for bad, words in (
+        (0.0, "in (0, 1]"),
+        (1.2, "in (0, 1]"),
+        (True, "a ratio or a sequence"),
+        ([(10, 0.5)], "begin at 0"),
+        ([(0, 0.9), (0, 0.8)], "increase"),
+    ):
+        with pytest.raises(ValueError, match=words.replace("(", r"\(").replace("]", r"\]")):
+            simulate(10, held_gas_ratio=bad)
+
+
+def test_chamber_age_and_gas_ratio_are_inverse():
+    ages = np.linspace(0, 1, 11)
+    np.testing.assert_allclose(chamber_age(gas_ratio_at_age(ages)), ages, atol=1e-15)
+    assert chamber_age(1.2) == 0.0 and chamber_age(0.1) == 1.0
+    with pytest.raises(ValueError, match="in \\[0, 1\\]"):
+        gas_ratio_at_age(1.5)
+
+
+def test_ageing_records_hold_one_age_per_segment():
+    settings = RecordSettings(duration_s=1400.0, excitations=("dgen", "dgen"), random_state=2)
+    records = ageing_records(settings)
+    assert len(records) == 2
+    ages = np.concatenate([r.attrs["ages"] for r in records])
+    # the segments' ages are evenly spaced over [0, AGEING_MAX_AGE], each used once
+    np.testing.assert_allclose(np.sort(ages), np.linspace(0.0, 0.85, 12))
+    for r in records:
+        assert "strength" in r.columns and r["t"].iloc[0] == 20.0
+        seg = np.minimum((r["t"].to_numpy() // 200).astype(int), 5)  # the last runs to the end
+        np.testing.assert_array_equal(r["strength"], np.asarray(r.attrs["ages"])[seg])
+    again = ageing_records(settings)
+    np.testing.assert_array_equal(again[1].to_numpy(), records[1].to_numpy())
+
+
+def test_the_bank_keeps_its_ageing_model(ageing_bank, tmp_path):
+    bank = ageing_bank
+    assert bank.ageing_model.strength_input
+    assert bank.settings["training"]["reference_ageing"] is True
+    assert bank.at_age(0.0) is bank
+    record = _record(600, held=0.6)
+    old = bank.at_age(0.4)
+    # at_age changes NNFM(0) alone, and age_parameters says exactly how
+    r_young, r_old = bank.residuals(record), old.residuals(record)
+    assert not np.array_equal(r_young[:, 0], r_old[:, 0])
+    positions, values = bank.age_parameters(0.4)
+    np.testing.assert_array_equal(old._evaluator.fc[positions], values)
+    fc = bank._evaluator.fc.copy()
+    fc[positions] = values
+    np.testing.assert_array_equal(fc, old._evaluator.fc)
+    bank.save(tmp_path / "bank")
+    doc = json.loads((tmp_path / "bank" / "bank.json").read_text())
+    assert doc["format_version"] == 4 and doc["ageing_model"]["array_prefix"] == "ageing/"
+    loaded = ModelBank.load(tmp_path / "bank")
+    np.testing.assert_array_equal(loaded.at_age(0.4).residuals(record), r_old)
+    with pytest.raises(ValueError, match="age must be a real in \\[0, 1\\]"):
+        bank.at_age(1.5)
+    with pytest.raises(ValueError, match="strength_input=True"):
+        ModelBank(bank.models, ageing_model=bank.models[0].model)
+
+
+def test_a_bank_without_an_ageing_model_is_written_as_version_3(ageing_bank, tmp_path):
+    plain = ModelBank(ageing_bank.models)
+    plain.save(tmp_path / "plain")
+    assert json.loads((tmp_path / "plain" / "bank.json").read_text())["format_version"] == 3
+    with pytest.raises(ValueError, match="needs a bank with an ageing_model"):
+        plain.at_age(0.2)
+    # a damaged ageing model is a damaged bank
+    ageing_bank.save(tmp_path / "bank")
+    path = tmp_path / "bank" / "bank.json"
+    doc = json.loads(path.read_text())
+    doc["ageing_model"]["model"]["class"] = "Other"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(BankFormatError, match="bank.json: invalid content"):
+        ModelBank.load(tmp_path / "bank")
+
+
+def test_the_estimate_follows_an_aged_plant_within_its_rules(ageing_bank):
+    true_age = float(chamber_age(0.9))
+    result = _run(ageing_bank, _record(12000, held=0.9))
+    ages = result.chamber_age
+    assert ages[:1000].max() == 0.0  # the first estimate comes after one period
+    steps = np.diff(ages[::1000])
+    assert np.all(steps >= 0) and np.all(steps <= 0.02 + 1e-12)  # grows, at most 0.02 a period
+    assert abs(ages[-1] - true_age) < 0.06
+    assert "chamber_age" in result.to_pandas().columns
+    assert result.to_dict()["chamber_age"] == ages[-1]
+    # a young plant stays younger than the estimate's fastest growth
+    assert _run(ageing_bank, _record(12000, held=1.0)).chamber_age[-1] <= 0.1
+
+
+def test_residuals_beyond_their_thresholds_freeze_the_estimate(ageing_bank):
+    fault = FaultProfile("f18", 1.0, onset_s=2500.0)
+    record = _record(8000, held=0.9, faults=[fault]).iloc[20:]  # no start-up transient
+    result = _run(ageing_bank, record.reset_index(drop=True))
+    thresholds = Diagnoser(ageing_bank, scheme="single-stage").monitor().thresholds
+    beyond = np.abs(result.residuals[:, 0]) > thresholds
+    periods = [(b, bool(beyond[b - 1000 : b].any())) for b in range(1000, 8000, 1000)]
+    frozen = [b for b, over in periods if over]
+    assert frozen and frozen[0] == 3000  # the fault's first period, and every one after
+    for b, over in periods:
+        if over:
+            assert result.chamber_age[b] == result.chamber_age[b - 1]
+    assert result.chamber_age[2000] > 0.0  # before the fault the estimate moved
+
+
+def test_monitor_equals_batch_with_a_gap_and_across_a_restart(ageing_bank, tmp_path):
+    record = _record(4500, held=0.8).drop(index=[2100, 2101, 2102]).reset_index(drop=True)
+    diagnoser = Diagnoser(ageing_bank, scheme="single-stage")
+    fc_before = ageing_bank._evaluator.fc.copy()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        batch = diagnoser.run(record)
+    assert batch.chamber_age[-1] > 0.0
+    rows = record.to_numpy()
+    monitor = diagnoser.monitor()
+    streamed = []
+    for k, row in enumerate(rows):
+        for decision in monitor.update_all(row):
+            streamed.append(decision)
+        if k == 2099:
+            gap_end = len(streamed)
+        np.testing.assert_array_equal(monitor._last_r[0], batch.residuals[len(streamed) - 1, 0])
+    assert gap_end == 2100 and len(streamed) == len(batch.timepts)
+    assert monitor.chamber_age == batch.chamber_age[-1]
+    # the bank itself is not changed by the monitor's estimate
+    np.testing.assert_array_equal(ageing_bank._evaluator.fc, fc_before)
+    first = diagnoser.monitor()
+    for row in rows[:3000]:
+        first.update_all(row)
+    first.save_state(tmp_path / "state.npz")
+    resumed = diagnoser.monitor()
+    resumed.load_state(tmp_path / "state.npz")
+    assert resumed.chamber_age == first.chamber_age
+    for row in rows[3000:]:
+        resumed.update_all(row)
+    np.testing.assert_array_equal(resumed._last_r[0], batch.residuals[-1, 0])
+    assert resumed.chamber_age == batch.chamber_age[-1]
+
+
+def test_tracker_checks_its_settings(ageing_bank):
+    with pytest.raises(ValueError, match="needs a bank with an ageing_model"):
+        ChamberAgeTracker(ModelBank(ageing_bank.models), [0.02, 0.02])
+    with pytest.raises(ValueError, match="positive finite thresholds"):
+        ChamberAgeTracker(ageing_bank, [0.0, 0.02])
+    with pytest.raises(ValueError, match="max_step"):
+        ChamberAgeTracker(ageing_bank, [0.02, 0.02], max_step=0.0)
+    tracker = ChamberAgeTracker(ageing_bank, [0.02, 0.02])
+    np.testing.assert_allclose(tracker.candidates(0.3), [0.3, 0.31, 0.32])
+    np.testing.assert_allclose(tracker.candidates(0.995), [0.995, 1.0])  # never beyond 1
+
+
+def test_reference_ageing_needs_simulated_records(tmp_path):
+    with pytest.raises(ValueError, match="simulated records"):
+        train_damadics_bank("none", SMALL, data=tmp_path)
