@@ -233,6 +233,8 @@ def test_train_with_reference_ageing_and_diagnose_shows_the_age(tmp_path):
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     assert ModelBank.load(path).ageing_model is not None
+    info = json.loads(runner.invoke(app, ["bank-info", str(path), "--json"]).output)
+    assert [m["strength"] for m in info["models"]] == ["age-aware", "0.1-1"]
     result = runner.invoke(app, ["calibrate", "--bank", str(path)])
     assert result.exit_code == 0, result.output
     df = simulate(2400, seed=13, held_gas_ratio=0.9)

@@ -192,8 +192,6 @@ def diagnose(
     if as_json:
         print(json.dumps(d, default=_json_default))
         return
-    if "chamber_age" in d:
-        out.print(f"estimated chamber age at the end: {d['chamber_age']:.2f}", highlight=False)
     if d["detected"]:
         out.print(
             escape(
@@ -234,6 +232,8 @@ def diagnose(
             out.print(escape(f"cannot be told apart: {named}; CF below 0.5"), highlight=False)
     else:
         out.print("no fault detected (most probable: fault-free)")
+    if "chamber_age" in d:
+        out.print(f"estimated chamber age at the end: {d['chamber_age']:.2f}", highlight=False)
 
 
 @app.command()

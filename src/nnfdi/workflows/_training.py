@@ -437,7 +437,8 @@ def _chosen_structure(rows: list, models: list, tol: float):
 def bank_summary(bank) -> pd.DataFrame:
     """One row per model: fault, strength (the training strength of a
     fixed-strength model; ``"0.1-1"``, the range of the bank's strength grid,
-    for a strength-aware one), its outputs, structure of each network (and
+    for a strength-aware one; ``"age-aware"`` for an age-aware NNFM(0)), its outputs,
+    structure of each network (and
     whether the flow network takes X(t)), pressure taps, restarts and how
     they are combined (``"mean"``: the networks are that many of this
     structure, averaged), epochs, stop reason, MSEs. A ComposedBank gives
@@ -455,6 +456,9 @@ def bank_summary(bank) -> pd.DataFrame:
         strength = m.strength
         if getattr(narx, "strength_input", False) and grid is not None:
             strength = f"{grid[0]:g}-{grid[-1]:g}"
+        if m.fault_number == 0 and getattr(bank, "ageing_model", None) is not None:
+            narx = bank.ageing_model  # what was trained, the chamber age its last input
+            strength = "age-aware"
         rows.append(
             {
                 "model": f"NNFM({m.fault_number})",
