@@ -295,10 +295,9 @@ def ageing_records(settings: RecordSettings | None = None, purpose: str = "train
     segment_s = chunk_s * max(int(settings.duration_s / n_seg // chunk_s), 1)
     n_records = len(settings.excitations)
     ages = np.linspace(0.0, D.AGEING_MAX_AGE, n_seg * n_records)
-    order = np.random.default_rng(record_seed(settings.random_state, 0, purpose, 999)).permutation(
-        ages.size
-    )
-    ages = ages[order]
+    # the order of the ages has a seed of its own (index 999: no record's)
+    shuffle = np.random.default_rng(record_seed(settings.random_state, 0, purpose, 999))
+    ages = ages[shuffle.permutation(ages.size)]
     out = []
     for index, kind in enumerate(settings.excitations):
         seed = record_seed(settings.random_state, 0, purpose, index)
@@ -306,7 +305,7 @@ def ageing_records(settings: RecordSettings | None = None, purpose: str = "train
         schedule = [(k * segment_s, float(gas_ratio_at_age(a))) for k, a in enumerate(own)]
         df = _record(settings, kind, settings.duration_s, [], seed, held_gas_ratio=schedule)
         segment = np.minimum((df["t"].to_numpy() // segment_s).astype(int), n_seg - 1)
-        df["strength"] = own[segment]
+        df[STRENGTH_COLUMN] = own[segment]
         df.attrs.update({"excitation": kind, "fault_number": 0, "seed": seed, "ages": list(own)})
         out.append(df)
     return out

@@ -149,7 +149,6 @@ class ModelSettings:
 
         if not isinstance(self.reference_ageing, bool):
             raise ValueError(f"reference_ageing must be a bool, got {self.reference_ageing!r}")
-        object.__setattr__(self, "reference_ageing", bool(self.reference_ageing))
         if self.fault_models not in FAULT_MODELS:
             raise ValueError(
                 f"fault_models must be one of {FAULT_MODELS}, got {self.fault_models!r}"
