@@ -210,5 +210,6 @@ def test_tracker_checks_its_settings(ageing_bank):
 
 
 def test_reference_ageing_needs_simulated_records(tmp_path):
+    _record(300).to_csv(tmp_path / "normal.csv", index=False)  # a plant's fault-free record
     with pytest.raises(ValueError, match="simulated records"):
         train_damadics_bank("none", SMALL, data=tmp_path)

@@ -52,12 +52,6 @@ def _probability_getter(idx):
     return operator.itemgetter(*idx)
 
 
-def _is_parallel(mode, bank):
-    """Whether the bank's residuals are computed in free run (``mode`` or its default)."""
-    mode = getattr(bank, "residual_mode", "series-parallel") if mode is None else mode
-    return mode == "parallel"
-
-
 def _none_if_nan(value):
     if value is None:
         return None
@@ -257,7 +251,7 @@ class _Plan:
         if (
             getattr(bank, "ageing_model", None) is not None
             and detector is not None
-            and not _is_parallel(d.mode, bank)
+            and not bank._mode(d.mode)
         ):
             from ._ageing import ChamberAgeTracker
 

@@ -385,6 +385,7 @@ class ModelBank:
         models[i0] = replace(models[i0], model=self.ageing_model.at_strength(age))
         bank = ModelBank(models, residual_mode=self.residual_mode, calibration=self.calibration,
                          settings=self.settings, strength_grid=self.strength_grid)  # fmt: skip
+        # given to the constructor, the ageing model would put NNFM(0) back at age 0
         bank.ageing_model = self.ageing_model
         return bank
 

@@ -250,11 +250,6 @@ def _damadics_arguments(faults, model, records, strengths, data, random_state, m
         raise ValueError("strengths apply to fixed-strength models (fault_models='fixed')")
     for f, s in strengths.items():
         FaultProfile(fault_info(f).label, s)  # validates the range
-    if data is not None and model.reference_ageing:
-        raise ValueError(
-            f"{data}: an age-aware NNFM(0) (reference_ageing) is trained on simulated records "
-            "of DABLib's ageing chamber, not on a plant's records"
-        )
     if data is not None:
         table = read_records(data, model.outputs, mapping=mapping)
         absent = [f for f in numbers if f not in table]
@@ -301,6 +296,11 @@ def _bank_arguments(records_for, numbers, model, used, data_settings, random_sta
     With ``noisy`` records, NNFM(0) gets ``model.reference_params()``.
     """
     graded = model.fault_models == "strength"
+    if model.reference_ageing and data_settings.get("source") != "simulator":
+        raise ValueError(
+            f"{data_settings.get('source')}: an age-aware NNFM(0) (reference_ageing) is trained "
+            "on simulated records of DABLib's ageing chamber, not on a plant's records"
+        )
     if graded:
         data_settings["strengths"] = list(STRENGTH_GRID)
     return dict(
@@ -320,7 +320,7 @@ def _bank_arguments(records_for, numbers, model, used, data_settings, random_sta
         overrides={0: model.reference_params() if noisy else {}},
         strength_input=graded,
         strength_grid=STRENGTH_GRID if graded else None,
-        reference_ageing=model.reference_ageing and data_settings.get("source") == "simulator",
+        reference_ageing=model.reference_ageing,
         fractions=model.fractions,
         lm_params={"epochs": model.epochs, "max_fail": model.max_fail},
         residual_mode=model.residual_mode,
