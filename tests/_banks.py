@@ -14,13 +14,13 @@ from nnfdi.workflows import (
     train_damadics_bank,
 )
 
-# NNFM(0) trained as the faulty models (one network, one record, 2 pressure taps): the service
-# tests need a bank, not the defaults' care
+# NNFM(0) trained as the faulty models (one network, one record, 2 pressure taps), without an
+# age-aware NNFM(0): the service tests need a bank, not the defaults' care
 SHORT = RecordSettings(duration_s=1500.0, excitations=("dgen",), noise=True, random_state=5,
                        reference_records=1)  # fmt: skip
 SMALL = ModelSettings(hidden_layer_sizes=(4, 3), pressure_taps=2, n_restarts=1,
                       combine_restarts="best", reference_restarts=1, reference_pressure_taps=2,
-                      epochs=60)  # fmt: skip
+                      epochs=60, reference_ageing=False)  # fmt: skip
 CALIBRATION = CalibrationSettings(
     fault_free=RecordSettings(duration_s=600.0, excitations=("dgen",)),
     run_duration_s=400.0,

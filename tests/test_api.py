@@ -25,7 +25,9 @@ def test_import_is_light_and_exports_the_chain():
 def chain():
     bank = nnfdi.train(
         "f18",
-        nnfdi.ModelSettings(hidden_layer_sizes=(6, 3), pressure_taps=20, n_restarts=1),
+        nnfdi.ModelSettings(
+            hidden_layer_sizes=(6, 3), pressure_taps=20, n_restarts=1, reference_ageing=False
+        ),
         nnfdi.RecordSettings(duration_s=1500.0, excitations=("dgen",)),
     )
     calibrated = nnfdi.calibrate(

@@ -28,7 +28,11 @@ def bank():
     bank = train_damadics_bank(
         ",".join(TRAINED),
         ModelSettings(
-            pressure_taps=20, n_restarts=1, reference_restarts=1, reference_pressure_taps=0
+            pressure_taps=20,
+            n_restarts=1,
+            reference_restarts=1,
+            reference_pressure_taps=0,
+            reference_ageing=False,
         ),
         records=RecordSettings(duration_s=2000.0, excitations=("dgen",), reference_records=1),
         random_state=3,

@@ -35,6 +35,7 @@ def _bank(outputs):
             outputs=outputs,
             reference_restarts=1,
             reference_pressure_taps=0,
+            reference_ageing=False,
         ),
         records=RECORDS,
         random_state=2,

@@ -24,7 +24,7 @@ from nnfdi.workflows import (
 
 SHORT = RecordSettings(duration_s=2200.0, excitations=("dgen",), noise=True, random_state=3)
 SMALL = ModelSettings(hidden_layer_sizes=(4, 3), pressure_taps=2, n_restarts=1,
-                      combine_restarts="best", epochs=200)  # fmt: skip
+                      combine_restarts="best", epochs=200, reference_ageing=False)  # fmt: skip
 
 
 @pytest.fixture(scope="module")

@@ -124,7 +124,8 @@ def test_the_bank_gives_nnfm0_its_own_records_and_restarts():
     from nnfdi.workflows import train_damadics_bank
 
     model = ModelSettings(hidden_layer_sizes=(2,), epochs=2, pressure_taps=5, fault_models="fixed",
-                          reference_restarts=2, reference_pressure_taps=8)  # fmt: skip
+                          reference_restarts=2, reference_pressure_taps=8,
+                          reference_ageing=False)  # fmt: skip
     records = RecordSettings(duration_s=200.0, noise=True, reference_records=2)
     bank = train_damadics_bank("f7", model, records, random_state=3)
     reference, faulty = (m.model for m in bank.models)

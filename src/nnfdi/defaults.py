@@ -11,9 +11,11 @@ CLI can build its options from it.
 
 __all__ = [
     "AGE_CANDIDATES",
+    "AGE_HANDOVER",
     "AGE_MAX_STEP",
     "AGE_UPDATE_S",
     "AGEING_MAX_AGE",
+    "AGEING_RECORDS",
     "AGEING_SEGMENTS",
     "CHECKPOINT_EVERY",
     "DEMO_DURATION_S",
@@ -130,9 +132,17 @@ AGE_MAX_STEP = 0.02
 #: Candidate ages per period, from the estimate to AGE_MAX_STEP above it (each costs one
 #: evaluation of NNFM(0) over the period).
 AGE_CANDIDATES = 3
-#: NNFM(0) models the plant at every age of its chamber (``ModelBank.ageing_model``), trained
-#: on records of plants held at many ages (``nnfdi.damadics.records.ageing_records``).
-REFERENCE_AGEING = False
+#: The bank also holds an age-aware NNFM(0) (``ModelBank.ageing_model``), trained on records
+#: of plants held at many chamber ages (``nnfdi.damadics.records.ageing_records``), which takes
+#: over from NNFM(0) once the plant has aged to AGE_HANDOVER.
+REFERENCE_AGEING = True
+#: Chamber age from which the age-aware NNFM(0) and its thresholds replace NNFM(0), trained on
+#: the young plant alone, which fits it better: DGen's plant reaches it after about 15,000 s,
+#: and the young plant's NNFM(0) holds to about twice that age (docs/reliability.md).
+AGE_HANDOVER = 0.06
+#: Records per excitation of the age-aware NNFM(0) (``RecordSettings.reference_records`` for
+#: its records); it has more ages to learn than NNFM(0).
+AGEING_RECORDS = 4
 #: Segments of one age in each of the age-aware NNFM(0)'s training records.
 AGEING_SEGMENTS = 6
 #: Oldest chamber age of those records: a gas-law ratio of 0.4, which DABLib's chamber

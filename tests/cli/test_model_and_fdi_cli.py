@@ -21,7 +21,7 @@ def bank_dir(tmp_path_factory):
     # the start-up transient that test_start_leaves_out_the_start_up_transient needs
     args = ["train", "--out", str(path), "--faults", "f1,f18", "--duration", "1200",
             "--seed", "1", "--jobs", "1", "--pressure-taps", "2",
-            "--reference-pressure-taps", "2"]  # fmt: skip
+            "--reference-pressure-taps", "2", "--no-reference-ageing"]  # fmt: skip
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     return path
@@ -201,7 +201,8 @@ def test_train_simulate_and_diagnose_with_ps(tmp_path):
     # NNFM(0) trained as the faulty model, at a fraction of the time of its defaults' care
     args = ["train", "--out", str(bank), "--faults", "f14", "--duration", "2000",
             "--outputs", "X,F,Ps", "--excitations", "dgen", "--reference-restarts", "1",
-            "--reference-records", "1", "--reference-pressure-taps", "0"]  # fmt: skip
+            "--reference-records", "1", "--reference-pressure-taps", "0",
+            "--no-reference-ageing"]  # fmt: skip
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     info = json.loads(runner.invoke(app, ["bank-info", str(bank), "--json"]).output)
@@ -234,9 +235,12 @@ def test_train_with_reference_ageing_and_diagnose_shows_the_age(tmp_path):
     assert result.exit_code == 0, result.output
     assert ModelBank.load(path).ageing_model is not None
     info = json.loads(runner.invoke(app, ["bank-info", str(path), "--json"]).output)
-    assert [m["strength"] for m in info["models"]] == ["age-aware", "0.1-1"]
+    # NNFM(0) of the young plant, and the age-aware one that takes over from it
+    assert [m["strength"] for m in info["models"]] == [None, "age-aware, from age 0.06", "0.1-1"]
     result = runner.invoke(app, ["calibrate", "--bank", str(path)])
     assert result.exit_code == 0, result.output
+    assert "thresholds of the age-aware NNFM(0): S_X0 = " in result.output
+    assert "aged_thresholds" in ModelBank.load(path).calibration["fdi"]
     df = simulate(2400, seed=13, held_gas_ratio=0.9)
     record = tmp_path / "aged.csv"
     df[df["t"] >= 20].to_csv(record, index=False)

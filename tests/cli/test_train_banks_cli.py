@@ -16,6 +16,7 @@ hidden_layer_sizes = [3]
 epochs = 5
 pressure_taps = 0
 fault_models = "fixed"
+reference_ageing = false
 
 [banks.noisy]
 seed = 1

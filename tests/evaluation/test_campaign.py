@@ -99,16 +99,23 @@ def test_bank_training_on_dask_is_bit_identical_to_the_process_pool(client):
     from _banks import SHORT, SMALL
     from nnfdi.workflows import train_damadics_bank
 
-    settings = dataclasses.replace(SMALL, fault_models="strength")
+    # with the age-aware NNFM(0) that takes over from NNFM(0): a task of its own
+    settings = dataclasses.replace(SMALL, fault_models="strength", reference_ageing=True)
+    records = dataclasses.replace(SHORT, ageing_records=1)
     labels = []
-    pool = train_damadics_bank("f1,f7", settings, SHORT, jobs=2, random_state=5)
-    dask = train_damadics_bank("f1,f7", settings, SHORT, jobs=2, random_state=5, scheduler=client,
+    pool = train_damadics_bank("f1,f7", settings, records, jobs=2, random_state=5)
+    dask = train_damadics_bank("f1,f7", settings, records, jobs=2, random_state=5,
+                               scheduler=client,
                                progress=lambda d, t, label: labels.append(label))  # fmt: skip
-    other = train_damadics_bank("f1", settings, SHORT, jobs=2, random_state=6, scheduler=client)
-    assert sorted(labels) == sorted(pool.fault_labels)
+    other = train_damadics_bank("f1", SMALL, SHORT, jobs=2, random_state=6, scheduler=client)
+    assert sorted(labels) == sorted([*pool.fault_labels, "fault-free, age-aware"])
+    assert pool.age_handover == dask.age_handover > 0
+    pairs = [(a.model, b.model) for a, b in zip(pool.models, dask.models, strict=True)]
     for a, b in zip(pool.models, dask.models, strict=True):
         assert a.data_settings == b.data_settings
-        for na, nb in zip(a.model.networks_, b.model.networks_, strict=True):
+    assert pool.settings["ageing_model"] == dask.settings["ageing_model"]
+    for a, b in [*pairs, (pool.ageing_model, dask.ageing_model)]:
+        for na, nb in zip(a.networks_, b.networks_, strict=True):
             np.testing.assert_array_equal(na.weights_, nb.weights_)
     # another seed gives other weights: the comparison above can fail
     assert not np.array_equal(
@@ -258,7 +265,8 @@ def _tiny(**changes):
     """Model settings that train in a fraction of a second (not meant to be accurate)."""
     from nnfdi.workflows import ModelSettings
 
-    base = {"hidden_layer_sizes": (3,), "epochs": 5, "pressure_taps": 0, "fault_models": "fixed"}
+    base = {"hidden_layer_sizes": (3,), "epochs": 5, "pressure_taps": 0, "fault_models": "fixed",
+            "reference_ageing": False}  # fmt: skip
     return ModelSettings(**{**base, **changes})
 
 

@@ -1,14 +1,17 @@
 """The age-aware NNFM(0) and the online estimate of the chamber's age (docs/reliability.md).
 
-DABLib's chamber ages over long runs; a bank whose NNFM(0) takes the chamber age as an
-input (``ModelBank.ageing_model``) follows it with an age estimated from the data
-(``ChamberAgeTracker``). These tests use a small bank trained on short records: they check
-the mechanics (batch and stream agree bit for bit, restarts, the file format, the rules of
-the estimate), not the accuracy, which ``benchmarks/bench_long_run.py`` measures.
+DABLib's chamber ages over long runs; a bank with an age-aware NNFM(0), which takes the
+chamber age as an input (``ModelBank.ageing_model``), follows it with an age estimated from
+the data (``ChamberAgeTracker``): as NNFM(0) from the start (``age_handover`` 0), or taking
+over from the young plant's NNFM(0) at ``age_handover``, with thresholds of its own. These
+tests use small banks trained on short records: they check the mechanics (batch and stream
+agree bit for bit, restarts, the handover, the file format, the rules of the estimate), not
+the accuracy, which ``benchmarks/bench_long_run.py`` measures.
 """
 
 import json
 import warnings
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -16,23 +19,43 @@ import pytest
 from nnfdi.damadics import FaultProfile, simulate
 from nnfdi.damadics.records import RecordSettings, ageing_records, record_frame
 from nnfdi.damadics.simulator import chamber_age, gas_ratio_at_age
-from nnfdi.fdi import Diagnoser, ThresholdDetector, write_calibration
+from nnfdi.fdi import Diagnoser, NotCalibratedError, ThresholdDetector, write_calibration
 from nnfdi.fdi._ageing import ChamberAgeTracker
+from nnfdi.fdi._calibration import _aged_thresholds
 from nnfdi.nn import BankFormatError, ModelBank
-from nnfdi.workflows import ModelSettings, train_damadics_bank
+from nnfdi.workflows import ModelSettings, bank_summary, train_damadics_bank
 
 SMALL = ModelSettings(hidden_layer_sizes=(4, 3), pressure_taps=2, n_restarts=1,
                       combine_restarts="best", reference_restarts=1, reference_pressure_taps=2,
-                      epochs=60, reference_ageing=True)  # fmt: skip
+                      epochs=60, reference_ageing=True, age_handover=0.0)  # fmt: skip
 RECORDS = RecordSettings(duration_s=3000.0, excitations=("dgen",), noise=True, random_state=5,
-                         reference_records=2)  # fmt: skip
+                         reference_records=2, ageing_records=2)  # fmt: skip
+#: Early, so that a short record crosses it: the estimate grows by at most 0.02 per 1000 s.
+HANDOVER = 0.03
+
+
+def _calibration_record():
+    return record_frame(simulate(1500, seed=7), outputs=("X", "F")).iloc[20:]
 
 
 @pytest.fixture(scope="module")
 def ageing_bank():
     bank = train_damadics_bank("none", SMALL, RECORDS, random_state=5)
-    calibration = record_frame(simulate(1500, seed=7), outputs=("X", "F")).iloc[20:]
+    calibration = _calibration_record()
     write_calibration(bank, ThresholdDetector().fit(bank.residuals(calibration)[:, 0, :]))
+    return bank
+
+
+@pytest.fixture(scope="module")
+def handover_bank():
+    """NNFM(0) of the young plant, and the age-aware one from HANDOVER on, calibrated."""
+    bank = train_damadics_bank("none", replace(SMALL, age_handover=HANDOVER), RECORDS,
+                               random_state=5)  # fmt: skip
+    calibration = _calibration_record()
+    detector = ThresholdDetector().fit(bank.residuals(calibration)[:, 0, :])
+    write_calibration(bank, detector)
+    aged = _aged_thresholds(bank, [calibration], detector, 1.0, None, True, 0.0)
+    bank.calibration["fdi"]["aged_thresholds"] = aged.to_dict()
     return bank
 
 
@@ -209,7 +232,107 @@ def test_tracker_checks_its_settings(ageing_bank):
     np.testing.assert_allclose(tracker.candidates(0.995), [0.995, 1.0])  # never beyond 1
 
 
-def test_reference_ageing_needs_simulated_records(tmp_path):
+def test_a_plants_records_train_no_age_aware_model(tmp_path):
     _record(300).to_csv(tmp_path / "normal.csv", index=False)  # a plant's fault-free record
-    with pytest.raises(ValueError, match="simulated records"):
-        train_damadics_bank("none", SMALL, data=tmp_path)
+    bank = train_damadics_bank("none", replace(SMALL, age_handover=HANDOVER), data=tmp_path)
+    assert bank.ageing_model is None and "reference_ageing" not in bank.settings["training"]
+
+
+def test_the_handover_bank_keeps_the_young_nnfm0_until_the_handover(
+    handover_bank, ageing_bank, tmp_path
+):
+    bank = handover_bank
+    assert bank.age_handover == HANDOVER and bank.settings["training"]["age_handover"] == HANDOVER
+    # the age-aware model is trained with NNFM(0)'s settings, seed and records as when it is
+    # NNFM(0) from the start
+    own, alone = bank.ageing_model.to_dict()["arrays"], ageing_bank.ageing_model.to_dict()["arrays"]
+    assert own.keys() == alone.keys()
+    assert all(np.array_equal(own[k], alone[k]) for k in own)
+    assert not np.array_equal(bank._evaluator.fc, ageing_bank._evaluator.fc)
+    assert bank.at_age(HANDOVER - 0.01) is bank and not bank.aged(HANDOVER - 0.01)
+    record = _record(600, held=0.6)
+    for age in (HANDOVER - 0.01, HANDOVER, 0.4):
+        fc = bank._evaluator.fc.copy()
+        positions, values = bank.age_parameters(age)
+        fc[positions] = values
+        np.testing.assert_array_equal(fc, bank.at_age(age)._evaluator.fc)
+    np.testing.assert_array_equal(
+        bank.at_age(0.4).residuals(record), ageing_bank.at_age(0.4).residuals(record)
+    )
+    rows = bank_summary(bank)
+    assert list(rows["model"][:2]) == ["NNFM(0)", "NNFM(0)"] and rows["restarts"][1] == 1
+    assert rows["strength"][1] == f"age-aware, from age {HANDOVER:g}"
+    assert rows["train_mse"][1] == bank.settings["ageing_model"]["train_mse"]
+    bank.save(tmp_path / "bank")
+    doc = json.loads((tmp_path / "bank" / "bank.json").read_text())
+    assert doc["format_version"] == 5 and doc["ageing_model"]["age_handover"] == HANDOVER
+    loaded = ModelBank.load(tmp_path / "bank")
+    assert loaded.age_handover == HANDOVER
+    np.testing.assert_array_equal(loaded.residuals(record), bank.residuals(record))
+    np.testing.assert_array_equal(loaded.at_age(0.4).residuals(record),
+                                  bank.at_age(0.4).residuals(record))  # fmt: skip
+    # the handover writes the age-aware model over NNFM(0): it must have its structure
+    other = replace(SMALL, hidden_layer_sizes=(3, 2), age_handover=0.0)
+    narrow = train_damadics_bank("none", replace(other, epochs=2), RECORDS, random_state=5)
+    with pytest.raises(ValueError, match="NNFM\\(0\\)'s structure"):
+        ModelBank(bank.models, ageing_model=narrow.ageing_model, age_handover=HANDOVER)
+    with pytest.raises(ValueError, match="age_handover must be a real in \\[0, 1\\]"):
+        ModelBank(bank.models, ageing_model=bank.ageing_model, age_handover=1.5)
+
+
+def test_monitor_equals_batch_across_the_handover_and_restarts(handover_bank, tmp_path):
+    bank = handover_bank
+    record = _record(4800, held=0.8)
+    diagnoser = Diagnoser(bank, scheme="single-stage")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        batch = diagnoser.run(record)
+    ages = batch.chamber_age
+    handover = int(np.flatnonzero(ages >= HANDOVER)[0])
+    assert handover % 1000 == 0 and handover < len(ages) - 1000
+    young = np.array(bank.calibration["fdi"]["thresholds"]["thresholds"])
+    aged = np.array(bank.calibration["fdi"]["aged_thresholds"]["thresholds"])
+    assert not np.array_equal(young, aged)
+    # before the handover NNFM(0)'s residuals are the young plant's model's, after it the
+    # age-aware model's at the estimate
+    np.testing.assert_array_equal(
+        batch.residuals[:handover, 0], bank.residuals(record)[:handover, 0]
+    )
+    r_aged = bank.at_age(float(ages[handover])).residuals(record)[handover : handover + 1000, 0]
+    np.testing.assert_array_equal(batch.residuals[handover : handover + 1000, 0], r_aged)
+    # the thresholds change with NNFM(0): the decision is that of the aged thresholds
+    alarm = np.any(np.abs(batch.residuals[:, 0]) > np.where(
+        np.arange(len(ages))[:, None] < handover, young, aged), axis=1)  # fmt: skip
+    np.testing.assert_array_equal(batch.alarm, alarm)
+    rows = record.to_numpy()
+    monitor = diagnoser.monitor()
+    streamed = []
+    for k, row in enumerate(rows):
+        streamed.extend(monitor.update_all(row))
+        np.testing.assert_array_equal(monitor._last_r[0], batch.residuals[k, 0])
+        assert monitor.chamber_age == ages[min(k + 1, len(ages) - 1)] or k == len(rows) - 1
+        np.testing.assert_array_equal(monitor.thresholds, young if k < handover - 1 else aged)
+    assert [d.alarm for d in streamed] == list(batch.alarm)
+    np.testing.assert_array_equal([d.confidence for d in streamed], batch.confidence)
+    assert [d.detected for d in streamed] == list(batch.detected)
+    for stop in (handover - 500, handover + 500):
+        first = diagnoser.monitor()
+        for row in rows[:stop]:
+            first.update_all(row)
+        first.save_state(tmp_path / "state.npz")
+        resumed = diagnoser.monitor()
+        resumed.load_state(tmp_path / "state.npz")
+        np.testing.assert_array_equal(resumed.thresholds, first.thresholds)
+        for row in rows[stop:]:
+            resumed.update_all(row)
+        np.testing.assert_array_equal(resumed._last_r[0], batch.residuals[-1, 0])
+        assert resumed.chamber_age == ages[-1]
+        np.testing.assert_array_equal(resumed.thresholds, aged)
+
+
+def test_a_handover_bank_needs_the_thresholds_of_its_age_aware_model(handover_bank):
+    bank = ModelBank(handover_bank.models, ageing_model=handover_bank.ageing_model,
+                     age_handover=HANDOVER, residual_mode=handover_bank.residual_mode)  # fmt: skip
+    write_calibration(bank, ThresholdDetector().fit(bank.residuals(_calibration_record())[:, 0, :]))
+    with pytest.raises(NotCalibratedError, match="run nnfdi calibrate again"):
+        Diagnoser(bank, scheme="single-stage").run(_record(300))

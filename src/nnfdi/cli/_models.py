@@ -161,10 +161,22 @@ def train(
         bool | None,
         typer.Option(
             "--reference-ageing/--no-reference-ageing",
-            help="NNFM(0) models the plant at every age of its servomotor chamber (DABLib's "
-            "ages over long runs) and the diagnosis estimates the age online; simulated "
-            f"records only. [default: {'on' if D.REFERENCE_AGEING else 'off'}]",
+            help="Also an age-aware NNFM(0), for the servomotor chamber that DABLib ages over "
+            "long runs: the diagnosis estimates the age online, and the age-aware model takes "
+            "over from NNFM(0) at --age-handover; simulated records only (a plant's records "
+            f"train none). [default: {'on' if D.REFERENCE_AGEING else 'off'}]",
             show_default=False,
+        ),
+    ] = None,
+    age_handover: Annotated[
+        float | None,
+        typer.Option(
+            "--age-handover",
+            min=0.0,
+            max=1.0,
+            help="Chamber age from which the age-aware NNFM(0) and its thresholds replace "
+            "NNFM(0), trained on the young plant; 0: the age-aware model is NNFM(0) from the "
+            f"start. [default: {D.AGE_HANDOVER:g}]",
         ),
     ] = None,
     fault_models: FaultModelsOpt = None,
@@ -233,6 +245,11 @@ def train(
         raise ValueError("--holdout applies with --fault-effects (a plant's bank)")
     if mapping is not None and data is None:
         raise ValueError("--mapping applies to the files of --data")
+    if data is not None and (reference_ageing or age_handover is not None):
+        raise ValueError(
+            "--reference-ageing and --age-handover apply to simulated records: a plant's "
+            "records train no age-aware NNFM(0)"
+        )
     n_models = 1 + len(parse_faults(faults))
     model, records = training_settings(
         preset,
@@ -249,6 +266,7 @@ def train(
         reference_records=reference_records,
         reference_pressure_taps=reference_pressure_taps,
         reference_ageing=reference_ageing,
+        age_handover=age_handover,
         fault_models=fault_models,
         duration_s=duration,
         excitations=None

@@ -88,6 +88,10 @@ class RecordSettings:
         lowers its flow residual on fresh noise (docs/models.md). Noise-free
         records of one excitation would repeat each other, so without noise
         NNFM(0) gets one too.
+    ageing_records : int
+        The same for the records of the age-aware NNFM(0)
+        (:meth:`for_ageing`, :func:`ageing_records`), which has every age of
+        the chamber to learn.
     """
 
     duration_s: float = D.RECORD_DURATION_S
@@ -96,6 +100,7 @@ class RecordSettings:
     discard_s: float = 20.0
     random_state: int = 0
     reference_records: int = D.REFERENCE_RECORDS
+    ageing_records: int = D.AGEING_RECORDS
 
     def __post_init__(self) -> None:
         if self.excitations is None:
@@ -115,10 +120,11 @@ class RecordSettings:
             raise ValueError(
                 f"need duration_s > discard_s >= 0, got {self.duration_s} and {self.discard_s}"
             )
-        n = self.reference_records
-        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
-            raise ValueError(f"reference_records must be an int >= 1, got {n!r}")
-        object.__setattr__(self, "reference_records", int(n))
+        for name in ("reference_records", "ageing_records"):
+            n = getattr(self, name)
+            if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+                raise ValueError(f"{name} must be an int >= 1, got {n!r}")
+            object.__setattr__(self, name, int(n))
 
     def to_dict(self) -> dict:
         """Plain-data form (for the model bank's data settings)."""
@@ -135,6 +141,11 @@ class RecordSettings:
             return self
         repeated = tuple(e for e in self.excitations for _ in range(self.reference_records))
         return replace(self, excitations=repeated, reference_records=1)
+
+    def for_ageing(self) -> RecordSettings:
+        """The settings of the age-aware NNFM(0)'s records: each excitation
+        ``ageing_records`` times (noise-free: once)."""
+        return replace(self, reference_records=self.ageing_records).for_reference()
 
 
 def record_columns(outputs=OUTPUT_COLUMNS) -> list[str]:

@@ -295,8 +295,12 @@ def quick_settings(random_state: int = 0) -> ReproductionSettings:
     """
     return ReproductionSettings(
         preset="quick",
-        # short predictors: a 1200 s strength-aware record leaves each strength 89 samples
-        model=_model(epochs=40, pressure_taps=20, reference_pressure_taps=20),
+        # short predictors: a 1200 s strength-aware record leaves each strength 89 samples;
+        # no age-aware NNFM(0): its records are as short, and no scored record is long enough
+        # for the plant to age to the handover
+        model=_model(
+            epochs=40, pressure_taps=20, reference_pressure_taps=20, reference_ageing=False
+        ),  # fmt: skip
         records=RecordSettings(duration_s=1200.0, excitations=("dgen",), noise=False),
         structure_records=RecordSettings(duration_s=600.0, excitations=("dgen",), noise=False),
         structure_epochs=15,
@@ -332,6 +336,7 @@ def smoke_settings(random_state: int = 0) -> ReproductionSettings:
             pressure_taps=20,
             reference_pressure_taps=20,
             epochs=8,
+            reference_ageing=False,
         ),  # fmt: skip
         records=RecordSettings(duration_s=900.0, excitations=("dgen",), noise=False),
         structures=((6, 3), (10, 8)),

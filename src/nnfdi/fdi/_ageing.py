@@ -15,6 +15,10 @@ does not move the estimate:
 - a period in which one of NNFM(0)'s residuals exceeds its threshold, or with fewer than
   half of its samples decided (data quality), leaves the estimate where it is.
 
+With an ``age_handover`` (``ModelBank.age_handover``), the bank's own NNFM(0), trained on
+the young plant, decides until the estimate reaches it; from then on the ageing model at
+the estimate does, with thresholds of its own (``aged_thresholds`` of the calibration).
+
 The batch decision (:meth:`ChamberAgeTracker.track`) and the monitor (its streaming twin in
 ``_monitor``) make the same choices from the same samples.
 """
@@ -37,8 +41,12 @@ class ChamberAgeTracker:
     bank : ModelBank
         A bank with an ``ageing_model``; NNFM(0) is model 0.
     scale : array-like of shape (n_outputs,)
-        NNFM(0)'s thresholds S_k0: the residuals' scale in the least squares
-        and the limit beyond which a period does not update the estimate.
+        The ageing model's thresholds S_k0: the residuals' scale in the least
+        squares and, from the handover on, the limit beyond which a period
+        does not update the estimate.
+    young_scale : array-like of shape (n_outputs,), optional
+        That limit before the handover: the thresholds of the bank's own
+        NNFM(0); default ``scale``.
     dt : float
         Sampling period [s].
     update_s : float
@@ -61,6 +69,7 @@ class ChamberAgeTracker:
         self,
         bank,
         scale,
+        young_scale=None,
         dt=1.0,
         update_s=D.AGE_UPDATE_S,
         max_step=D.AGE_MAX_STEP,
@@ -68,9 +77,8 @@ class ChamberAgeTracker:
     ):
         if bank.ageing_model is None:
             raise ValueError("a ChamberAgeTracker needs a bank with an ageing_model")
-        scale = np.asarray(scale, dtype=np.float64)
-        if scale.ndim != 1 or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
-            raise ValueError(f"scale must be positive finite thresholds, got {scale!r}")
+        scale = _check_scale(scale, "scale")
+        young_scale = scale if young_scale is None else _check_scale(young_scale, "young_scale")
         if not update_s > 0 or not dt > 0 or not 0 < max_step <= 1 or int(n_candidates) < 2:
             raise ValueError(
                 "need update_s > 0, dt > 0, 0 < max_step <= 1 and n_candidates >= 2; got "
@@ -78,6 +86,7 @@ class ChamberAgeTracker:
             )
         self.bank = bank
         self.scale = scale
+        self.young_scale = young_scale
         self.n_update = max(int(round(update_s / dt)), 1)
         self.max_step = float(max_step)
         self.n_candidates = int(n_candidates)
@@ -112,13 +121,18 @@ class ChamberAgeTracker:
     def _choose(self, age, U, Y, r0):
         """:meth:`next_age`, and the flattened NNFM(0) at the new age when it changed."""
         ok = np.all(np.isfinite(r0), axis=1)
-        if 2 * int(ok.sum()) < self.n_update or np.any(np.abs(r0[ok]) > self.scale):
+        aged = self.bank.aged(age)
+        limit = self.scale if aged else self.young_scale
+        if 2 * int(ok.sum()) < self.n_update or np.any(np.abs(r0[ok]) > limit):
             return age, None
         ages = self.candidates(age)
-        # the current age's cost comes from the residuals the decision used; each other
-        # candidate is NNFM(0) alone, which evaluates fastest
-        costs, buffers = [np.mean((r0[ok] / self.scale) ** 2)], [None]
-        for a in ages[1:]:
+        # once the ageing model decides, the current age's cost comes from the residuals the
+        # decision used; each other candidate is the ageing model alone, which evaluates
+        # fastest
+        costs, buffers = [], []
+        if aged:
+            costs, buffers = [np.mean((r0[ok] / self.scale) ** 2)], [None]
+        for a in ages[len(costs) :]:
             evaluator = NARXEvaluator([self.bank.ageing_model.at_strength(float(a))])
             est = evaluator.estimates(U, Y, "series-parallel")[-len(r0) :, 0]
             costs.append(np.mean(((Y[-len(r0) :] - est)[ok] / self.scale) ** 2))
@@ -126,6 +140,8 @@ class ChamberAgeTracker:
         if not np.all(np.isfinite(costs)):
             return age, None
         best = int(np.argmin(costs))
+        if not self.bank.aged(ages[best]):
+            return float(ages[best]), None  # the young plant's NNFM(0) stays
         return float(ages[best]), buffers[best]
 
     def track(self, U, Y, residuals):
@@ -153,7 +169,7 @@ class ChamberAgeTracker:
         while b < n:
             lo = max(b - self.n_update - self.history, 0)
             age = self.next_age(age, U[lo:b], Y[lo:b], own[b - self.n_update : b])
-            if age != 0.0:
+            if age != 0.0 and self.bank.aged(age):
                 hi = min(b + self.n_update, n)
                 r0 = self.residuals_at(age, U, Y, b, hi)
                 r0[np.isnan(own[b:hi, 0])] = np.nan
@@ -173,6 +189,13 @@ class ChamberAgeTracker:
         start = max(lo - self.history, 0)
         est = evaluator.estimates(U[start:hi], Y[start:hi], "series-parallel")
         return Y[lo:hi] - est[lo - start :, 0]
+
+
+def _check_scale(scale, name):
+    scale = np.asarray(scale, dtype=np.float64)
+    if scale.ndim != 1 or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
+        raise ValueError(f"{name} must be positive finite thresholds, got {scale!r}")
+    return scale
 
 
 class AgeStream:
@@ -220,7 +243,8 @@ class AgeStream:
         -------
         tuple of ndarray or None
             ``(positions, values)`` to write into the bank kernel's ``fc``
-            (``ModelBank.age_parameters``) when the estimate changed, else None.
+            (``ModelBank.age_parameters``) when the estimate changed at or past
+            the bank's handover age, else None.
         """
         tracker = self.tracker
         self._values[self.count % self._length] = values
@@ -235,6 +259,8 @@ class AgeStream:
         if new == self.age:
             return None
         self.age = new
+        if alone is None:
+            return None  # before the handover: the young plant's NNFM(0) stays
         return tracker.bank._age_parameters(alone)
 
     def state_arrays(self):

@@ -24,7 +24,7 @@ Layout of ``bank.calibration["fdi"]`` (JSON-able)::
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
@@ -181,6 +181,10 @@ class CalibrationSummary:
         which every run is detected (None: at none), as
         :func:`~nnfdi.fdi.learn_detection_limits` gives it; None when no such
         runs were given.
+    aged_thresholds : ThresholdDetector or None
+        For a bank whose age-aware NNFM(0) takes over from NNFM(0)
+        (``ModelBank.age_handover``), the thresholds from the handover on:
+        the age-aware model's at age 0, on the same fault-free records.
     """
 
     thresholds: ThresholdDetector
@@ -190,6 +194,7 @@ class CalibrationSummary:
     runs: pd.DataFrame
     faults_without_runs: list = field(default_factory=list)
     detection_limits: dict | None = None
+    aged_thresholds: ThresholdDetector | None = None
 
     def to_dict(self):
         """JSON-able summary."""
@@ -204,16 +209,22 @@ class CalibrationSummary:
             ],
             "faults_without_runs": list(self.faults_without_runs),
             "detection_limits": self.detection_limits,
+            "aged_thresholds": None
+            if self.aged_thresholds is None
+            else self.aged_thresholds.to_dict(),
         }
 
     def __str__(self):
-        s = self.thresholds
-        lines = [
-            f"thresholds: kappa = {s.kappa:g}; "
-            + ", ".join(
+        def listed(s):
+            return ", ".join(
                 f"S_{o}0 = {t:.4g} (sigma {g:.4g})"
                 for o, t, g in zip(s.to_dict()["outputs"], s.thresholds_, s.sigma_, strict=True)
-            ),
+            )
+
+        lines = [f"thresholds: kappa = {self.thresholds.kappa:g}; " + listed(self.thresholds)]
+        if self.aged_thresholds is not None:
+            lines.append("thresholds of the age-aware NNFM(0): " + listed(self.aged_thresholds))
+        lines += [
             f"fault-free alarms: {self.fault_free_alarms} of {self.fault_free_samples} samples",
             "",
             self.signatures.to_text(),
@@ -333,6 +344,8 @@ def calibrate(
         r0_free.append(residuals[:, 0, :])
     detector = ThresholdDetector(kappa=kappa, confirmation=confirmation, outputs=outputs)
     detector.fit(r0_free)
+    aged = _aged_thresholds(bank, fault_free_records, detector, dt, mode, fill_gaps,
+                            range_tolerance)  # fmt: skip
     alarms = sum(int(detector.detect(r).alarm[np.isfinite(r).all(axis=1)].sum()) for r in r0_free)
     runs = {}
     rows = []
@@ -370,6 +383,8 @@ def calibrate(
     if write:
         write_calibration(bank, detector, table, dt=dt)
         section = bank.calibration[CALIBRATION_KEY]
+        if aged is not None:
+            section[AGED_THRESHOLDS_KEY] = aged.to_dict()
         envelope = TrainingEnvelope().fit_excluding_fault_moved(
             fault_free_records if envelope_records is None else envelope_records, faulty_records
         )
@@ -393,4 +408,30 @@ def calibrate(
             if write
             else None
         ),
+        aged_thresholds=aged,
     )
+
+
+#: Key of the age-aware NNFM(0)'s thresholds in ``bank.calibration["fdi"]``.
+AGED_THRESHOLDS_KEY = "aged_thresholds"
+
+
+def _aged_thresholds(bank, records, detector, dt, mode, fill_gaps, range_tolerance):
+    """The thresholds of a bank's age-aware NNFM(0) from its handover on, or None.
+
+    The age-aware model at age 0 on the fault-free records, the young plant: its own
+    residuals there are as large as on a plant of the age it is evaluated at.
+    """
+    ageing = getattr(bank, "ageing_model", None)
+    if ageing is None or not getattr(bank, "age_handover", 0.0) > 0:
+        return None
+    from nnfdi.nn import ModelBank
+
+    own = bank.models[bank.index_of(0)]
+    alone = ModelBank([replace(own, model=ageing.at_strength(0.0))],
+                      residual_mode=bank.residual_mode)  # fmt: skip
+    r0 = [compute_residuals(alone, record, dt, mode, fill_gaps, range_tolerance)[1][:, 0, :]
+          for record in records]  # fmt: skip
+    aged = ThresholdDetector(kappa=detector.kappa, confirmation=detector.confirmation,
+                             outputs=detector.outputs)  # fmt: skip
+    return aged.fit(r0)

@@ -42,6 +42,25 @@ DEFAULT_STRENGTH_WINDOW = 50.0
 DEFAULT_GROWTH_WINDOW = 1800.0
 
 
+def _aged_thresholds(bank, n_outputs):
+    """The calibrated thresholds of a bank's age-aware NNFM(0), for its handover."""
+    from ._calibration import AGED_THRESHOLDS_KEY
+    from ._detection import ThresholdDetector
+
+    entry = ((getattr(bank, "calibration", None) or {}).get("fdi") or {}).get(AGED_THRESHOLDS_KEY)
+    if entry is None:
+        raise NotCalibratedError(
+            "the bank's age-aware NNFM(0) has no thresholds of its own "
+            "(bank.calibration['fdi']['aged_thresholds']); run nnfdi calibrate again"
+        )
+    thresholds = np.ascontiguousarray(ThresholdDetector.from_dict(entry).thresholds_, np.float64)
+    if thresholds.shape != (n_outputs,):
+        raise CalibrationError(
+            "the age-aware NNFM(0)'s thresholds and the bank disagree on the outputs"
+        )
+    return thresholds
+
+
 def _probability_getter(idx):
     """Function picking the candidates' entries from a list of P (always a tuple)."""
     if not idx:
@@ -246,6 +265,9 @@ class _Plan:
         self.isolated_or_empty_list = self.labels + [""]
         self._strength_plan(d, bank, detector)
         self.age_tracker = None
+        # the thresholds from the handover to the age-aware NNFM(0) on (the same throughout
+        # without one)
+        self.aged_thresholds = self.thresholds
         # the age estimate needs NNFM(0)'s thresholds and one-step-ahead residuals (a free
         # run's residuals depend on more than the samples of a period)
         if (
@@ -255,7 +277,11 @@ class _Plan:
         ):
             from ._ageing import ChamberAgeTracker
 
-            self.age_tracker = ChamberAgeTracker(bank, self.thresholds, dt=self.dt)
+            if bank.age_handover > 0:
+                self.aged_thresholds = _aged_thresholds(bank, self.n_outputs)
+            self.age_tracker = ChamberAgeTracker(
+                bank, self.aged_thresholds, young_scale=self.thresholds, dt=self.dt
+            )
 
     def _quality_plan(self, d, bank):
         """Refill length and frozen limits of the data-quality stage."""
@@ -372,9 +398,10 @@ class _Plan:
             return (idx >= 0) & (np.arange(idx.size) - idx >= lag)
         return bool(detection_index >= 0 and n - detection_index >= lag)
 
-    def constants(self):
+    def constants(self, aged=False):
+        """The decision kernel's constants; with ``aged``, those from the age handover on."""
         return (
-            self.thresholds,
+            self.aged_thresholds if aged else self.thresholds,
             self.sig_masks,
             self.sig_model,
             self.sig_group,
@@ -981,12 +1008,15 @@ class Diagnoser:
             refill_samples=plan.refill_samples,
             envelope=plan.envelope,
         )
-        ages = None
+        ages, handover = None, None
         if plan.age_tracker is not None:
             from nnfdi.nn._regressors import record_arrays
 
             U, Y = record_arrays(prepared.frame, self.bank.outputs)
             ages = plan.age_tracker.track(U, Y, residuals)
+            if self.bank.age_handover > 0:
+                aged = np.flatnonzero(ages >= self.bank.age_handover)
+                handover = int(aged[0]) if aged.size else None
         if prepared.n_nan or prepared.n_filled:
             warnings.warn(
                 f"{prepared.n_nan} sample(s) with NaN or out-of-range values and "
@@ -1001,6 +1031,7 @@ class Diagnoser:
             prepared.frame["t"].to_numpy(),
             prepared.missing,
             (prepared.quality, prepared.quality_flags),
+            handover,
         )
         result.chamber_age = ages
         return result
@@ -1030,14 +1061,24 @@ class Diagnoser:
             raise ValueError(f"timepts must have shape ({len(r)},); got {timepts.shape}")
         return self._run(plan, r, timepts, None)
 
-    def _run(self, plan, residuals, timepts, missing_record, quality=None):
+    def _run(self, plan, residuals, timepts, missing_record, quality=None, handover=None):
+        """The decision over the residuals; from sample ``handover`` on (the age-aware
+        NNFM(0)'s first), with the age-aware model's thresholds."""
         track = None
         grid_residuals = residuals
         if plan.estimator is not None:
             track = plan.estimator.run(grid_residuals)
             residuals = np.ascontiguousarray(track.residuals)
         outputs = plan.allocate(len(residuals))
-        K._diagnose_record(residuals, *plan.constants(), *plan.new_state(), *outputs)
+        state = plan.new_state()
+        if handover is None:
+            K._diagnose_record(residuals, *plan.constants(), *state, *outputs)
+        else:
+            # the kernel's state carries over, as in the monitor, whose thresholds change
+            # in place at the handover
+            for rows, aged in ((slice(0, handover), False), (slice(handover, None), True)):
+                K._diagnose_record(residuals[rows], *plan.constants(aged), *state,
+                                   *(o[rows] for o in outputs))  # fmt: skip
         if track is not None:
             # The growth fit needs the detection time, which the decision gives; the
             # estimates and residuals do not depend on it, so the second pass only

@@ -269,10 +269,13 @@ class Monitor:
         return None if self._age_stream is None else self._age_stream.age
 
     def _age_push(self, values, r):
-        """Give one sample to the age estimate; a new estimate changes NNFM(0) in place."""
+        """Give one sample to the age estimate; a new estimate changes NNFM(0) in place, and
+        the first at or past the bank's handover age the thresholds too (the kernel reads
+        them from its buffer, which the saved state holds)."""
         changed = self._age_stream.push(values, r[0] if r.ndim == 2 else r[0, 0])
         if changed is not None:
             self._streamer.write_parameters(*changed)
+            self._views["thresholds"][:] = self._plan.aged_thresholds
 
     @property
     def n_samples(self):
@@ -291,8 +294,9 @@ class Monitor:
 
     @property
     def thresholds(self):
-        """ndarray of shape (n_outputs,): the detection thresholds S_k0 of NNFM(0)'s residuals."""
-        return np.array(self._plan.thresholds, dtype=np.float64)
+        """ndarray of shape (n_outputs,): the detection thresholds S_k0 of NNFM(0)'s residuals
+        (the age-aware NNFM(0)'s once it has taken over)."""
+        return np.array(self._views["thresholds"], dtype=np.float64)
 
     @property
     def reference_residuals(self):

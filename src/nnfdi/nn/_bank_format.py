@@ -27,9 +27,10 @@ __all__ = ["BANK_FORMAT", "BANK_FORMAT_VERSION", "BankFormatError", "read_bank",
 BANK_FORMAT = "nnfdi-model-bank"
 #: Newest version of the bank format (2: strength-aware models and their ``strength_grid``;
 #: 3: models of any outputs, ``outputs`` and ``feedback_outputs`` in their parameters; 4: an
-#: age-aware NNFM(0), ``ageing_model``). A bank without an ageing model is written as
-#: version 3. Files of every version from 1 are read (1 and 2: models of X and F).
-BANK_FORMAT_VERSION = 4
+#: age-aware NNFM(0), ``ageing_model``, in place of NNFM(0); 5: an ageing model that takes
+#: over from NNFM(0) at ``age_handover``). A bank is written in the oldest version that holds
+#: it. Files of every version from 1 are read (1 and 2: models of X and F).
+BANK_FORMAT_VERSION = 5
 
 _JSON_NAME = "bank.json"
 _NPZ_NAME = "arrays.npz"
@@ -71,7 +72,11 @@ def write_bank(bank, path):
         d = bank.ageing_model.to_dict()
         for name, arr in d["arrays"].items():
             arrays["ageing/" + name] = arr
-        ageing = {"array_prefix": "ageing/", "model": d["meta"]}
+        ageing = {
+            "array_prefix": "ageing/",
+            "model": d["meta"],
+            "age_handover": float(bank.age_handover),
+        }
     calibration = _encode(bank.calibration, arrays, "calibration", "calibration")
     index = {}
     for name, arr in arrays.items():
@@ -82,8 +87,9 @@ def write_bank(bank, path):
         index[name] = {"dtype": arr.dtype.str, "shape": list(arr.shape), "sha256": _sha(arr)}
     doc = {
         "format": BANK_FORMAT,
-        # a bank without an age-aware NNFM(0) stays readable by the nnfdi that wrote version 3
-        "format_version": BANK_FORMAT_VERSION if ageing else 3,
+        # a bank is written in the oldest version that holds it, readable by the nnfdi that
+        # wrote that version: 3 without an age-aware NNFM(0), 4 when it replaces NNFM(0)
+        "format_version": 3 if ageing is None else (4 if bank.age_handover == 0 else 5),
         "created_by": _creator(),
         "residual_mode": bank.residual_mode,
         "strength_grid": None
@@ -158,6 +164,7 @@ def read_bank(path, bank_class):
         if ageing is not None:
             prefix = ageing["array_prefix"]
             arrs = {n[len(prefix) :]: a for n, a in arrays.items() if n.startswith(prefix)}
+            handover = float(ageing.get("age_handover", 0.0))
             ageing = NARXModel.from_dict({"meta": ageing["model"], "arrays": arrs})
         return bank_class(
             models,
@@ -166,6 +173,7 @@ def read_bank(path, bank_class):
             settings=doc["settings"],
             strength_grid=doc.get("strength_grid"),
             ageing_model=ageing,
+            **({} if ageing is None else {"age_handover": handover}),
         )
     except (KeyError, TypeError, ValueError, AttributeError, IndexError) as e:
         if isinstance(e, BankFormatError):

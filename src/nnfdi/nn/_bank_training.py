@@ -62,6 +62,15 @@ def _train_one(records_for, fault_number, narx_params, fractions):
     return fault_number, model.to_dict(), data_settings
 
 
+#: Key of the age-aware NNFM(0)'s task and result when it takes over from NNFM(0).
+AGEING = "ageing"
+
+
+def _ageing_records_of(fault_number, records):
+    """``records_for`` of the age-aware NNFM(0) that takes over from NNFM(0)."""
+    return records()
+
+
 def _records_of(records_for, fault_number):
     """``records_for`` as the task of one model takes it.
 
@@ -96,11 +105,15 @@ class BankPlan:
         ``records_for(fault_number) -> list of DataFrame``.
     fault_numbers : list of int
         The models, in bank order.
+    ageing_records : callable or None
+        The records of an age-aware NNFM(0) that takes over from NNFM(0) at
+        ``age_handover`` (its task is keyed ``AGEING``).
     strengths : list of float or None
         The metadata strength of each model.
-    models : list of (int, dict, tuple)
-        Per model: its fault number, its ``NARXModel`` parameters (with its
-        seed) and the train / validation / test fractions.
+    models : list of (int or str, dict, tuple)
+        Per model: its fault number (``AGEING`` for the age-aware NNFM(0)
+        that takes over), its ``NARXModel`` parameters (with its seed) and
+        the train / validation / test fractions.
     settings : dict
         The bank's settings, with the training's under ``"training"``.
     residual_mode : str
@@ -115,6 +128,14 @@ class BankPlan:
     settings: dict
     residual_mode: str
     strength_grid: object = None
+    ageing_records: object = None
+    age_handover: float = 0.0
+
+    def records_of(self, key):
+        """The ``records_for`` of the task ``key`` (a fault number or ``AGEING``)."""
+        if key == AGEING:
+            return functools.partial(_ageing_records_of, records=self.ageing_records)
+        return _records_of(self.records_for, key)
 
     def campaign_tasks(self, prefix: str = "") -> list:
         """One :class:`nnfdi.campaign.Task` per model, labelled ``prefix`` + its fault label.
@@ -128,12 +149,12 @@ class BankPlan:
             Task(
                 _train_one,
                 {
-                    "records_for": _records_of(self.records_for, f),
+                    "records_for": self.records_of(f),
                     "fault_number": f,
                     "narx_params": p,
                     "fractions": fr,
                 },
-                label=f"{prefix}{fault_label(f)}",
+                label=prefix + _task_label(f),
             )  # fmt: skip
             for f, p, fr in self.models
         ]
@@ -146,8 +167,8 @@ class BankPlan:
         results : iterable of tuple
             What each task returned (:meth:`campaign_tasks`).
         """
-        by_number = {int(r[0]): r for r in results}
-        missing = [fault_label(f) for f in self.fault_numbers if f not in by_number]
+        by_number = {r[0] if r[0] == AGEING else int(r[0]): r for r in results}
+        missing = [_task_label(f) for f, _, _ in self.models if f not in by_number]
         if missing:
             raise ValueError(f"no result for the model(s) {', '.join(missing)}")
         models, ageing = [], None
@@ -158,8 +179,19 @@ class BankPlan:
                 ageing, model = model, model.at_strength(0.0)
             models.append(BankModel(fault_number=f, model=model, strength=s,
                                     data_settings=ds))  # fmt: skip
-        return ModelBank(models, residual_mode=self.residual_mode, settings=self.settings,
-                         strength_grid=self.strength_grid, ageing_model=ageing)  # fmt: skip
+        settings = self.settings
+        if AGEING in by_number:
+            ageing = NARXModel.from_dict(by_number[AGEING][1])
+            settings = {**settings, "ageing_model": by_number[AGEING][2]}
+        handover = self.age_handover if AGEING in by_number else 0.0
+        return ModelBank(models, residual_mode=self.residual_mode, settings=settings,
+                         strength_grid=self.strength_grid, ageing_model=ageing,
+                         age_handover=handover)  # fmt: skip
+
+
+def _task_label(key):
+    """The label of a model's task: its fault label, or that of the age-aware NNFM(0)."""
+    return "fault-free, age-aware" if key == AGEING else fault_label(key)
 
 
 def _train_on_campaign(plan, jobs, scheduler, cache, progress):
@@ -263,6 +295,8 @@ def train_bank(
     strength_input=False,
     strength_grid=None,
     reference_ageing=False,
+    ageing_records=None,
+    age_handover=D.AGE_HANDOVER,
     fractions=(0.7, 0.15, 0.15),
     lm_params=None,
     residual_mode="series-parallel",
@@ -313,9 +347,19 @@ def train_bank(
         Strengths at which the bank evaluates the strength-aware models
         (needed with ``strength_input``).
     reference_ageing : bool, default False
-        An age-aware NNFM(0), the bank's ``ageing_model``: ``records_for(0)``
-        must then give records with a ``strength`` column holding the age of
-        the plant's chamber (``nnfdi.damadics.simulator.chamber_age``).
+        An age-aware NNFM(0), the bank's ``ageing_model``, trained on records
+        with a ``strength`` column holding the age of the plant's chamber
+        (``nnfdi.damadics.simulator.chamber_age``): those of
+        ``ageing_records``, or without it those of ``records_for(0)``, and
+        the ageing model is then NNFM(0) at every age.
+    ageing_records : callable or None
+        With ``reference_ageing``: ``ageing_records() -> list of DataFrame``
+        (picklable when ``jobs > 1``), the ageing model's records. NNFM(0) is
+        then trained on ``records_for(0)`` (the young plant) as usual, with
+        the same settings, and the ageing model takes over from it at
+        ``age_handover``.
+    age_handover : float in [0, 1], default ``nnfdi.defaults.AGE_HANDOVER``
+        The bank's ``age_handover`` when ``ageing_records`` is given.
     fractions : sequence of float, default (0.7, 0.15, 0.15)
         Contiguous train / validation / test split of each record.
     lm_params : dict or None
@@ -360,29 +404,29 @@ def train_bank(
     results = []
     if jobs == 1 or total == 1:
         for done, (f, params, fr) in enumerate(plan.models, start=1):
-            results.append(_train_one(plan.records_for, f, params, fr))
+            results.append(_train_one(plan.records_of(f), f, params, fr))
             if progress is not None:
-                progress(done, total, fault_label(f))
+                progress(done, total, _task_label(f))
     else:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=min(jobs, total), mp_context=ctx) as ex:
-            futs = {ex.submit(_train_one, plan.records_for, f, params, fr): f
+            futs = {ex.submit(_train_one, plan.records_of(f), f, params, fr): f
                     for f, params, fr in plan.models}  # fmt: skip
             for done, fut in enumerate(as_completed(futs), start=1):
                 results.append(fut.result())
                 if progress is not None:
-                    progress(done, total, fault_label(futs[fut]))
+                    progress(done, total, _task_label(futs[fut]))
     return plan.assemble(results)
 
 
 def _plan(records_for, fault_numbers, strengths, hidden_layer_sizes, outputs, feedback_outputs,
           input_lags, output_lags, separate_outputs, flow_from_position, pressure_taps,
           n_restarts, combine_restarts, overrides, strength_input, strength_grid,
-          reference_ageing, fractions, lm_params, residual_mode, settings,
-          random_state) -> BankPlan:  # fmt: skip
+          reference_ageing, ageing_records, age_handover, fractions, lm_params, residual_mode,
+          settings, random_state) -> BankPlan:  # fmt: skip
     """:func:`plan_bank` of all of :func:`train_bank`'s settings."""
     fault_numbers = [int(f) for f in fault_numbers]
     if not fault_numbers:
@@ -426,6 +470,13 @@ def _plan(records_for, fault_numbers, strengths, hidden_layer_sizes, outputs, fe
         raise ValueError(f"parameter 'reference_ageing' must be a bool, got {reference_ageing!r}")
     if reference_ageing and 0 not in fault_numbers:
         raise ValueError("reference_ageing=True needs the fault-free model (fault number 0)")
+    if ageing_records is not None and not (reference_ageing and callable(ageing_records)):
+        raise ValueError("ageing_records must be a callable, and needs reference_ageing=True")
+    handing_over = ageing_records is not None
+    if handing_over:
+        from .bank import _check_age
+
+        age_handover = _check_age(age_handover, "age_handover")
     overrides = _check_overrides(overrides, fault_numbers, base)
     tasks = [
         (
@@ -434,18 +485,26 @@ def _plan(records_for, fault_numbers, strengths, hidden_layer_sizes, outputs, fe
                 **base,
                 **overrides.get(f, {}),
                 "strength_input": bool(strength_input and f != 0)
-                or bool(reference_ageing and f == 0),
+                or bool(reference_ageing and f == 0 and not handing_over),
                 "random_state": derive_seed(random_state, f),
             },
             tuple(fractions),
         )
         for f in fault_numbers
     ]
+    if handing_over:
+        # the ageing model has NNFM(0)'s structure, which the handover needs, with
+        # NNFM(0)'s settings and seed, the age its last input; it has the most records, so it
+        # goes right after NNFM(0), the other long task: both start first
+        i0 = fault_numbers.index(0)
+        young = tasks[i0][1]
+        tasks.insert(i0 + 1, (AGEING, {**young, "strength_input": True}, tuple(fractions)))
     training = {
         **{k: (list(v) if isinstance(v, tuple) else v) for k, v in base.items()},
         "overrides": {str(f): dict(o) for f, o in sorted(overrides.items())},
         "strength_input": bool(strength_input),
         **({"reference_ageing": True} if reference_ageing else {}),
+        **({"age_handover": age_handover} if handing_over else {}),
         "fractions": [float(x) for x in fractions],
         "random_state": int(random_state),
         "seeds": {str(f): derive_seed(random_state, f) for f in fault_numbers},
@@ -460,4 +519,6 @@ def _plan(records_for, fault_numbers, strengths, hidden_layer_sizes, outputs, fe
         settings=bank_settings,
         residual_mode=residual_mode,
         strength_grid=strength_grid if strength_input else None,
+        ageing_records=ageing_records,
+        age_handover=age_handover if handing_over else 0.0,
     )

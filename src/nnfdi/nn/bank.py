@@ -106,11 +106,15 @@ class ModelBank:
         An age-aware NNFM(0): a ``NARXModel(strength_input=True)`` of the
         fault-free plant whose last input is the age of the plant's
         servomotor chamber in [0, 1] (``nnfdi.damadics.simulator.chamber_age``) instead
-        of a fault strength. The bank's NNFM(0) is then this model at age 0,
-        and :meth:`at_age` gives the bank of an older plant; the decision
-        block estimates the age online (``nnfdi.fdi.ChamberAgeTracker``).
-        None (a bank without one): NNFM(0) is the fault-free model at every
-        age.
+        of a fault strength. :meth:`at_age` gives the bank of an older plant;
+        the decision block estimates the age online
+        (``nnfdi.fdi.ChamberAgeTracker``). None (a bank without one): NNFM(0)
+        is the fault-free model at every age.
+    age_handover : float in [0, 1], default 0
+        With an ``ageing_model``, the age from which it is NNFM(0): below it,
+        the NNFM(0) of ``models``, trained on the young plant; from it, the
+        ageing model at the plant's age. With 0, the bank's NNFM(0) is the
+        ageing model at age 0 (that of ``models`` is replaced).
 
     Attributes
     ----------
@@ -123,6 +127,7 @@ class ModelBank:
     graded : ndarray of shape (n_models,), bool
         Which models are strength-aware.
     ageing_model : NARXModel or None
+    age_handover : float
 
     Notes
     -----
@@ -141,6 +146,7 @@ class ModelBank:
         settings=None,
         strength_grid=None,
         ageing_model=None,
+        age_handover=0.0,
     ):
         models = list(models)
         if not models:
@@ -169,15 +175,23 @@ class ModelBank:
                 "is the bank's ageing_model)"
             )
         self.ageing_model = ageing_model
+        self.age_handover = _check_age(age_handover, "age_handover")
         if ageing_model is not None:
             if not isinstance(ageing_model, NARXModel) or not ageing_model.strength_input:
                 raise ValueError("ageing_model must be a NARXModel with strength_input=True")
             if 0 not in nums:
                 raise ValueError("a bank with an ageing_model needs an NNFM(0)")
-            # NNFM(0) is the ageing model at age 0, computed here, so that the bank at any
-            # age (at_age) differs from this one in NNFM(0)'s first-layer biases only
             i0 = nums.index(0)
-            models[i0] = replace(models[i0], model=ageing_model.at_strength(0.0))
+            if self.age_handover == 0.0:
+                # NNFM(0) is the ageing model at age 0, computed here, so that the bank at
+                # any age (at_age) differs from this one in NNFM(0)'s first-layer biases only
+                models[i0] = replace(models[i0], model=ageing_model.at_strength(0.0))
+            elif not _same_layout(models[i0].model, ageing_model.at_strength(0.0)):
+                # the handover writes the ageing model over NNFM(0)'s parameters in place
+                raise ValueError(
+                    "the ageing model must have NNFM(0)'s structure (layers, lags, outputs, "
+                    "pressure taps and restarts) to take over from it"
+                )
         virtual, columns = [], []
         for bm, graded in zip(models, self.graded, strict=True):
             if graded:
@@ -373,12 +387,12 @@ class ModelBank:
         -------
         ModelBank
             The same models and calibration, NNFM(0) the ageing model at
-            ``age``; this bank itself at age 0.
+            ``age``; this bank itself at age 0, and below ``age_handover``.
         """
         if self.ageing_model is None:
             raise ValueError("at_age needs a bank with an ageing_model")
         age = _check_age(age)
-        if age == 0.0:
+        if age == 0.0 or not self.aged(age):
             return self
         i0 = self.index_of(0)
         models = list(self.models)
@@ -387,7 +401,12 @@ class ModelBank:
                          settings=self.settings, strength_grid=self.strength_grid)  # fmt: skip
         # given to the constructor, the ageing model would put NNFM(0) back at age 0
         bank.ageing_model = self.ageing_model
+        bank.age_handover = self.age_handover
         return bank
+
+    def aged(self, age):
+        """Whether NNFM(0) is the ageing model at ``age`` (at or past ``age_handover``)."""
+        return self.ageing_model is not None and age >= self.age_handover
 
     def age_parameters(self, age):
         """Where and what NNFM(0)'s parameters at ``age`` are in the flattened bank.
@@ -400,7 +419,8 @@ class ModelBank:
         -------
         positions : ndarray of int64
             The entries of the bank kernel's ``fc`` buffer that depend on the
-            age (NNFM(0)'s first-layer biases).
+            age: NNFM(0)'s first-layer biases, and with an ``age_handover``
+            every entry in which NNFM(0) and the ageing model differ.
         values : ndarray of float64
             Their values at ``age``: writing them into a copy of this bank's
             ``fc`` gives exactly the buffer of :meth:`at_age`.
@@ -408,6 +428,8 @@ class ModelBank:
         if self.ageing_model is None:
             raise ValueError("age_parameters needs a bank with an ageing_model")
         age = _check_age(age)
+        if not self.aged(age):
+            return self._age_parameters(NARXEvaluator([self.models[self.index_of(0)].model]).fc)
         return self._age_parameters(NARXEvaluator([self.ageing_model.at_strength(age)]).fc)
 
     def _age_parameters(self, alone_fc):
@@ -415,14 +437,25 @@ class ModelBank:
         if self._age_fold is None:
             # the age-dependent entries of the whole bank and of NNFM(0) alone come in the
             # same order (NNFM(0)'s networks in their stage order), so that the small
-            # evaluator of NNFM(0) gives the values to write
-            at_one = self.ageing_model.at_strength(1.0)
-            virtual = list(self._virtual)
-            virtual[int(self._columns[self.index_of(0), 0])] = at_one
-            full = np.flatnonzero(self._evaluator.fc != NARXEvaluator(virtual).fc)
-            alone0 = NARXEvaluator([self.ageing_model.at_strength(0.0)]).fc
-            own = np.flatnonzero(alone0 != NARXEvaluator([at_one]).fc)
-            if full.size != own.size:
+            # evaluator of NNFM(0) gives the values to write; an entry equal in the bank's
+            # NNFM(0) and in the ageing model at ages 0 and 1 is equal at every age
+            column = int(self._columns[self.index_of(0), 0])
+            flat_bank = [self._evaluator.fc]
+            flat_alone = [NARXEvaluator([self._virtual[column]]).fc]
+            for age in (0.0, 1.0):
+                model = self.ageing_model.at_strength(age)
+                virtual = list(self._virtual)
+                virtual[column] = model
+                flat_bank.append(NARXEvaluator(virtual).fc)
+                flat_alone.append(NARXEvaluator([model]).fc)
+            full = np.flatnonzero((flat_bank[0] != flat_bank[1]) | (flat_bank[1] != flat_bank[2]))
+            own = np.flatnonzero(
+                (flat_alone[0] != flat_alone[1]) | (flat_alone[1] != flat_alone[2])
+            )
+            if full.size != own.size or any(
+                not np.array_equal(b[full], a[own])
+                for b, a in zip(flat_bank, flat_alone, strict=True)
+            ):
                 raise RuntimeError("NNFM(0)'s age-dependent parameters could not be located")
             self._age_fold = (full, own)
         full, own = self._age_fold
@@ -474,10 +507,16 @@ class ModelBank:
 
 
 # ----------------------------------------------------------------------------- helpers
-def _check_age(age) -> float:
+def _check_age(age, name="age") -> float:
     if isinstance(age, bool) or not isinstance(age, numbers.Real) or not 0.0 <= age <= 1.0:
-        raise ValueError(f"age must be a real in [0, 1], got {age!r}")
+        raise ValueError(f"{name} must be a real in [0, 1], got {age!r}")
     return float(age)
+
+
+def _same_layout(first, second) -> bool:
+    """Whether two fault-free models flatten to buffers of the same layout."""
+    a, b = NARXEvaluator([first]), NARXEvaluator([second])
+    return a.fc.shape == b.fc.shape and np.array_equal(a.ic, b.ic)
 
 
 def _check_grid(grid):

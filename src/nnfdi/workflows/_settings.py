@@ -112,12 +112,18 @@ class ModelSettings:
         DABLib's chamber-pressure transducer Ps', the only output f14 acts on.
         X and F are fed back (``FED_BACK_OUTPUTS``), Ps' never.
     reference_ageing : bool
-        NNFM(0) models the plant at every age of its servomotor chamber, which
-        DABLib's formulation ages over long runs (docs/simulator.md, "Long
-        runs"): trained on records of plants held at many ages
+        The bank also holds an age-aware NNFM(0), for the servomotor chamber
+        that DABLib's formulation ages over long runs (docs/simulator.md,
+        "Long runs"): trained on records of plants held at many ages
         (``nnfdi.damadics.records.ageing_records``), with the age as its last
-        input, and the decision estimates the age online
-        (``nnfdi.fdi.ChamberAgeTracker``). Simulated records only.
+        input. The decision estimates the age online
+        (``nnfdi.fdi.ChamberAgeTracker``), and the age-aware model takes over
+        from NNFM(0) at ``age_handover``. Simulated records only: a plant's
+        records train no age-aware model.
+    age_handover : float in [0, 1]
+        The chamber age from which the age-aware NNFM(0) and its thresholds
+        replace NNFM(0), trained on the young plant; 0: the age-aware model is
+        NNFM(0) from the start, and no other NNFM(0) is trained.
     """
 
     hidden_layer_sizes: tuple[int, ...] = D.HIDDEN_LAYER_SIZES
@@ -138,6 +144,7 @@ class ModelSettings:
     fault_models: str = "strength"
     outputs: tuple[str, ...] = OUTPUT_COLUMNS
     reference_ageing: bool = D.REFERENCE_AGEING
+    age_handover: float = D.AGE_HANDOVER
 
     def __post_init__(self):
         from nnfdi.nn import COMBINE_RESTARTS
@@ -149,6 +156,14 @@ class ModelSettings:
 
         if not isinstance(self.reference_ageing, bool):
             raise ValueError(f"reference_ageing must be a bool, got {self.reference_ageing!r}")
+        handover = self.age_handover
+        if (
+            isinstance(handover, bool)
+            or not isinstance(handover, numbers.Real)
+            or not (0.0 <= handover <= 1.0)
+        ):
+            raise ValueError(f"age_handover must be a real in [0, 1], got {handover!r}")
+        object.__setattr__(self, "age_handover", float(handover))
         if self.fault_models not in FAULT_MODELS:
             raise ValueError(
                 f"fault_models must be one of {FAULT_MODELS}, got {self.fault_models!r}"
@@ -243,7 +258,9 @@ def training_settings(
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; choose from {', '.join(PRESETS)}")
     values = {**PRESETS[preset], **{k: v for k, v in changes.items() if v is not None}}
-    record_fields = {"duration_s", "excitations", "discard_s", "reference_records"}
+    record_fields = {
+        "duration_s", "excitations", "discard_s", "reference_records", "ageing_records"
+    }  # fmt: skip
     unknown = set(values) - record_fields - set(ModelSettings.__dataclass_fields__)
     if unknown:
         raise ValueError(f"unknown settings {sorted(unknown)}")

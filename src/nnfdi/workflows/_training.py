@@ -130,8 +130,13 @@ _records_from_table.reads_own_entry = True  # a model's task carries table[its f
 def _reference_records(settings: RecordSettings, ageing: bool) -> list:
     """NNFM(0)'s records: of the plant at many chamber ages for an age-aware NNFM(0)."""
     if ageing:
-        return ageing_records(settings.for_reference())
+        return _ageing_records(settings)
     return fault_records(0, settings.for_reference())
+
+
+def _ageing_records(settings: RecordSettings) -> list:
+    """The age-aware NNFM(0)'s records (a top-level function, so it pickles)."""
+    return ageing_records(settings.for_ageing())
 
 
 def _simulated_records(
@@ -269,7 +274,8 @@ def _damadics_arguments(faults, model, records, strengths, data, random_state, m
         data_settings = {"source": str(data)}
     else:
         records = records or RecordSettings(random_state=random_state)
-        ageing = bool(model.reference_ageing)
+        # with a handover NNFM(0) is trained on the young plant, the ageing model on its own
+        ageing = bool(model.reference_ageing and model.age_handover == 0)
         if graded:
             records_for = functools.partial(
                 _simulated_graded_records, settings=records, ageing=ageing
@@ -286,21 +292,24 @@ def _damadics_arguments(faults, model, records, strengths, data, random_state, m
     # NNFM(0)'s restarts lower the noise in its residual: on noise-free records they bring
     # nothing (docs/models.md), and a plant's records always have noise
     noisy = data is not None or records.noise
-    return _bank_arguments(records_for, numbers, model, used, data_settings, random_state, noisy)
+    arguments = _bank_arguments(records_for, numbers, model, used, data_settings, random_state,
+                                noisy)  # fmt: skip
+    if arguments["reference_ageing"] and model.age_handover > 0:
+        arguments["ageing_records"] = functools.partial(_ageing_records, records)
+        arguments["age_handover"] = model.age_handover
+    return arguments
 
 
 def _bank_arguments(records_for, numbers, model, used, data_settings, random_state,
                     noisy=True) -> dict:  # fmt: skip
     """``nnfdi.nn.train_bank``'s settings for the structure and training of ``model``.
 
-    With ``noisy`` records, NNFM(0) gets ``model.reference_params()``.
+    With ``noisy`` records, NNFM(0) gets ``model.reference_params()``. A plant's
+    records train no age-aware NNFM(0): ``reference_ageing`` is for DABLib's ageing
+    chamber, and a plant's own NNFM(0) is trained on its own history.
     """
     graded = model.fault_models == "strength"
-    if model.reference_ageing and data_settings.get("source") != "simulator":
-        raise ValueError(
-            f"{data_settings.get('source')}: an age-aware NNFM(0) (reference_ageing) is trained "
-            "on simulated records of DABLib's ageing chamber, not on a plant's records"
-        )
+    simulated = data_settings.get("source") == "simulator"
     if graded:
         data_settings["strengths"] = list(STRENGTH_GRID)
     return dict(
@@ -320,7 +329,7 @@ def _bank_arguments(records_for, numbers, model, used, data_settings, random_sta
         overrides={0: model.reference_params() if noisy else {}},
         strength_input=graded,
         strength_grid=STRENGTH_GRID if graded else None,
-        reference_ageing=model.reference_ageing,
+        reference_ageing=bool(model.reference_ageing and simulated),
         fractions=model.fractions,
         lm_params={"epochs": model.epochs, "max_fail": model.max_fail},
         residual_mode=model.residual_mode,
@@ -451,14 +460,21 @@ def bank_summary(bank) -> pd.DataFrame:
         return composition_summary(bank)
     rows = []
     grid = getattr(bank, "strength_grid", None)
+    entries = []
     for m in bank.models:
-        narx = m.model
-        strength = m.strength
+        narx, strength, data = m.model, m.strength, m.data_settings
         if getattr(narx, "strength_input", False) and grid is not None:
             strength = f"{grid[0]:g}-{grid[-1]:g}"
         if m.fault_number == 0 and getattr(bank, "ageing_model", None) is not None:
-            narx = bank.ageing_model  # what was trained, the chamber age its last input
-            strength = "age-aware"
+            if bank.age_handover == 0:
+                narx = bank.ageing_model  # what was trained, the chamber age its last input
+                strength = "age-aware"
+            else:
+                entries.append((m, narx, strength, data))
+                narx, strength = bank.ageing_model, f"age-aware, from age {bank.age_handover:g}"
+                data = bank.settings.get("ageing_model") or {}
+        entries.append((m, narx, strength, data))
+    for m, narx, strength, data in entries:
         rows.append(
             {
                 "model": f"NNFM({m.fault_number})",
@@ -472,9 +488,9 @@ def bank_summary(bank) -> pd.DataFrame:
                 "combine_restarts": narx.combine_restarts,
                 "epochs": max(narx.n_epochs_),
                 "stop_reason": ",".join(narx.stop_reasons_),
-                "train_mse": m.data_settings.get("train_mse"),
-                "val_mse": m.data_settings.get("val_mse"),
-                "test_mse": m.data_settings.get("test_mse"),
+                "train_mse": data.get("train_mse"),
+                "val_mse": data.get("val_mse"),
+                "test_mse": data.get("test_mse"),
             }
         )
     return pd.DataFrame(rows)
