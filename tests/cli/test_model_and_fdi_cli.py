@@ -249,9 +249,15 @@ def test_train_with_reference_ageing_and_diagnose_shows_the_age(tmp_path):
     assert result.exit_code == 0, result.output
     d = json.loads(result.output)
     assert 0.0 <= d["chamber_age"] <= 0.04  # two periods of at most 0.02
+    assert d["age_aware_since"] is None  # below the handover at 0.06
     table = pd.read_csv(tmp_path / "table.csv")
     assert table["chamber_age"].iloc[-1] == d["chamber_age"]
-    assert "estimated chamber age at the end" in runner.invoke(app, base).output
+    text = runner.invoke(app, base).output
+    assert "estimated chamber age at the end" in text and "young plant's NNFM(0) decided" in text
+    # a plant known to be older: the age-aware NNFM(0) decides from the first sample
+    older = json.loads(runner.invoke(app, [*base, "--json", "--chamber-age", "0.3"]).output)
+    assert older["chamber_age"] >= 0.3 and older["age_aware_since"] == 20.0
+    assert "decided from t = 20 s" in runner.invoke(app, [*base, "--chamber-age", "0.3"]).output
     data = tmp_path / "plant"
     data.mkdir()
     df[df["t"] >= 20].to_csv(data / "normal.csv", index=False)

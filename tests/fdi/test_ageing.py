@@ -167,6 +167,7 @@ def test_the_estimate_follows_an_aged_plant_within_its_rules(ageing_bank):
     assert abs(ages[-1] - true_age) < 0.06
     assert "chamber_age" in result.to_pandas().columns
     assert result.to_dict()["chamber_age"] == ages[-1]
+    assert result.age_aware_since == 0.0  # the age-aware model is NNFM(0) from the start
     # a young plant stays younger than the estimate's fastest growth
     assert _run(ageing_bank, _record(12000, held=1.0)).chamber_age[-1] <= 0.1
 
@@ -290,6 +291,7 @@ def test_monitor_equals_batch_across_the_handover_and_restarts(handover_bank, tm
     ages = batch.chamber_age
     handover = int(np.flatnonzero(ages >= HANDOVER)[0])
     assert handover % 1000 == 0 and handover < len(ages) - 1000
+    assert batch.age_aware_since == record["t"].iloc[handover] == batch.to_dict()["age_aware_since"]
     young = np.array(bank.calibration["fdi"]["thresholds"]["thresholds"])
     aged = np.array(bank.calibration["fdi"]["aged_thresholds"]["thresholds"])
     assert not np.array_equal(young, aged)
@@ -336,3 +338,37 @@ def test_a_handover_bank_needs_the_thresholds_of_its_age_aware_model(handover_ba
     write_calibration(bank, ThresholdDetector().fit(bank.residuals(_calibration_record())[:, 0, :]))
     with pytest.raises(NotCalibratedError, match="run nnfdi calibrate again"):
         Diagnoser(bank, scheme="single-stage").run(_record(300))
+
+
+def test_an_initial_chamber_age_starts_the_estimate_there(handover_bank, ageing_bank):
+    bank = handover_bank
+    record = _record(2500, held=float(gas_ratio_at_age(0.3)))
+    diagnoser = Diagnoser(bank, scheme="single-stage", initial_chamber_age=0.3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        batch = diagnoser.run(record)
+    assert np.all(batch.chamber_age[:1000] == 0.3) and batch.chamber_age[-1] >= 0.3
+    # past the handover from the first sample: the age-aware model and its thresholds decide
+    assert batch.age_aware_since == record["t"].iloc[0]
+    np.testing.assert_array_equal(
+        batch.residuals[:1000, 0], bank.at_age(0.3).residuals(record)[:1000, 0]
+    )
+    monitor = diagnoser.monitor()
+    aged = np.array(bank.calibration["fdi"]["aged_thresholds"]["thresholds"])
+    np.testing.assert_array_equal(monitor.thresholds, aged)
+    for k, row in enumerate(record.to_numpy()):
+        monitor.update_all(row)
+        np.testing.assert_array_equal(monitor._last_r[0], batch.residuals[k, 0])
+    assert monitor.chamber_age == batch.chamber_age[-1]
+    # the same for a bank whose age-aware model is NNFM(0) from the start
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        alone = Diagnoser(ageing_bank, scheme="single-stage", initial_chamber_age=0.3).run(record)
+    np.testing.assert_array_equal(
+        alone.residuals[:1000, 0], ageing_bank.at_age(0.3).residuals(record)[:1000, 0]
+    )
+    for bad, words in ((1.5, "in \\[0, 1\\]"), (-0.1, ">= 0")):
+        with pytest.raises(ValueError, match=words):
+            Diagnoser(bank, initial_chamber_age=bad).run(record)
+    with pytest.raises(ValueError, match="needs a bank with an age-aware NNFM\\(0\\)"):
+        Diagnoser(ModelBank(bank.models), initial_chamber_age=0.2).run(record)

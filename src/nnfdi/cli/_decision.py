@@ -26,6 +26,7 @@ from nnfdi.cli._app import (
 )
 from nnfdi.cli._options import (
     CalibratedBankOpt,
+    ChamberAgeOpt,
     ConfirmationOpt,
     MappingOpt,
     SeedOpt,
@@ -158,6 +159,7 @@ def diagnose(
             help="TOML plant mapping (docs/plant-data.md): --data is the plant's own table.",
         ),
     ] = None,
+    chamber_age: ChamberAgeOpt = 0.0,
 ) -> None:
     """Detect and isolate faults in a record; print the diagnosis."""
     import json
@@ -180,8 +182,9 @@ def diagnose(
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         result = diagnose_record(
-            b, record, window=window, scheme=scheme, start_s=start, confirmation=confirmation
-        )
+            b, record, window=window, scheme=scheme, start_s=start, confirmation=confirmation,
+            initial_chamber_age=chamber_age,
+        )  # fmt: skip
     for w in caught:
         warn(str(w.message))
     if out_path is not None:
@@ -189,6 +192,7 @@ def diagnose(
     d = result.diagnosis.to_dict()
     if result.chamber_age is not None and len(result.chamber_age):
         d["chamber_age"] = float(result.chamber_age[-1])
+        d["age_aware_since"] = result.age_aware_since
     if as_json:
         print(json.dumps(d, default=_json_default))
         return
@@ -233,7 +237,14 @@ def diagnose(
     else:
         out.print("no fault detected (most probable: fault-free)")
     if "chamber_age" in d:
-        out.print(f"estimated chamber age at the end: {d['chamber_age']:.2f}", highlight=False)
+        since = d["age_aware_since"]
+        deciding = (
+            "the young plant's NNFM(0) decided throughout"
+            if since is None
+            else f"the age-aware NNFM(0) decided from t = {since:g} s"
+        )
+        out.print(f"estimated chamber age at the end: {d['chamber_age']:.2f}; {deciding}",
+                  highlight=False)  # fmt: skip
 
 
 @app.command()
@@ -271,6 +282,7 @@ def monitor(
     off_delay: Annotated[
         float | None, typer.Option("--off-delay", help="Seconds clear before an alarm returns.")
     ] = None,
+    chamber_age: ChamberAgeOpt = 0.0,
 ) -> None:
     """Diagnose CSV rows as they arrive; print a line whenever the decision or an alarm changes.
 
@@ -306,7 +318,7 @@ def monitor(
             load_bank(bank), stream, window=window, scheme=scheme, start_s=start,
             confirmation=confirmation, on_problem=warn, summary=summary, valve=valve,
             events=events, state=state, checkpoint_every=checkpoint_every,
-            alarm_settings=alarm_settings or None,
+            alarm_settings=alarm_settings or None, initial_chamber_age=chamber_age,
         )  # fmt: skip
         for line in lines:
             print(line, flush=True)

@@ -7,6 +7,7 @@ from typing import Annotated
 
 import typer
 
+from nnfdi import defaults as D
 from nnfdi.cli._app import note
 
 CalibratedBankOpt = Annotated[Path, typer.Option("--bank", "-b", help="Calibrated bank directory.")]
@@ -97,6 +98,18 @@ ConfirmationOpt = Annotated[
         min=1,
         help="Consecutive samples beyond a threshold that detect a fault; 1 is the paper's "
         "rule, which single samples at the rod's stick-slip jumps can trip on healthy valves.",
+    ),
+]
+
+ChamberAgeOpt = Annotated[
+    float,
+    typer.Option(
+        "--chamber-age",
+        min=0.0,
+        max=1.0,
+        help="For a bank with an age-aware NNFM(0): the chamber age its estimate starts at, "
+        "for a plant known to be older than new (it grows from there by at most "
+        f"{D.AGE_MAX_STEP:g} per {D.AGE_UPDATE_S:g} s).",
     ),
 ]
 

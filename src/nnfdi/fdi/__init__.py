@@ -69,7 +69,9 @@ The plant's age
 ChamberAgeTracker
     Online estimate of the age of DABLib's servomotor chamber for a bank with
     an age-aware NNFM(0) (``ModelBank.ageing_model``), so that NNFM(0) follows a
-    plant that ages over long runs.
+    plant that ages over long runs: from the bank's ``age_handover`` on, the
+    age-aware model at the estimate, with thresholds of its own, replaces the
+    young plant's NNFM(0).
 
 Data quality
 ------------

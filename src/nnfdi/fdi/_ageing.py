@@ -144,7 +144,7 @@ class ChamberAgeTracker:
             return float(ages[best]), None  # the young plant's NNFM(0) stays
         return float(ages[best]), buffers[best]
 
-    def track(self, U, Y, residuals):
+    def track(self, U, Y, residuals, initial_age=0.0):
         """The estimate over a whole record, and NNFM(0)'s residuals at it.
 
         Parameters
@@ -155,6 +155,8 @@ class ChamberAgeTracker:
         residuals : ndarray of shape (n_samples, n_models, [n_grid,] n_outputs)
             The bank's residuals at age 0, NaN where no decision is made;
             NNFM(0)'s are replaced in place by its residuals at the estimate.
+        initial_age : float in [0, 1], default 0.0
+            The estimate of the first period.
 
         Returns
         -------
@@ -162,18 +164,25 @@ class ChamberAgeTracker:
             The age estimate each sample was decided with.
         """
         n = len(U)
-        ages = np.zeros(n)
-        age, b = 0.0, self.n_update
+        age = float(initial_age)
+        ages = np.full(n, age)
         # a view: the periods already decided hold their residuals at their own estimate
         own = residuals[:, self._i0, 0] if residuals.ndim == 4 else residuals[:, self._i0]
+
+        def replace_residuals(lo):
+            hi = min(lo + self.n_update, n)
+            r0 = self.residuals_at(age, U, Y, lo, hi)
+            r0[np.isnan(own[lo:hi, 0])] = np.nan
+            residuals[lo:hi, self._i0] = r0[:, None, :] if residuals.ndim == 4 else r0
+
+        if age != 0.0 and self.bank.aged(age):
+            replace_residuals(0)
+        b = self.n_update
         while b < n:
             lo = max(b - self.n_update - self.history, 0)
             age = self.next_age(age, U[lo:b], Y[lo:b], own[b - self.n_update : b])
             if age != 0.0 and self.bank.aged(age):
-                hi = min(b + self.n_update, n)
-                r0 = self.residuals_at(age, U, Y, b, hi)
-                r0[np.isnan(own[b:hi, 0])] = np.nan
-                residuals[b:hi, self._i0] = r0[:, None, :] if residuals.ndim == 4 else r0
+                replace_residuals(b)
             ages[b:] = age
             b += self.n_update
         return ages
@@ -221,9 +230,9 @@ class AgeStream:
         self._r0 = np.full((tracker.n_update, n_outputs), np.nan)
         self.reset()
 
-    def reset(self):
-        """Back to age 0, no samples."""
-        self.age = 0.0
+    def reset(self, age=0.0):
+        """Back to ``age`` (the estimate of the first period), no samples."""
+        self.age = float(age)
         self.count = 0
         self._values[:] = np.nan
         self._r0[:] = np.nan

@@ -282,6 +282,7 @@ class _Plan:
             self.age_tracker = ChamberAgeTracker(
                 bank, self.aged_thresholds, young_scale=self.thresholds, dt=self.dt
             )
+        self.initial_age = float(d.initial_chamber_age)
 
     def _quality_plan(self, d, bank):
         """Refill length and frozen limits of the data-quality stage."""
@@ -569,11 +570,17 @@ class DiagnosisResult:
         estimated age of the plant's chamber each sample was decided at
         (``nnfdi.fdi.ChamberAgeTracker``); NNFM(0)'s ``residuals`` are those
         at it. None otherwise.
+    age_aware_since : float or None
+        With an age estimate: the time [s] of the first sample that the
+        age-aware NNFM(0) decided, with its own thresholds (the first at or
+        past the bank's ``age_handover``); None while the young plant's
+        NNFM(0) decided every sample.
     diagnosis : Diagnosis
         Final diagnosis.
     """
 
     chamber_age = None
+    age_aware_since = None
 
     def __init__(
         self, plan, timepts, residuals, outputs, missing_record=None, strengths=None, quality=None
@@ -763,7 +770,10 @@ class DiagnosisResult:
             **(
                 {}
                 if self.chamber_age is None or not len(self.chamber_age)
-                else {"chamber_age": float(self.chamber_age[-1])}
+                else {
+                    "chamber_age": float(self.chamber_age[-1]),
+                    "age_aware_since": self.age_aware_since,
+                }
             ),
             "settings": {
                 "scheme": plan.scheme_name,
@@ -864,6 +874,13 @@ class Diagnoser:
         (``bank.calibration["fdi"]["envelope"]``, a
         :class:`~nnfdi.fdi.TrainingEnvelope` learnt at calibration) when the
         bank has one.
+    initial_chamber_age : float in [0, 1], default 0.0
+        For a bank with an age-aware NNFM(0) (``ModelBank.ageing_model``):
+        the chamber age the estimate starts at (``ChamberAgeTracker``), for a
+        plant known to be older than new; the estimate grows from it by at
+        most ``nnfdi.defaults.AGE_MAX_STEP`` per period. At or past the bank's
+        ``age_handover``, the age-aware NNFM(0) decides from the first
+        sample.
 
     Notes
     -----
@@ -900,6 +917,7 @@ class Diagnoser:
         "strength_window": ("real>", 0.0),
         "growth_window": ("real>", 0.0),
         "refill_samples": ("int", 0),
+        "initial_chamber_age": ("real>=", 0.0),
     }
 
     def __init__(
@@ -920,6 +938,7 @@ class Diagnoser:
         refill_samples=None,
         frozen_limits=None,
         envelope=True,
+        initial_chamber_age=0.0,
     ):
         self.bank = bank
         self.window = window
@@ -937,6 +956,7 @@ class Diagnoser:
         self.refill_samples = refill_samples
         self.frozen_limits = frozen_limits
         self.envelope = envelope
+        self.initial_chamber_age = initial_chamber_age
 
     def _validate_params(self):
         if self.scheme not in SCHEMES:
@@ -967,6 +987,16 @@ class Diagnoser:
             isinstance(self.dt, numbers.Real) and math.isfinite(self.dt) and self.dt > 0
         ):
             raise ValueError(f"parameter 'dt' must be None or a real > 0 (s); got {self.dt!r}")
+        if self.initial_chamber_age > 1.0:
+            raise ValueError(
+                "parameter 'initial_chamber_age' must be a chamber age in [0, 1]; got "
+                f"{self.initial_chamber_age!r}"
+            )
+        if self.initial_chamber_age and getattr(self.bank, "ageing_model", None) is None:
+            raise ValueError(
+                "parameter 'initial_chamber_age' needs a bank with an age-aware NNFM(0) "
+                "(nnfdi train trains one on simulated records)"
+            )
         limits = self.frozen_limits
         values = limits.values() if isinstance(limits, dict) else [limits]
         if limits is not None and not all(
@@ -1008,15 +1038,16 @@ class Diagnoser:
             refill_samples=plan.refill_samples,
             envelope=plan.envelope,
         )
-        ages, handover = None, None
+        ages, handover, first_aged = None, None, None
         if plan.age_tracker is not None:
             from nnfdi.nn._regressors import record_arrays
 
             U, Y = record_arrays(prepared.frame, self.bank.outputs)
-            ages = plan.age_tracker.track(U, Y, residuals)
+            ages = plan.age_tracker.track(U, Y, residuals, plan.initial_age)
+            aged = np.flatnonzero(ages >= self.bank.age_handover)
+            first_aged = int(aged[0]) if aged.size else None
             if self.bank.age_handover > 0:
-                aged = np.flatnonzero(ages >= self.bank.age_handover)
-                handover = int(aged[0]) if aged.size else None
+                handover = first_aged
         if prepared.n_nan or prepared.n_filled:
             warnings.warn(
                 f"{prepared.n_nan} sample(s) with NaN or out-of-range values and "
@@ -1034,6 +1065,8 @@ class Diagnoser:
             handover,
         )
         result.chamber_age = ages
+        if first_aged is not None:
+            result.age_aware_since = float(prepared.frame["t"].iloc[first_aged])
         return result
 
     def run_residuals(self, residuals, timepts=None):

@@ -260,7 +260,9 @@ class Monitor:
         if self._strength_stream is not None:
             self._strength_stream.reset()
         if self._age_stream is not None:
-            self._age_stream.reset()
+            self._age_stream.reset(plan.initial_age)
+            if self._diagnoser.bank.aged(plan.initial_age):
+                self._views["thresholds"][:] = plan.aged_thresholds
 
     @property
     def chamber_age(self):
@@ -510,6 +512,8 @@ class Monitor:
         own = {"private": True} if self._age_stream is not None else {}
         self._streamer = self._diagnoser.bank.streamer(mode=self._diagnoser.mode, **own)
         streamer = self._streamer
+        if self._age_stream is not None and self._age_stream.age != 0.0:
+            streamer.write_parameters(*self._diagnoser.bank.age_parameters(self._age_stream.age))
         # a bank of nnfdi.nn NARX models: evaluated inside the decision kernel, the strength
         # estimate of strength-aware models too
         if self._strength_stream is None and isinstance(streamer, FusableStreamer):

@@ -105,9 +105,6 @@ class BankPlan:
         ``records_for(fault_number) -> list of DataFrame``.
     fault_numbers : list of int
         The models, in bank order.
-    ageing_records : callable or None
-        The records of an age-aware NNFM(0) that takes over from NNFM(0) at
-        ``age_handover`` (its task is keyed ``AGEING``).
     strengths : list of float or None
         The metadata strength of each model.
     models : list of (int or str, dict, tuple)
@@ -119,6 +116,11 @@ class BankPlan:
     residual_mode : str
     strength_grid : array or None
         The strength grid of a bank of strength-aware models.
+    ageing_records : callable or None
+        The records of an age-aware NNFM(0) that takes over from NNFM(0) at
+        ``age_handover`` (its task is keyed ``AGEING``).
+    age_handover : float
+        The bank's ``age_handover`` (0 without such a model).
     """
 
     records_for: object

@@ -495,7 +495,6 @@ class Plant:
         self.labels = labels
         self._label_index = {lab: j for j, lab in enumerate(labels)}
         self._outputs = self.signal_columns[4:]
-        self._thresholds = [m.thresholds for m in self._monitors]
         self._ht = np.full(h, np.nan)
         self._hy = np.full((n, h, ny), np.nan, np.float32)
         self._hr = np.full((n, h, ny), np.nan, np.float32)
@@ -736,8 +735,10 @@ class Plant:
             hist["probabilities"] = {self.labels[j]: _list(p[:, j]) for j in seen}
             entry.update(
                 labels=[lab for lab in self.labels if lab != _FAULT_FREE],
+                # the monitor's own: they change when an age-aware NNFM(0) takes over
                 thresholds={
-                    o: float(v) for o, v in zip(self._outputs, self._thresholds[i], strict=True)
+                    o: float(v)
+                    for o, v in zip(self._outputs, self._monitors[i].thresholds, strict=True)
                 },  # fmt: skip
                 history=hist,
                 scenario=self._scenario(valve),
