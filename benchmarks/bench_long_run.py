@@ -20,9 +20,10 @@ Prints, per block of ``--block`` s (default 20,000 s) of a ``--duration`` s (def
   without calibration is calibrated in memory first, which takes minutes).
 
 Run: ``python benchmarks/bench_long_run.py [--duration 200000] [--block 20000]
-[--bank PATH] [--noisy-hours 48] [--seeds 0,1] [--jobs N]``. With a bank trained with
-``nnfdi train --reference-ageing``, the decision follows the chamber's age, and the
-estimate is printed against the true age.
+[--bank PATH] [--noisy-hours 48] [--seeds 0,1] [--jobs N]``. With a bank that has an
+age-aware NNFM(0) (``nnfdi train``'s default), the decision follows the chamber's age: the
+estimate is printed against the true age, with the time from which the age-aware NNFM(0)
+decides (``DiagnosisResult.age_aware_since``).
 """
 
 from __future__ import annotations
@@ -199,7 +200,11 @@ def _print_bank(args, runs) -> None:
     states = runs["DABLib"][1]
     if bank.ageing_model is not None:
         print("an age-aware NNFM(0): the decision estimates the chamber age (true age from the")
-        print("noise-free run's gas ratio at the same time)")
+        print(f"noise-free run's gas ratio at the same time); it decides from age "
+              f"{bank.age_handover:g} on")  # fmt: skip
+        aged = (bank.calibration.get("fdi") or {}).get("aged_thresholds")
+        if aged is not None:
+            print(f"  with thresholds (X', F') {np.round(aged['thresholds'], 4).tolist()}")
     for seed in args.seeds:
         record = simulate(duration, noise=True, seed=seed)[list(BASE_COLUMNS)]
         t0 = time.perf_counter()
@@ -225,6 +230,7 @@ def _print_bank(args, runs) -> None:
             print("  chamber age at block ends, estimated / true: "
                   + ", ".join(f"{result.chamber_age[t]:.3f}/{a:.3f}" for t, a in
                               zip(ends, true, strict=True)))  # fmt: skip
+            print(f"  the age-aware NNFM(0) decides from t = {result.age_aware_since} s")
 
 
 def main() -> None:

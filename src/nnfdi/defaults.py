@@ -126,9 +126,10 @@ DEMO_LIMIT_MARGIN = 1.25
 #: Period of the chamber-age estimate, and the samples it uses [s].
 AGE_UPDATE_S = 1000.0
 #: Largest change of the age estimate per period: DABLib's chamber ages by about 0.004 to
-#: 0.005 per 1000 s under DGen's inputs, so the estimate can follow it four times over, and a
-#: fault moves the estimate little before it is detected.
-AGE_MAX_STEP = 0.02
+#: 0.005 per 1000 s under DGen's inputs, which the estimate follows; a slowly developing fault
+#: that looks like ageing (f11's spring) can move it no faster, nor bring the handover to the
+#: age-aware NNFM(0) (AGE_HANDOVER) before 10,000 s (docs/reliability.md).
+AGE_MAX_STEP = 0.006
 #: Candidate ages per period, from the estimate to AGE_MAX_STEP above it (each costs one
 #: evaluation of NNFM(0) over the period).
 AGE_CANDIDATES = 3

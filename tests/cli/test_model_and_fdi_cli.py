@@ -248,7 +248,7 @@ def test_train_with_reference_ageing_and_diagnose_shows_the_age(tmp_path):
     result = runner.invoke(app, [*base, "--json", "--out", str(tmp_path / "table.csv")])
     assert result.exit_code == 0, result.output
     d = json.loads(result.output)
-    assert 0.0 <= d["chamber_age"] <= 0.04  # two periods of at most 0.02
+    assert 0.0 <= d["chamber_age"] <= 2 * D.AGE_MAX_STEP  # two periods of the fastest growth
     assert d["age_aware_since"] is None  # below the handover at 0.06
     table = pd.read_csv(tmp_path / "table.csv")
     assert table["chamber_age"].iloc[-1] == d["chamber_age"]

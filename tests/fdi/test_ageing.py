@@ -16,6 +16,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from nnfdi import defaults as D
 from nnfdi.damadics import FaultProfile, simulate
 from nnfdi.damadics.records import RecordSettings, ageing_records, record_frame
 from nnfdi.damadics.simulator import chamber_age, gas_ratio_at_age
@@ -30,8 +31,9 @@ SMALL = ModelSettings(hidden_layer_sizes=(4, 3), pressure_taps=2, n_restarts=1,
                       epochs=60, reference_ageing=True, age_handover=0.0)  # fmt: skip
 RECORDS = RecordSettings(duration_s=3000.0, excitations=("dgen",), noise=True, random_state=5,
                          reference_records=2, ageing_records=2)  # fmt: skip
-#: Early, so that a short record crosses it: the estimate grows by at most 0.02 per 1000 s.
-HANDOVER = 0.03
+#: Early, so that a short record crosses it: two periods of the estimate's fastest growth.
+HANDOVER = 0.012
+assert HANDOVER == 2 * D.AGE_MAX_STEP
 
 
 def _calibration_record():
@@ -158,18 +160,18 @@ def test_a_bank_without_an_ageing_model_is_written_as_version_3(ageing_bank, tmp
 
 
 def test_the_estimate_follows_an_aged_plant_within_its_rules(ageing_bank):
-    true_age = float(chamber_age(0.9))
-    result = _run(ageing_bank, _record(12000, held=0.9))
+    true_age = float(chamber_age(0.96))  # the estimate can reach it in 10 periods
+    result = _run(ageing_bank, _record(12000, held=0.96))
     ages = result.chamber_age
     assert ages[:1000].max() == 0.0  # the first estimate comes after one period
     steps = np.diff(ages[::1000])
-    assert np.all(steps >= 0) and np.all(steps <= 0.02 + 1e-12)  # grows, at most 0.02 a period
-    assert abs(ages[-1] - true_age) < 0.06
+    assert np.all(steps >= 0) and np.all(steps <= D.AGE_MAX_STEP + 1e-12)  # grows, boundedly
+    assert abs(ages[-1] - true_age) < 0.03
     assert "chamber_age" in result.to_pandas().columns
     assert result.to_dict()["chamber_age"] == ages[-1]
     assert result.age_aware_since == 0.0  # the age-aware model is NNFM(0) from the start
-    # a young plant stays younger than the estimate's fastest growth
-    assert _run(ageing_bank, _record(12000, held=1.0)).chamber_age[-1] <= 0.1
+    # a young plant stays younger than the estimate's fastest growth (11 periods)
+    assert _run(ageing_bank, _record(12000, held=1.0)).chamber_age[-1] < 11 * D.AGE_MAX_STEP
 
 
 def test_residuals_beyond_their_thresholds_freeze_the_estimate(ageing_bank):
@@ -228,9 +230,15 @@ def test_tracker_checks_its_settings(ageing_bank):
         ChamberAgeTracker(ageing_bank, [0.0, 0.02])
     with pytest.raises(ValueError, match="max_step"):
         ChamberAgeTracker(ageing_bank, [0.02, 0.02], max_step=0.0)
-    tracker = ChamberAgeTracker(ageing_bank, [0.02, 0.02])
+    tracker = ChamberAgeTracker(ageing_bank, [0.02, 0.02], max_step=0.02)
     np.testing.assert_allclose(tracker.candidates(0.3), [0.3, 0.31, 0.32])
     np.testing.assert_allclose(tracker.candidates(0.995), [0.995, 1.0])  # never beyond 1
+    # the steps are rounded, so that their sum meets a handover age exactly
+    steps = ChamberAgeTracker(ageing_bank, [0.02, 0.02], max_step=0.006)
+    age = 0.0
+    for _ in range(10):
+        age = steps.candidates(age)[-1]
+    assert age == 0.06
 
 
 def test_a_plants_records_train_no_age_aware_model(tmp_path):

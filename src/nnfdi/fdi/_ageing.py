@@ -96,7 +96,8 @@ class ChamberAgeTracker:
     def candidates(self, age):
         """The ages tried after a period whose estimate was ``age``."""
         steps = np.linspace(0.0, self.max_step, self.n_candidates)
-        return np.unique(np.minimum(age + steps, 1.0))
+        # rounded, so that a sum of steps meets an age such as the bank's handover exactly
+        return np.unique(np.minimum(np.round(age + steps, 12), 1.0))
 
     def next_age(self, age, U, Y, r0):
         """The estimate after one period.
