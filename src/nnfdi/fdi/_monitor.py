@@ -271,9 +271,10 @@ class Monitor:
         return None if self._age_stream is None else self._age_stream.age
 
     def _age_push(self, values, r):
-        """Give one sample to the age estimate; a new estimate changes NNFM(0) in place, and
-        the first at or past the bank's handover age the thresholds too (the kernel reads
-        them from its buffer, which the saved state holds)."""
+        """Give one sample to the age estimate. A new estimate at or past the bank's handover
+        age writes the age-aware NNFM(0) at it over NNFM(0), in place, and its thresholds
+        over the decision's (the kernel reads them from its buffer, which the saved state
+        holds)."""
         changed = self._age_stream.push(values, r[0] if r.ndim == 2 else r[0, 0])
         if changed is not None:
             self._streamer.write_parameters(*changed)
