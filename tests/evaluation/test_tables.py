@@ -204,6 +204,12 @@ def test_miss_reasons():
         ),
         row("f1"),
     ]
+    # effects above the thresholds that NNFM(0) followed: on its own, and the age-aware
+    # NNFM(0), which took the fault's effect for the chamber's age
+    missed = {"detected": False, "detected_threshold": False, "isolated_threshold_correct": False,
+              "isolated_probability": False, "effect_X": 0.3, "effect_F": 0.1}  # fmt: skip
+    rows.append(row("f6", "incipient", **missed))
+    rows.append(row("f9", "incipient", **missed, age_aware_since=14020.0, chamber_age_end=0.21))
     m = miss_reasons(rows, {"noise-off": ["f5", "f14"]})
     by = {(r.fault, r.technique): r.reason for r in m.itertuples()}
     assert "unobservable" in by[("f14", "detection (threshold)")]
@@ -215,6 +221,9 @@ def test_miss_reasons():
     assert "25.0 %" in f4 and "trained at strength 1, run at 0.5" in f4
     assert "f9" in by[("f3", "FDI (probability)")]
     assert "false detection" in by[("f7", "detection")]
+    assert "the model follows the faulty outputs" in by[("f6", "detection (threshold)")]
+    f9 = by[("f9", "detection (threshold)")]
+    assert "from t = 14020 s the age-aware NNFM(0)" in f9 and "age of 0.21" in f9
     assert not any(f == "f1" for f, _ in by)
 
 

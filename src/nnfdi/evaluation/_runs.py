@@ -616,6 +616,9 @@ def evaluate_run(
         "isolation_delay_probability": indices["probability"]["t_it"],
         "indices": indices,
         "thresholds": thresholds,
+        # the decision's NNFM(0) from then on: the age-aware one, at the estimated age
+        "age_aware_since": result.age_aware_since,
+        "chamber_age_end": None if result.chamber_age is None else float(result.chamber_age[-1]),
         **_own_model_fit(result, fault, tau, thresholds, bank),
         **(effect or {}),
     }

@@ -380,6 +380,14 @@ def miss_reasons(
                     f"effect on X, F below the thresholds (max |dX| = {e_x:.3g} < S_X0 = "
                     f"{s_x:.3g}, max |dF| = {e_f:.3g} < S_F0 = {s_f:.3g})"
                 )
+            elif e_x is not None and r.get("age_aware_since") is not None:
+                why = (
+                    f"effect exceeds a threshold in the noise-free twin (|dX| = {e_x:.3g}, "
+                    f"|dF| = {e_f:.3g}) but not in the residual of NNFM(0): from t = "
+                    f"{r['age_aware_since']:.0f} s the age-aware NNFM(0) decided, at an estimated "
+                    f"chamber age of {r['chamber_age_end']:.2f} at the end, and the fault's "
+                    "effect was taken for the chamber's age"
+                )
             elif e_x is not None:
                 why = (
                     f"effect exceeds a threshold in the noise-free twin (|dX| = {e_x:.3g}, "
