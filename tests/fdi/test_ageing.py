@@ -380,3 +380,25 @@ def test_an_initial_chamber_age_starts_the_estimate_there(handover_bank, ageing_
             Diagnoser(bank, initial_chamber_age=bad).run(record)
     with pytest.raises(ValueError, match="needs a bank with an age-aware NNFM\\(0\\)"):
         Diagnoser(ModelBank(bank.models), initial_chamber_age=0.2).run(record)
+
+
+def test_monitor_stream_says_when_the_age_aware_model_takes_over(handover_bank):
+    from nnfdi.workflows import MonitorSummary, monitor_stream
+
+    record = _record(3500, held=0.8)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        batch = Diagnoser(handover_bank, scheme="single-stage").run(record)
+    handover = int(np.flatnonzero(batch.chamber_age >= HANDOVER)[0])
+    text = record.to_csv(index=False, lineterminator="\n").splitlines(keepends=True)
+    summary = MonitorSummary()
+    lines = list(monitor_stream(handover_bank, text, scheme="single-stage", start_s=None,
+                                summary=summary))  # fmt: skip
+    said = [line for line in lines if "age-aware NNFM(0) decides" in line]
+    assert said == [
+        f"t={record['t'].iloc[handover - 1]:g} s: the age-aware NNFM(0) decides from the next "
+        f"sample on, at an estimated chamber age of {batch.chamber_age[handover]:.3g}, with its "
+        "thresholds"
+    ]
+    assert summary.chamber_age == batch.chamber_age[-1]
+    assert f"estimated chamber age {summary.chamber_age:.3g}" in summary.describe()

@@ -286,7 +286,8 @@ def monitor(
 ) -> None:
     """Diagnose CSV rows as they arrive; print a line whenever the decision or an alarm changes.
 
-    stdout has the decision lines and the alarm events (``t=... s: alarm: ...``) only;
+    stdout has the decision lines, the alarm events (``t=... s: alarm: ...``) and, for a
+    bank with an age-aware NNFM(0), the line of its handover, only;
     with --events the events also go to an SQLite file, with --state the monitor can be
     killed and restarted without losing or repeating an event. A line that cannot be a
     sample (wrong number of fields, not a number, a time that is not finite, does not

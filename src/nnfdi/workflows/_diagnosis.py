@@ -120,6 +120,9 @@ class MonitorSummary:
         Samples at or before the time of a resumed state, skipped.
     events : int
         Alarm events (raised, returned, cleared, data-quality suspensions, ...).
+    chamber_age : float or None
+        For a bank with an age-aware NNFM(0): the estimated chamber age the next
+        sample is decided at.
     """
 
     lines: int = 0
@@ -131,6 +134,7 @@ class MonitorSummary:
     decision: str | None = None
     replayed: int = 0
     events: int = 0
+    chamber_age: float | None = None
 
     def describe(self, ending: str = "end of input") -> str:
         """One line: ``monitor: <ending> after line N: ...; final decision: ...``."""
@@ -140,12 +144,13 @@ class MonitorSummary:
             return f"{n} {word}{'' if n == 1 else 's'}"
 
         replayed = f", {count(self.replayed, 'sample')} already done" if self.replayed else ""
+        age = "" if self.chamber_age is None else f"; estimated chamber age {self.chamber_age:.3g}"
         return (
             f"monitor: {ending} after line {self.lines}: "
             f"{count(self.samples, 'sample')} diagnosed{upto}{replayed}, "
             f"{count(self.skipped, 'line')} skipped, {count(self.changes, 'decision change')}, "
             f"{count(self.alarms, 'alarm')} raised; "
-            f"final decision: {self.decision or 'none (no sample)'}"
+            f"final decision: {self.decision or 'none (no sample)'}{age}"
         )
 
 
@@ -205,8 +210,9 @@ def monitor_stream(bank, lines: Iterable[str], window: float | None = DEFAULT_WI
     str
         A description of the decision (see :func:`describe_decision`) at the
         first sample and whenever detection, group, threshold isolation or the
-        most probable fault changes; and ``t=... s: alarm: <message>`` for each
-        alarm event (ISA-18.2 state changes, data-quality suspensions).
+        most probable fault changes; ``t=... s: alarm: <message>`` for each
+        alarm event (ISA-18.2 state changes, data-quality suspensions); and, for
+        a bank with an age-aware NNFM(0), a line when it takes over from NNFM(0).
 
     Raises
     ------
@@ -252,6 +258,9 @@ def _monitor_lines(session, bank, lines, start, on_problem, summary):
     reader.header(iterator)
     number = summary.lines = reader.header_line
     last = None
+    monitor = session.monitor
+    ageing = getattr(bank, "ageing_model", None) is not None and monitor.chamber_age is not None
+    aged = ageing and bank.aged(monitor.chamber_age)
     for line in iterator:
         number += 1
         summary.lines = number
@@ -281,6 +290,15 @@ def _monitor_lines(session, bank, lines, start, on_problem, summary):
             last = key
             summary.changes += 1
             yield describe_decision(decision)
+        if ageing:
+            summary.chamber_age = monitor.chamber_age
+            if not aged and bank.aged(summary.chamber_age):
+                aged = True
+                yield (
+                    f"t={decision.t:g} s: the age-aware NNFM(0) decides from the next sample on, "
+                    f"at an estimated chamber age of {summary.chamber_age:.3g}, with its "
+                    "thresholds"
+                )
         for event in events:
             summary.events += 1
             summary.alarms += event.kind == "raised"
