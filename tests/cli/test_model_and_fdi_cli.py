@@ -43,6 +43,18 @@ def faulty_record(tmp_path_factory):
     return path
 
 
+def test_an_uncalibrated_bank_names_the_command_that_calibrates_it(bank_dir, tmp_path):
+    bank = ModelBank.load(bank_dir)
+    bank.calibration = {}  # the module's bank may be calibrated already
+    bank.save(tmp_path / "bank")
+    record = tmp_path / "r.csv"
+    simulate(60, seed=3).to_csv(record, index=False)
+    args = ["diagnose", "--bank", str(tmp_path / "bank"), "--data", str(record)]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 2 and "no detection thresholds" in result.output
+    assert "nnfdi calibrate --bank BANK" in result.output and "Traceback" not in result.output
+
+
 def test_bank_info_json(bank_dir):
     result = runner.invoke(app, ["bank-info", str(bank_dir), "--json"])
     assert result.exit_code == 0, result.output

@@ -117,7 +117,11 @@ def handle_errors(func: Callable) -> Callable:
         except OSError as exc:
             _fail(describe_os_error(exc))
         except ValueError as exc:
-            _fail(str(exc))
+            message = str(exc)
+            # the library names its own function; on the command line the command is the way
+            if type(exc).__name__ == "NotCalibratedError" and "nnfdi calibrate" not in message:
+                message += "; on the command line: nnfdi calibrate --bank BANK"
+            _fail(message)
 
     return wrapper
 
