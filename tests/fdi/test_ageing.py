@@ -66,6 +66,17 @@ def _record(duration_s, held=None, seed=8, faults=None):
     return record_frame(df, outputs=("X", "F"))
 
 
+def _stopped_and_resumed(diagnoser, rows, stop, path):
+    """A monitor given ``rows[:stop]`` and saved, and a new one resumed from its state."""
+    first = diagnoser.monitor()
+    for row in rows[:stop]:
+        first.update_all(row)
+    first.save_state(path)
+    resumed = diagnoser.monitor()
+    resumed.load_state(path)
+    return first, resumed
+
+
 def _run(bank, record):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -210,12 +221,7 @@ def test_monitor_equals_batch_with_a_gap_and_across_a_restart(ageing_bank, tmp_p
     assert monitor.chamber_age == batch.chamber_age[-1]
     # the bank itself is not changed by the monitor's estimate
     np.testing.assert_array_equal(ageing_bank._evaluator.fc, fc_before)
-    first = diagnoser.monitor()
-    for row in rows[:3000]:
-        first.update_all(row)
-    first.save_state(tmp_path / "state.npz")
-    resumed = diagnoser.monitor()
-    resumed.load_state(tmp_path / "state.npz")
+    first, resumed = _stopped_and_resumed(diagnoser, rows, 3000, tmp_path / "state.npz")
     assert resumed.chamber_age == first.chamber_age
     for row in rows[3000:]:
         resumed.update_all(row)
@@ -326,12 +332,7 @@ def test_monitor_equals_batch_across_the_handover_and_restarts(handover_bank, tm
     np.testing.assert_array_equal([d.confidence for d in streamed], batch.confidence)
     assert [d.detected for d in streamed] == list(batch.detected)
     for stop in (handover - 500, handover + 500):
-        first = diagnoser.monitor()
-        for row in rows[:stop]:
-            first.update_all(row)
-        first.save_state(tmp_path / "state.npz")
-        resumed = diagnoser.monitor()
-        resumed.load_state(tmp_path / "state.npz")
+        first, resumed = _stopped_and_resumed(diagnoser, rows, stop, tmp_path / "state.npz")
         np.testing.assert_array_equal(resumed.thresholds, first.thresholds)
         for row in rows[stop:]:
             resumed.update_all(row)

@@ -119,7 +119,10 @@ def handle_errors(func: Callable) -> Callable:
         except ValueError as exc:
             message = str(exc)
             # the library names its own function; on the command line the command is the way
-            if type(exc).__name__ == "NotCalibratedError" and "nnfdi calibrate" not in message:
+            # (a NotCalibratedError comes from a module already loaded: no import for an error)
+            base = sys.modules.get("nnfdi.fdi.base")
+            not_calibrated = base is not None and isinstance(exc, base.NotCalibratedError)
+            if not_calibrated and "nnfdi calibrate" not in message:
                 message += "; on the command line: nnfdi calibrate --bank BANK"
             _fail(message)
 

@@ -170,20 +170,22 @@ class ChamberAgeTracker:
         # a view: the periods already decided hold their residuals at their own estimate
         own = residuals[:, self._i0, 0] if residuals.ndim == 4 else residuals[:, self._i0]
 
-        def replace_residuals(lo):
+        def decide_at(age, lo):
+            """NNFM(0)'s residuals of the period from ``lo`` at ``age``, where the bank's own
+            (the young plant's NNFM(0), or the ageing model at age 0) are not those."""
+            if age == 0.0 or not self.bank.aged(age):
+                return
             hi = min(lo + self.n_update, n)
             r0 = self.residuals_at(age, U, Y, lo, hi)
             r0[np.isnan(own[lo:hi, 0])] = np.nan
             residuals[lo:hi, self._i0] = r0[:, None, :] if residuals.ndim == 4 else r0
 
-        if age != 0.0 and self.bank.aged(age):
-            replace_residuals(0)
+        decide_at(age, 0)
         b = self.n_update
         while b < n:
             lo = max(b - self.n_update - self.history, 0)
             age = self.next_age(age, U[lo:b], Y[lo:b], own[b - self.n_update : b])
-            if age != 0.0 and self.bank.aged(age):
-                replace_residuals(b)
+            decide_at(age, b)
             ages[b:] = age
             b += self.n_update
         return ages

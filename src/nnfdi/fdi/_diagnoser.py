@@ -42,7 +42,7 @@ DEFAULT_STRENGTH_WINDOW = 50.0
 DEFAULT_GROWTH_WINDOW = 1800.0
 
 
-def _aged_thresholds(bank, n_outputs):
+def _read_aged_thresholds(bank, n_outputs):
     """The calibrated thresholds of a bank's age-aware NNFM(0), for its handover."""
     from ._calibration import AGED_THRESHOLDS_KEY
     from ._detection import ThresholdDetector
@@ -278,7 +278,7 @@ class _Plan:
             from ._ageing import ChamberAgeTracker
 
             if bank.age_handover > 0:
-                self.aged_thresholds = _aged_thresholds(bank, self.n_outputs)
+                self.aged_thresholds = _read_aged_thresholds(bank, self.n_outputs)
             self.age_tracker = ChamberAgeTracker(
                 bank, self.aged_thresholds, young_scale=self.thresholds, dt=self.dt
             )
@@ -1038,16 +1038,16 @@ class Diagnoser:
             refill_samples=plan.refill_samples,
             envelope=plan.envelope,
         )
-        ages, handover, first_aged = None, None, None
+        ages, handover = None, None
         if plan.age_tracker is not None:
             from nnfdi.nn._regressors import record_arrays
 
             U, Y = record_arrays(prepared.frame, self.bank.outputs)
             ages = plan.age_tracker.track(U, Y, residuals, plan.initial_age)
+            # the first sample the age-aware NNFM(0) decides (sample 0 when it is NNFM(0)
+            # from the start, whose thresholds are then the bank's own)
             aged = np.flatnonzero(ages >= self.bank.age_handover)
-            first_aged = int(aged[0]) if aged.size else None
-            if self.bank.age_handover > 0:
-                handover = first_aged
+            handover = int(aged[0]) if aged.size else None
         if prepared.n_nan or prepared.n_filled:
             warnings.warn(
                 f"{prepared.n_nan} sample(s) with NaN or out-of-range values and "
@@ -1065,8 +1065,8 @@ class Diagnoser:
             handover,
         )
         result.chamber_age = ages
-        if first_aged is not None:
-            result.age_aware_since = float(prepared.frame["t"].iloc[first_aged])
+        if handover is not None:
+            result.age_aware_since = float(prepared.frame["t"].iloc[handover])
         return result
 
     def run_residuals(self, residuals, timepts=None):
