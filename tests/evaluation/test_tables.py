@@ -9,6 +9,7 @@ from nnfdi.evaluation import (
     counts,
     delayed_table,
     false_detection_table,
+    fault_model_comparison,
     indices_table,
     miss_reasons,
     signature_comparison,
@@ -156,6 +157,29 @@ def test_indices_and_false_detection_tables():
     assert fd.loc["threshold", "mean_r_fd"] == pytest.approx(0.25)
     assert fd.loc["threshold", "scenarios_with_false_detection"] == 1
     assert fd.loc["probability", "scenarios_with_false_detection"] == 0
+
+
+def test_fault_model_comparison_rates_over_visible_scenarios():
+    def scenario(fault, r_ti, effect, **kw):
+        r = row(fault, noise="noise-on", effect_X=effect, effect_F=effect, **kw)
+        r["indices"] = {"threshold": {**IDX, "r_ti": 0.0}, "probability": {**IDX, "r_ti": r_ti}}
+        return r
+
+    rows = [
+        scenario("f1", 0.9, 0.5),
+        scenario("f2", 0.5, 0.5, most_probable="f7"),
+        scenario("f8", None, 0.002, most_probable="fault-free"),  # 1.4 sigmas: invisible
+        {**scenario("f7", 0.4, None), "effect_X": None, "effect_F": None},  # unknown: counted
+    ]
+    comp = fault_model_comparison({"strength": rows}).iloc[0]
+    assert comp["r_ti prob abrupt-big"] == pytest.approx((0.9 + 0.5 + 0.4) / 4)
+    assert comp["r_ti prob abrupt-big, visible"] == pytest.approx((0.9 + 0.5 + 0.4) / 3)
+    assert comp["visible scenarios abrupt-big"] == 3
+    assert comp["right at end abrupt-big"] == "2/4"
+    assert comp["visible scenarios incipient"] == 0
+    assert comp["r_ti prob incipient, visible"] is None
+    with pytest.raises(ValueError, match="one noise setting"):
+        fault_model_comparison({"strength": rows + [row("f3")]})
 
 
 def test_miss_reasons():

@@ -35,6 +35,8 @@ Isolation and size by strength
 ------------------------------
 separability_table
     Which (fault, strength) pairs a perfect residual sees and tells apart.
+visible_effect
+    Whether a fault's largest change of X' and F' is one a perfect residual sees.
 strength_sweep, sweep_summary, sweep_confusion
     Every fault over a grid of strengths and seeds with a bank; its rates.
 fault_model_comparison
@@ -60,7 +62,13 @@ from ._settings import (
     quick_settings,
     smoke_settings,
 )
-from ._strength_sweep import separability_table, strength_sweep, sweep_confusion, sweep_summary
+from ._strength_sweep import (
+    separability_table,
+    strength_sweep,
+    sweep_confusion,
+    sweep_summary,
+    visible_effect,
+)
 from ._tables import (
     SUMMARY_KEYS,
     counts,
@@ -103,6 +111,7 @@ __all__ = [
     "strength_sweep",
     "sweep_summary",
     "sweep_confusion",
+    "visible_effect",
     "render_markdown",
     "render_html",
     "write_report",

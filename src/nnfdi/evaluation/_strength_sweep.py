@@ -30,6 +30,7 @@ __all__ = [
     "strength_sweep",
     "sweep_confusion",
     "sweep_summary",
+    "visible_effect",
 ]
 
 #: Standard deviation of DABLib's transducer noise on X' and F' (normalised units).
@@ -38,6 +39,16 @@ SENSOR_SIGMA = 0.00141
 SWEEP_STRENGTHS = tuple(round(0.1 * k, 1) for k in range(1, 11))
 _VISIBLE_SIGMAS = 10.0
 _SEPARABLE_SIGMAS = 2.0
+
+
+def visible_effect(effect_x, effect_f):
+    """Whether a fault's largest change of X' and F' (normalised units, from noise-free
+    twin runs) is one a perfect residual sees: more than 10 sensor sigmas; None when
+    neither is known."""
+    known = [float(e) for e in (effect_x, effect_f) if e is not None and np.isfinite(e)]
+    if not known:
+        return None
+    return max(known) > _VISIBLE_SIGMAS * SENSOR_SIGMA
 
 
 def _fault_run(label, strength, onset_s, duration_s, noise, seed, name):

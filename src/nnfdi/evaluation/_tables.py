@@ -13,6 +13,7 @@ import pandas as pd
 from nnfdi.fdi import confidence_factor, fault_probabilities
 
 from ._decisions import INDEX_COLUMNS, METHODS
+from ._strength_sweep import visible_effect
 
 __all__ = [
     "PAPER_GROUPS",
@@ -520,9 +521,12 @@ def fault_model_comparison(rows_by_kind: dict[str, list[dict]]) -> pd.DataFrame:
     pandas.DataFrame
         One row per kind: Table 7 counts of the three techniques, then per
         benchmark mode the mean true isolation rate r_ti of the probability
-        and the threshold methods and the share of scenarios whose most
-        probable fault at the end is the right one, and the mean false
-        detection rate r_fd of the probability method.
+        and the threshold methods, the probability method's r_ti over the
+        scenarios whose fault is visible (:func:`visible_effect` of the run's
+        ``effect_X`` and ``effect_F``; a run without them counts as visible)
+        and their number, and the share of scenarios whose most probable
+        fault at the end is the right one; last the mean false detection
+        rate r_fd of the probability method.
     """
     out = []
     for kind, rows in rows_by_kind.items():
@@ -541,6 +545,17 @@ def fault_model_comparison(rows_by_kind: dict[str, list[dict]]) -> pd.DataFrame:
             for method in METHODS:
                 values = pd.to_numeric(sel.loc[sel["method"] == method, "r_ti"], errors="coerce")
                 row[f"r_ti {method[:4]} {mode}"] = float(values.fillna(0.0).mean())
+            # a run without its effect counts as visible
+            seen = {
+                r["id"]
+                for r in scen
+                if r["mode"] == mode
+                and visible_effect(r.get("effect_X"), r.get("effect_F")) is not False
+            }
+            values = sel.loc[(sel["method"] == "probability") & sel["scenario"].isin(seen), "r_ti"]
+            values = pd.to_numeric(values, errors="coerce").fillna(0.0)
+            row[f"r_ti prob {mode}, visible"] = float(values.mean()) if len(values) else None
+            row[f"visible scenarios {mode}"] = len(values)
             right = [r["most_probable"] == r["fault"] for r in scen if r["mode"] == mode]
             row[f"right at end {mode}"] = f"{sum(right)}/{len(right)}"
         fd = pd.to_numeric(ind.loc[ind["method"] == "probability", "r_fd"], errors="coerce")
