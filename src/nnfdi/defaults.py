@@ -17,6 +17,7 @@ __all__ = [
     "AGEING_MAX_AGE",
     "AGEING_RECORDS",
     "AGEING_SEGMENTS",
+    "FAULT_AGEING",
     "CHECKPOINT_EVERY",
     "DEMO_DURATION_S",
     "DEMO_FAULTY_SHARE",
@@ -141,6 +142,12 @@ REFERENCE_AGEING = True
 #: the young plant alone, which fits it better: DGen's plant reaches it after about 15,000 s,
 #: and the young plant's NNFM(0) holds to about twice that age (docs/reliability.md).
 AGE_HANDOVER = 0.06
+#: With the age-aware NNFM(0), each strength-aware faulty model has an age-aware twin
+#: (``ModelBank.fault_ageing_models``), trained on its records' segments each held at one
+#: chamber age (``graded_fault_records(aged=True)``): from the handover on, the faulty models
+#: follow the plant's age too, and while a fault is present the age estimate goes on from
+#: them (docs/reliability.md).
+FAULT_AGEING = True
 #: Records per excitation of the age-aware NNFM(0) (``RecordSettings.reference_records`` for
 #: its records); it has more ages to learn than NNFM(0).
 AGEING_RECORDS = 4

@@ -12,6 +12,7 @@ __all__ = [
     "OUTPUT_COLUMNS",
     "PRESSURE_COLUMN",
     "RECORD_COLUMNS",
+    "CHAMBER_AGE_COLUMN",
     "STRENGTH_COLUMN",
     "TIME_COLUMN",
     "record_columns",
@@ -33,6 +34,9 @@ KNOWN_OUTPUTS = (*OUTPUT_COLUMNS, PRESSURE_COLUMN)
 RECORD_COLUMNS = (TIME_COLUMN, *INPUT_COLUMNS, *OUTPUT_COLUMNS)
 #: The unsigned fault strength fs(t) in [0, 1] in the records of strength-aware models.
 STRENGTH_COLUMN = "strength"
+#: The chamber age in [0, 1] (``nnfdi.damadics.simulator.chamber_age``) in the records of
+#: age-aware faulty models.
+CHAMBER_AGE_COLUMN = "chamber_age"
 
 
 def record_columns(outputs=OUTPUT_COLUMNS) -> tuple[str, ...]:

@@ -247,8 +247,16 @@ def test_train_with_reference_ageing_and_diagnose_shows_the_age(tmp_path):
     assert result.exit_code == 0, result.output
     assert ModelBank.load(path).ageing_model is not None
     info = json.loads(runner.invoke(app, ["bank-info", str(path), "--json"]).output)
-    # NNFM(0) of the young plant, and the age-aware one that takes over from it
-    assert [m["strength"] for m in info["models"]] == [None, "age-aware, from age 0.06", "0.1-1"]
+    # NNFM(0) of the young plant, and the age-aware one that takes over from it; f18's model
+    # and its age-aware twin
+    assert [m["strength"] for m in info["models"]] == [
+        None, "age-aware, from age 0.06", "0.1-1", "0.1-1, age-aware from age 0.06"]  # fmt: skip
+    assert sorted(ModelBank.load(path).fault_ageing_models) == [18]
+    plain = tmp_path / "plain"
+    result = runner.invoke(app, [*args[:2], str(plain), *args[3:], "--no-fault-ageing"])
+    assert result.exit_code == 0, result.output
+    loaded = ModelBank.load(plain)
+    assert loaded.ageing_model is not None and not loaded.fault_ageing_models
     result = runner.invoke(app, ["calibrate", "--bank", str(path)])
     assert result.exit_code == 0, result.output
     assert "thresholds of the age-aware NNFM(0): S_X0 = " in result.output
@@ -275,4 +283,7 @@ def test_train_with_reference_ageing_and_diagnose_shows_the_age(tmp_path):
     df[df["t"] >= 20].to_csv(data / "normal.csv", index=False)
     refused = runner.invoke(app, ["train", "--out", str(tmp_path / "p"), "--faults", "none",
                                   "--data", str(data), "--reference-ageing"])  # fmt: skip
+    assert refused.exit_code != 0 and "simulated records" in refused.output
+    refused = runner.invoke(app, ["train", "--out", str(tmp_path / "p"), "--faults", "none",
+                                  "--data", str(data), "--fault-ageing"])  # fmt: skip
     assert refused.exit_code != 0 and "simulated records" in refused.output

@@ -99,7 +99,8 @@ def test_bank_training_on_dask_is_bit_identical_to_the_process_pool(client):
     from _banks import SHORT, SMALL
     from nnfdi.workflows import train_damadics_bank
 
-    # with the age-aware NNFM(0) that takes over from NNFM(0): a task of its own
+    # with the age-aware NNFM(0) that takes over from NNFM(0), and the faulty models' age-aware
+    # twins: tasks of their own
     settings = dataclasses.replace(SMALL, fault_models="strength", reference_ageing=True)
     records = dataclasses.replace(SHORT, ageing_records=1)
     labels = []
@@ -108,13 +109,17 @@ def test_bank_training_on_dask_is_bit_identical_to_the_process_pool(client):
                                scheduler=client,
                                progress=lambda d, t, label: labels.append(label))  # fmt: skip
     other = train_damadics_bank("f1", SMALL, SHORT, jobs=2, random_state=6, scheduler=client)
-    assert sorted(labels) == sorted([*pool.fault_labels, "fault-free, age-aware"])
+    assert sorted(labels) == sorted([*pool.fault_labels, "fault-free, age-aware",
+                                     "f1, age-aware", "f7, age-aware"])  # fmt: skip
+    assert sorted(pool.fault_ageing_models) == sorted(dask.fault_ageing_models) == [1, 7]
     assert pool.age_handover == dask.age_handover > 0
     pairs = [(a.model, b.model) for a, b in zip(pool.models, dask.models, strict=True)]
     for a, b in zip(pool.models, dask.models, strict=True):
         assert a.data_settings == b.data_settings
     assert pool.settings["ageing_model"] == dask.settings["ageing_model"]
-    for a, b in [*pairs, (pool.ageing_model, dask.ageing_model)]:
+    assert pool.settings["fault_ageing_models"] == dask.settings["fault_ageing_models"]
+    twins = [(pool.fault_ageing_models[f], dask.fault_ageing_models[f]) for f in (1, 7)]
+    for a, b in [*pairs, (pool.ageing_model, dask.ageing_model), *twins]:
         for na, nb in zip(a.networks_, b.networks_, strict=True):
             np.testing.assert_array_equal(na.weights_, nb.weights_)
     # another seed gives other weights: the comparison above can fail

@@ -179,6 +179,17 @@ def train(
             f"start. [default: {D.AGE_HANDOVER:g}]",
         ),
     ] = None,
+    fault_ageing: Annotated[
+        bool | None,
+        typer.Option(
+            "--fault-ageing/--no-fault-ageing",
+            help="With the age-aware NNFM(0) and strength-aware faulty models, an age-aware "
+            "twin of each faulty model, which takes over with it; while a fault is present, "
+            "the diagnosis estimates the chamber age from them. [default: "
+            f"{'on' if D.FAULT_AGEING else 'off'}]",
+            show_default=False,
+        ),
+    ] = None,
     fault_models: FaultModelsOpt = None,
     outputs: Annotated[
         str | None,
@@ -245,10 +256,10 @@ def train(
         raise ValueError("--holdout applies with --fault-effects (a plant's bank)")
     if mapping is not None and data is None:
         raise ValueError("--mapping applies to the files of --data")
-    if data is not None and (reference_ageing or age_handover is not None):
+    if data is not None and (reference_ageing or age_handover is not None or fault_ageing):
         raise ValueError(
-            "--reference-ageing and --age-handover apply to simulated records: a plant's "
-            "records train no age-aware NNFM(0)"
+            "--reference-ageing, --age-handover and --fault-ageing apply to simulated records: "
+            "a plant's records train no age-aware models"
         )
     n_models = 1 + len(parse_faults(faults))
     model, records = training_settings(
@@ -267,6 +278,7 @@ def train(
         reference_pressure_taps=reference_pressure_taps,
         reference_ageing=reference_ageing,
         age_handover=age_handover,
+        fault_ageing=fault_ageing,
         fault_models=fault_models,
         duration_s=duration,
         excitations=None

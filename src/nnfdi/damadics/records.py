@@ -22,6 +22,7 @@ from nnfdi.damadics.faults import STRENGTH_GRID, FaultProfile, fault_info
 from nnfdi.damadics.inputs import InputSignals, dgen_inputs
 from nnfdi.damadics.simulator import simulate
 from nnfdi.schema import (
+    CHAMBER_AGE_COLUMN,
     KNOWN_OUTPUTS,
     OUTPUT_COLUMNS,
     PRESSURE_COLUMN,
@@ -328,6 +329,7 @@ def graded_fault_records(
     strengths=STRENGTH_GRID,
     ramp: bool = True,
     purpose: str = "train",
+    aged: bool = False,
 ) -> list[pd.DataFrame]:
     """Records for a strength-aware model of fault ``fault_number``.
 
@@ -350,12 +352,20 @@ def graded_fault_records(
         Add the ramp segment.
     purpose : {"train", "calibrate", "test"}
         Selects disjoint seeds.
+    aged : bool, default False
+        Records for an age-aware model (``NARXModel(age_input=True)``): each
+        segment is of a plant held at one chamber age
+        (``simulate(held_gas_ratio=...)``), the ages of all the segments
+        evenly spaced over [0, ``AGEING_MAX_AGE``] and dealt to them in an
+        order drawn from the records' seed, and a ``chamber_age`` column. The
+        records have the young plant's seeds, and so its inputs.
 
     Returns
     -------
     list of DataFrame
         One per segment, columns ``t, CV, P1, P2, T1, X, F, Ps, strength`` (the
-        unsigned strength fs(t)), the start-up of each segment dropped.
+        unsigned strength fs(t)), and ``chamber_age`` with ``aged``, the
+        start-up of each segment dropped.
     """
     settings = settings or RecordSettings()
     info = fault_info(fault_number)
@@ -374,15 +384,33 @@ def graded_fault_records(
     profiles = [FaultProfile(info.label, s, onset_s=0.0) for s in levels]
     if ramp:
         profiles.append(FaultProfile(info.label, 1.0, onset_s=0.0, ramp_s=segment_s))
+    ages = None
+    if aged:
+        from nnfdi.damadics.simulator import gas_ratio_at_age
+
+        n_records = len(profiles) * len(settings.excitations)
+        ages = np.linspace(0.0, D.AGEING_MAX_AGE, n_records)
+        # the order of the ages has a seed of its own (index 998: no record's)
+        shuffle = np.random.default_rng(record_seed(settings.random_state, fault_number,
+                                                    purpose, 998))  # fmt: skip
+        ages = ages[shuffle.permutation(n_records)]
     out = []
     for index, kind in enumerate(settings.excitations):
         for j, profile in enumerate(profiles):
+            # the aged plant's records share the young ones' seeds, and so their inputs: an
+            # age-aware model then has the young model's pressure predictors, which the
+            # streaming kernel's history holds across the handover
             seed = record_seed(settings.random_state, fault_number, purpose, 1000 * (index + 1) + j)
-            df = _record(settings, kind, segment_s, [profile], seed)
+            age = None if ages is None else float(ages[index * len(profiles) + j])
+            held = None if age is None else float(gas_ratio_at_age(age))
+            df = _record(settings, kind, segment_s, [profile], seed, held_gas_ratio=held)
             df[STRENGTH_COLUMN] = profile.strength_at(df["t"].to_numpy())
+            if age is not None:
+                df[CHAMBER_AGE_COLUMN] = age
             df.attrs.update(
                 {"excitation": kind, "fault_number": fault_number, "seed": seed,
-                 "strength": "ramp" if profile.ramp_s else profile.strength}
+                 "strength": "ramp" if profile.ramp_s else profile.strength,
+                 **({} if age is None else {"chamber_age": age})}
             )  # fmt: skip
             out.append(df)
     return out

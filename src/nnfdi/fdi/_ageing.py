@@ -12,12 +12,16 @@ does not move the estimate:
   over a few candidate ages;
 - it only grows, and by at most ``max_step`` per period: DABLib's chamber only ages, at
   about a quarter of that rate under DGen's inputs;
-- a period in which one of NNFM(0)'s residuals exceeds its threshold, or with fewer than
-  half of its samples decided (data quality), leaves the estimate where it is.
+- a period with fewer than half of its samples decided (data quality) leaves the estimate
+  where it is, and so does a period in which one of NNFM(0)'s residuals exceeds its
+  threshold, unless the bank has age-aware faulty models (``ModelBank.fault_ageing_models``):
+  then the candidate age is the one at which the best of them, at the best strength of the
+  grid, fits the period best, so that the estimate goes on while a fault is present.
 
 With an ``age_handover`` (``ModelBank.age_handover``), the bank's own NNFM(0), trained on
 the young plant, decides until the estimate reaches it; from then on the ageing model at
-the estimate does, with thresholds of its own (``aged_thresholds`` of the calibration).
+the estimate does, with thresholds of its own (``aged_thresholds`` of the calibration), and
+so do the age-aware faulty models at the estimate.
 
 The batch decision (:meth:`ChamberAgeTracker.track`) and the monitor (its streaming twin in
 ``_monitor``) make the same choices from the same samples.
@@ -92,6 +96,7 @@ class ChamberAgeTracker:
         self.n_candidates = int(n_candidates)
         self.history = int(bank.max_lag)
         self._i0 = bank.index_of(0)
+        self._faulty_at = {}
 
     def candidates(self, age):
         """The ages tried after a period whose estimate was ``age``."""
@@ -124,8 +129,16 @@ class ChamberAgeTracker:
         ok = np.all(np.isfinite(r0), axis=1)
         aged = self.bank.aged(age)
         limit = self.scale if aged else self.young_scale
-        if 2 * int(ok.sum()) < self.n_update or np.any(np.abs(r0[ok]) > limit):
+        if 2 * int(ok.sum()) < self.n_update:
             return age, None
+        if np.any(np.abs(r0[ok]) > limit):
+            if not self.bank.fault_ageing_models:
+                return age, None
+            ages = self.candidates(age)
+            costs = [self._faulty_cost(float(a), U, Y, ok) for a in ages]
+            if not np.all(np.isfinite(costs)):
+                return age, None
+            return float(ages[int(np.argmin(costs))]), None
         ages = self.candidates(age)
         # once the ageing model decides, the current age's cost comes from the residuals the
         # decision used; each other candidate is the ageing model alone, which evaluates
@@ -145,6 +158,24 @@ class ChamberAgeTracker:
             return float(ages[best]), None  # the young plant's NNFM(0) stays
         return float(ages[best]), buffers[best]
 
+    def _faulty_cost(self, age, U, Y, ok):
+        """The smallest mean scaled squared residual over the period of an age-aware faulty
+        model at ``age``, over the models and the strengths of the grid."""
+        evaluator = self._faulty_at.get(age)
+        if evaluator is None:
+            bank = self.bank
+            networks = [model.at_age(age).at_strength(float(g))
+                        for model in bank.fault_ageing_models.values()
+                        for g in bank.strength_grid]  # fmt: skip
+            evaluator = NARXEvaluator(networks)
+            if len(self._faulty_at) >= 8:  # consecutive periods share candidates
+                self._faulty_at.pop(next(iter(self._faulty_at)))
+            self._faulty_at[age] = evaluator
+        n = len(ok)
+        r = Y[-n:, None, :] - evaluator.estimates(U, Y, "series-parallel")[-n:]
+        costs = np.mean(np.sum((r[ok] / self.scale) ** 2, axis=-1), axis=0)
+        return float(np.min(costs))
+
     def track(self, U, Y, residuals, initial_age=0.0):
         """The estimate over a whole record, and NNFM(0)'s residuals at it.
 
@@ -155,7 +186,8 @@ class ChamberAgeTracker:
             where samples are missing).
         residuals : ndarray of shape (n_samples, n_models, [n_grid,] n_outputs)
             The bank's residuals at age 0, NaN where no decision is made;
-            NNFM(0)'s are replaced in place by its residuals at the estimate.
+            NNFM(0)'s are replaced in place by its residuals at the estimate,
+            and so are those of every model with age-aware faulty models.
         initial_age : float in [0, 1], default 0.0
             The estimate of the first period.
 
@@ -172,12 +204,19 @@ class ChamberAgeTracker:
 
         def decide_at(age, lo):
             """NNFM(0)'s residuals of the period from ``lo`` at ``age``, where the bank's own
-            (the young plant's NNFM(0), or the ageing model at age 0) are not those."""
+            (the young plant's NNFM(0), or the ageing model at age 0) are not those; with
+            age-aware faulty models, every model's."""
             if age == 0.0 or not self.bank.aged(age):
                 return
             hi = min(lo + self.n_update, n)
+            undecided = np.isnan(own[lo:hi, 0])
+            if self.bank.fault_ageing_models:
+                r = self.bank_residuals_at(age, U, Y, lo, hi)
+                r[undecided] = np.nan
+                residuals[lo:hi] = r
+                return
             r0 = self.residuals_at(age, U, Y, lo, hi)
-            r0[np.isnan(own[lo:hi, 0])] = np.nan
+            r0[undecided] = np.nan
             residuals[lo:hi, self._i0] = r0[:, None, :] if residuals.ndim == 4 else r0
 
         decide_at(age, 0)
@@ -201,6 +240,15 @@ class ChamberAgeTracker:
         start = max(lo - self.history, 0)
         est = evaluator.estimates(U[start:hi], Y[start:hi], "series-parallel")
         return Y[lo:hi] - est[lo - start :, 0]
+
+    def bank_residuals_at(self, age, U, Y, lo, hi):
+        """Every model's residuals at ``age`` for the samples ``lo:hi``, per strength of the
+        grid: those of ``ModelBank.at_age``, which the monitor's kernel computes once the
+        age's parameters are written into it."""
+        start = max(lo - self.history, 0)
+        bank = self.bank.at_age(age)
+        est = bank._grid_estimates(U[start:hi], Y[start:hi], "series-parallel")
+        return Y[lo:hi, None, None, :] - est[lo - start :]
 
 
 def _check_scale(scale, name):
@@ -271,9 +319,12 @@ class AgeStream:
         if new == self.age:
             return None
         self.age = new
-        if alone is None:
-            return None  # before the handover: the young plant's NNFM(0) stays
-        return tracker.bank._age_parameters(alone)
+        bank = tracker.bank
+        if not bank.aged(new):
+            return None  # before the handover: the young plant's models stay
+        if alone is None or bank.fault_ageing_models:
+            return bank.age_parameters(new)
+        return bank._age_parameters(alone)
 
     def state_arrays(self):
         """The state as arrays: ``(scalars, values, r0)``, scalars ``[age, count]``."""

@@ -28,9 +28,10 @@ BANK_FORMAT = "nnfdi-model-bank"
 #: Newest version of the bank format (2: strength-aware models and their ``strength_grid``;
 #: 3: models of any outputs, ``outputs`` and ``feedback_outputs`` in their parameters; 4: an
 #: age-aware NNFM(0), ``ageing_model``, in place of NNFM(0); 5: an ageing model that takes
-#: over from NNFM(0) at ``age_handover``). A bank is written in the oldest version that holds
-#: it. Files of every version from 1 are read (1 and 2: models of X and F).
-BANK_FORMAT_VERSION = 5
+#: over from NNFM(0) at ``age_handover``; 6: age-aware faulty models, ``fault_ageing_models``).
+#: A bank is written in the oldest version that holds it. Files of every version from 1 are
+#: read (1 and 2: models of X and F).
+BANK_FORMAT_VERSION = 6
 
 _JSON_NAME = "bank.json"
 _NPZ_NAME = "arrays.npz"
@@ -77,6 +78,13 @@ def write_bank(bank, path):
             "model": d["meta"],
             "age_handover": float(bank.age_handover),
         }
+    fault_ageing = []
+    for f, model in sorted(getattr(bank, "fault_ageing_models", {}).items()):
+        d = model.to_dict()
+        prefix = f"fault_ageing{int(f)}/"
+        for name, arr in d["arrays"].items():
+            arrays[prefix + name] = arr
+        fault_ageing.append({"fault_number": int(f), "array_prefix": prefix, "model": d["meta"]})
     calibration = _encode(bank.calibration, arrays, "calibration", "calibration")
     index = {}
     for name, arr in arrays.items():
@@ -89,7 +97,9 @@ def write_bank(bank, path):
         "format": BANK_FORMAT,
         # a bank is written in the oldest version that holds it, readable by the nnfdi that
         # wrote that version: 3 without an age-aware NNFM(0), 4 when it replaces NNFM(0)
-        "format_version": 3 if ageing is None else (4 if bank.age_handover == 0 else 5),
+        "format_version": 6
+        if fault_ageing
+        else (3 if ageing is None else (4 if bank.age_handover == 0 else 5)),
         "created_by": _creator(),
         "residual_mode": bank.residual_mode,
         "strength_grid": None
@@ -99,6 +109,7 @@ def write_bank(bank, path):
         "calibration": calibration,
         "models": models_meta,
         **({} if ageing is None else {"ageing_model": ageing}),
+        **({"fault_ageing_models": fault_ageing} if fault_ageing else {}),
         "arrays": index,
     }
     text = json.dumps(doc, indent=1, allow_nan=False)
@@ -166,6 +177,12 @@ def read_bank(path, bank_class):
             arrs = {n[len(prefix) :]: a for n, a in arrays.items() if n.startswith(prefix)}
             handover = float(ageing.get("age_handover", 0.0))
             ageing = NARXModel.from_dict({"meta": ageing["model"], "arrays": arrs})
+        fault_ageing = {}
+        for entry in doc.get("fault_ageing_models", []):
+            prefix = entry["array_prefix"]
+            arrs = {n[len(prefix) :]: a for n, a in arrays.items() if n.startswith(prefix)}
+            model = NARXModel.from_dict({"meta": entry["model"], "arrays": arrs})
+            fault_ageing[int(entry["fault_number"])] = model
         return bank_class(
             models,
             residual_mode=doc["residual_mode"],
@@ -174,6 +191,7 @@ def read_bank(path, bank_class):
             strength_grid=doc.get("strength_grid"),
             ageing_model=ageing,
             **({} if ageing is None else {"age_handover": handover}),
+            **({"fault_ageing_models": fault_ageing} if fault_ageing else {}),
         )
     except (KeyError, TypeError, ValueError, AttributeError, IndexError) as e:
         if isinstance(e, BankFormatError):

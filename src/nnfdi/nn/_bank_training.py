@@ -71,6 +71,23 @@ def _ageing_records_of(fault_number, records):
     return records()
 
 
+def fault_ageing_key(fault_number) -> str:
+    """The key of the task and result of an age-aware faulty model."""
+    return f"{AGEING}:{int(fault_number)}"
+
+
+def _fault_ageing_number(key):
+    """The fault number of an age-aware faulty model's key, or None for any other key."""
+    if isinstance(key, str) and key.startswith(AGEING + ":"):
+        return int(key.partition(":")[2])
+    return None
+
+
+def _fault_ageing_records_of(fault_number, records, fault):
+    """``records_for`` of the age-aware model of fault ``fault``."""
+    return records(fault)
+
+
 def _records_of(records_for, fault_number):
     """``records_for`` as the task of one model takes it.
 
@@ -121,6 +138,9 @@ class BankPlan:
         ``age_handover`` (its task is keyed ``AGEING``).
     age_handover : float
         The bank's ``age_handover`` (0 without such a model).
+    fault_ageing_records : callable or None
+        ``fault_ageing_records(fault_number)``: the records of the age-aware
+        model of that fault (tasks keyed :func:`fault_ageing_key`).
     """
 
     records_for: object
@@ -132,11 +152,17 @@ class BankPlan:
     strength_grid: object = None
     ageing_records: object = None
     age_handover: float = 0.0
+    fault_ageing_records: object = None
 
     def records_of(self, key):
-        """The ``records_for`` of the task ``key`` (a fault number or ``AGEING``)."""
+        """The ``records_for`` of the task ``key`` (a fault number, ``AGEING`` or the key of an
+        age-aware faulty model)."""
         if key == AGEING:
             return functools.partial(_ageing_records_of, records=self.ageing_records)
+        fault = _fault_ageing_number(key)
+        if fault is not None:
+            return functools.partial(_fault_ageing_records_of, records=self.fault_ageing_records,
+                                     fault=fault)  # fmt: skip
         return _records_of(self.records_for, key)
 
     def campaign_tasks(self, prefix: str = "") -> list:
@@ -169,7 +195,7 @@ class BankPlan:
         results : iterable of tuple
             What each task returned (:meth:`campaign_tasks`).
         """
-        by_number = {r[0] if r[0] == AGEING else int(r[0]): r for r in results}
+        by_number = {r[0] if isinstance(r[0], str) else int(r[0]): r for r in results}
         missing = [_task_label(f) for f, _, _ in self.models if f not in by_number]
         if missing:
             raise ValueError(f"no result for the model(s) {', '.join(missing)}")
@@ -186,14 +212,24 @@ class BankPlan:
             ageing = NARXModel.from_dict(by_number[AGEING][1])
             settings = {**settings, "ageing_model": by_number[AGEING][2]}
         handover = self.age_handover if AGEING in by_number else 0.0
+        fault_ageing = {}
+        for key, (_, mdict, ds) in by_number.items():
+            fault = _fault_ageing_number(key)
+            if fault is not None:
+                fault_ageing[fault] = NARXModel.from_dict(mdict)
+                settings = {**settings, "fault_ageing_models": {
+                    **settings.get("fault_ageing_models", {}), str(fault): ds}}  # fmt: skip
         return ModelBank(models, residual_mode=self.residual_mode, settings=settings,
                          strength_grid=self.strength_grid, ageing_model=ageing,
-                         age_handover=handover)  # fmt: skip
+                         age_handover=handover, fault_ageing_models=fault_ageing)  # fmt: skip
 
 
 def _task_label(key):
-    """The label of a model's task: its fault label, or that of the age-aware NNFM(0)."""
-    return "fault-free, age-aware" if key == AGEING else fault_label(key)
+    """The label of a model's task: its fault label, and whether it is age-aware."""
+    if key == AGEING:
+        return "fault-free, age-aware"
+    fault = _fault_ageing_number(key)
+    return fault_label(key) if fault is None else f"{fault_label(fault)}, age-aware"
 
 
 def _train_on_campaign(plan, jobs, scheduler, cache, progress):
@@ -299,6 +335,7 @@ def train_bank(
     reference_ageing=False,
     ageing_records=None,
     age_handover=D.AGE_HANDOVER,
+    fault_ageing_records=None,
     fractions=(0.7, 0.15, 0.15),
     lm_params=None,
     residual_mode="series-parallel",
@@ -362,6 +399,14 @@ def train_bank(
         ``age_handover``.
     age_handover : float in [0, 1], default ``nnfdi.defaults.AGE_HANDOVER``
         The bank's ``age_handover`` when ``ageing_records`` is given.
+    fault_ageing_records : callable or None
+        With ``ageing_records`` and ``strength_input``:
+        ``fault_ageing_records(fault_number) -> list of DataFrame`` (picklable
+        when ``jobs > 1``), records of plants of many chamber ages with
+        ``strength`` and ``chamber_age`` columns. Each faulty model then has
+        an age-aware twin (``NARXModel(age_input=True)``, the same settings
+        and seed) in the bank's ``fault_ageing_models``, which takes over
+        with the age-aware NNFM(0).
     fractions : sequence of float, default (0.7, 0.15, 0.15)
         Contiguous train / validation / test split of each record.
     lm_params : dict or None
@@ -427,8 +472,8 @@ def train_bank(
 def _plan(records_for, fault_numbers, strengths, hidden_layer_sizes, outputs, feedback_outputs,
           input_lags, output_lags, separate_outputs, flow_from_position, pressure_taps,
           n_restarts, combine_restarts, overrides, strength_input, strength_grid,
-          reference_ageing, ageing_records, age_handover, fractions, lm_params, residual_mode,
-          settings, random_state) -> BankPlan:  # fmt: skip
+          reference_ageing, ageing_records, age_handover, fault_ageing_records, fractions,
+          lm_params, residual_mode, settings, random_state) -> BankPlan:  # fmt: skip
     """:func:`plan_bank` of all of :func:`train_bank`'s settings."""
     fault_numbers = [int(f) for f in fault_numbers]
     if not fault_numbers:
@@ -475,6 +520,13 @@ def _plan(records_for, fault_numbers, strengths, hidden_layer_sizes, outputs, fe
     if ageing_records is not None and not (reference_ageing and callable(ageing_records)):
         raise ValueError("ageing_records must be a callable, and needs reference_ageing=True")
     handing_over = ageing_records is not None
+    if fault_ageing_records is not None and not (
+        handing_over and strength_input and callable(fault_ageing_records)
+    ):
+        raise ValueError(
+            "fault_ageing_records must be a callable, and needs ageing_records and "
+            "strength_input=True"
+        )
     if handing_over:
         from .bank import _check_age
 
@@ -501,12 +553,18 @@ def _plan(records_for, fault_numbers, strengths, hidden_layer_sizes, outputs, fe
         i0 = fault_numbers.index(0)
         young = tasks[i0][1]
         tasks.insert(i0 + 1, (AGEING, {**young, "strength_input": True}, tuple(fractions)))
+    if fault_ageing_records is not None:
+        # each faulty model's age-aware twin has its settings and seed, and the age after the
+        # strength as its last input
+        tasks += [(fault_ageing_key(f), {**p, "age_input": True}, fr)
+                  for f, p, fr in list(tasks) if isinstance(f, int) and f != 0]  # fmt: skip
     training = {
         **{k: (list(v) if isinstance(v, tuple) else v) for k, v in base.items()},
         "overrides": {str(f): dict(o) for f, o in sorted(overrides.items())},
         "strength_input": bool(strength_input),
         **({"reference_ageing": True} if reference_ageing else {}),
         **({"age_handover": age_handover} if handing_over else {}),
+        **({"fault_ageing": True} if fault_ageing_records is not None else {}),
         "fractions": [float(x) for x in fractions],
         "random_state": int(random_state),
         "seeds": {str(f): derive_seed(random_state, f) for f in fault_numbers},
@@ -523,4 +581,5 @@ def _plan(records_for, fault_numbers, strengths, hidden_layer_sizes, outputs, fe
         strength_grid=strength_grid if strength_input else None,
         ageing_records=ageing_records,
         age_handover=age_handover if handing_over else 0.0,
+        fault_ageing_records=fault_ageing_records,
     )

@@ -29,6 +29,7 @@ from ._regressors import (
     _max_lag,
     _n_regressors,
     _network_inputs,
+    _record_age,
     _record_strength,
     _regressors_of,
     check_outputs,
@@ -105,6 +106,11 @@ class NARXModel(ParamsMixin):
         gives the ordinary model at one strength (the strength folded into
         the first layer's biases), which the bank evaluates at every
         strength of its grid.
+    age_input : bool, default False
+        With ``strength_input``, an age-aware model of a faulty behaviour:
+        every network also takes the chamber age (the records'
+        ``chamber_age`` column, in [0, 1]) after the strength. ``at_age``
+        gives the strength-aware model of a plant of one age.
     epochs, goal, max_fail, min_grad, mu, mu_dec, mu_inc, mu_max
         Levenberg-Marquardt parameters (see ``MLPRegressorLM``).
     random_state : int >= 0 or None, default 0
@@ -172,6 +178,7 @@ class NARXModel(ParamsMixin):
         "n_restarts",
         "combine_restarts",
         "strength_input",
+        "age_input",
         *LM_DEFAULTS,
         "random_state",
     )
@@ -189,6 +196,7 @@ class NARXModel(ParamsMixin):
         n_restarts=D.N_RESTARTS,
         combine_restarts=D.COMBINE_RESTARTS,
         strength_input=False,
+        age_input=False,
         epochs=1000,
         goal=0.0,
         max_fail=6,
@@ -210,6 +218,7 @@ class NARXModel(ParamsMixin):
         self.n_restarts = n_restarts
         self.combine_restarts = combine_restarts
         self.strength_input = strength_input
+        self.age_input = age_input
         self.epochs = epochs
         self.goal = goal
         self.max_fail = max_fail
@@ -241,6 +250,10 @@ class NARXModel(ParamsMixin):
             raise ValueError(
                 f"parameter 'strength_input' must be a bool, got {self.strength_input!r}"
             )
+        if not isinstance(self.age_input, (bool, np.bool_)):
+            raise ValueError(f"parameter 'age_input' must be a bool, got {self.age_input!r}")
+        if self.age_input and not self.strength_input:
+            raise ValueError("age_input=True needs strength_input=True")
         _check_taps(self.pressure_taps)
         if not (_is_int(self.n_restarts) and self.n_restarts >= 1):
             raise ValueError(f"parameter 'n_restarts' must be an int >= 1, got {self.n_restarts!r}")
@@ -289,7 +302,8 @@ class NARXModel(ParamsMixin):
         ----------
         records : DataFrame or list of DataFrame
             Training records (columns ``CV, P1, P2, T1``, the outputs, and
-            ``strength`` for a strength-aware model).
+            ``strength`` for a strength-aware model, and ``chamber_age`` for an
+            age-aware one).
         val_records : DataFrame, list of DataFrame or None
             Validation records for early stopping.
 
@@ -301,13 +315,13 @@ class NARXModel(ParamsMixin):
         outputs, nb = check_outputs(self.outputs, self.feedback_outputs)
         taps = int(self.pressure_taps)
         coef = fit_pressure_predictor(records, taps) if taps else None
-        graded = bool(self.strength_input)
-        Phi, T, _ = _regressors_of(records, il, ol, coef, graded, outputs, nb)
+        graded, aged = bool(self.strength_input), bool(self.age_input)
+        Phi, T, _ = _regressors_of(records, il, ol, coef, graded, outputs, nb, aged)
         if Phi.shape[0] == 0:
             raise ValueError("the training records are too short for the lags")
         Pv = Tv = None
         if val_records is not None and len(_as_record_list(val_records)) > 0:
-            Pv, Tv, _ = _regressors_of(val_records, il, ol, coef, graded, outputs, nb)
+            Pv, Tv, _ = _regressors_of(val_records, il, ol, coef, graded, outputs, nb, aged)
             if Pv.shape[0] == 0:
                 Pv = Tv = None
         if self.separate_outputs:
@@ -362,7 +376,8 @@ class NARXModel(ParamsMixin):
         """Regressors and targets of records as this model sees them.
 
         ``build_regressors`` with the model's lags and pressure predictors,
-        and the records' strength as the last column of a strength-aware model.
+        and the records' strength as the last column of a strength-aware model
+        (followed by the chamber age for an age-aware one).
 
         Returns
         -------
@@ -378,6 +393,7 @@ class NARXModel(ParamsMixin):
             bool(self.strength_input),
             self.outputs_,
             self.n_feedback_,
+            bool(self.age_input),
         )
 
     def evaluator(self) -> NARXEvaluator:
@@ -448,6 +464,11 @@ class NARXModel(ParamsMixin):
 
     def _graded_predict(self, record, mode, start):
         self._check_fitted()
+        if self.age_input:
+            age = _record_age(record)
+            if not (age.size and np.all(age == age[0])):
+                raise ValueError("an age-aware model predicts at one chamber age; use at_age(age)")
+            return self.at_age(float(age[0])).predict(record, mode, start)
         theta = _record_strength(record)
         if theta.size and np.all(theta == theta[0]):
             return self.at_strength(float(theta[0])).predict(record, mode, start)
@@ -479,18 +500,47 @@ class NARXModel(ParamsMixin):
         self._check_fitted()
         if not self.strength_input:
             raise ValueError("at_strength needs a strength-aware model (strength_input=True)")
+        if self.age_input:
+            raise ValueError("an age-aware model needs its age first: at_age(age).at_strength(...)")
         s = float(strength)
         if not 0.0 <= s <= 1.0:
             raise ValueError(f"strength must be in [0, 1], got {strength!r}")
-        params = self.get_params()
-        params["strength_input"] = False
-        column = self.n_regressors_
-        nets = [fix_input(net, column, s) for net in self.networks_]
-        model = NARXModel(**params)._set_networks(
+        return self._fold(self.n_regressors_, s, strength_input=False)
+
+    def _fold(self, column, value, **changed):
+        """This model with input ``column`` held at ``value`` (``fix_input``), its parameters
+        ``changed``."""
+        nets = [fix_input(net, column, value) for net in self.networks_]
+        model = NARXModel(**{**self.get_params(), **changed})._set_networks(
             nets, self.input_lags_, self.output_lags_, self.pressure_predictor_
         )
         model.restart_mse_ = self.restart_mse_
         return model
+
+    def at_age(self, age) -> NARXModel:
+        """The strength-aware model of the faulty behaviour of a plant of one chamber age.
+
+        Parameters
+        ----------
+        age : float in [0, 1]
+            Chamber age (``nnfdi.damadics.simulator.chamber_age``).
+
+        Returns
+        -------
+        NARXModel
+            A strength-aware model (``age_input=False``) whose networks compute
+            exactly what this model's networks compute with the age input at
+            ``age``; its layout is that of a strength-aware model of the same
+            structure.
+        """
+        self._check_fitted()
+        if not self.age_input:
+            raise ValueError("at_age needs an age-aware model (age_input=True)")
+        a = float(age)
+        if not 0.0 <= a <= 1.0:
+            raise ValueError(f"age must be in [0, 1], got {age!r}")
+        # the age comes after the strength
+        return self._fold(self.n_regressors_ + 1, a, age_input=False)
 
     def mse(self, records, mode="series-parallel"):
         """Mean squared error of the estimates over records and all outputs.
@@ -538,6 +588,7 @@ class NARXModel(ParamsMixin):
         params["n_restarts"] = int(params["n_restarts"])
         params["combine_restarts"] = str(params["combine_restarts"])
         params["strength_input"] = bool(params["strength_input"])
+        params["age_input"] = bool(params["age_input"])
         for k in LM_DEFAULTS:
             v = params[k]
             params[k] = int(v) if _is_int(v) else float(v)
@@ -600,6 +651,11 @@ class NARXModel(ParamsMixin):
                 raise ValueError("the pressure predictor does not match pressure_taps")
         position = bool(params.get("flow_from_position", False))
         graded = int(bool(params.get("strength_input", False)))
+        # files written before the age input held none
+        params["age_input"] = bool(params.get("age_input", False))
+        graded += int(params["age_input"])
+        if params["age_input"] and not params.get("strength_input", False):
+            raise ValueError("an age-aware model needs strength_input")
         if position and len(nets) != len(outputs):
             raise ValueError("a flow_from_position model has one network per output")
         for k, net in enumerate(nets):

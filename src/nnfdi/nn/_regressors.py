@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from nnfdi.schema import INPUT_COLUMNS, KNOWN_OUTPUTS, OUTPUT_COLUMNS, STRENGTH_COLUMN
+from nnfdi.schema import (
+    CHAMBER_AGE_COLUMN,
+    INPUT_COLUMNS,
+    KNOWN_OUTPUTS,
+    OUTPUT_COLUMNS,
+    STRENGTH_COLUMN,
+)
 
 from ._estimator import _is_int
 
@@ -370,30 +376,36 @@ def split_records(records, fractions=(0.7, 0.15, 0.15)):
     return train, val, test
 
 
-def _record_strength(record):
+def _record_strength(record, column=STRENGTH_COLUMN, what="a strength-aware model",
+                     meaning="the unsigned fault strength"):  # fmt: skip
     cols = getattr(record, "columns", None)
-    if cols is None or STRENGTH_COLUMN not in cols:
-        raise ValueError(
-            f"a strength-aware model needs the record column {STRENGTH_COLUMN!r} "
-            "(the unsigned fault strength)"
-        )
-    theta = record[STRENGTH_COLUMN].to_numpy(dtype=np.float64)
+    if cols is None or column not in cols:
+        raise ValueError(f"{what} needs the record column {column!r} ({meaning})")
+    theta = record[column].to_numpy(dtype=np.float64)
     if not np.all(np.isfinite(theta)) or np.any((theta < 0) | (theta > 1)):
-        raise ValueError(f"column {STRENGTH_COLUMN!r} must be finite and in [0, 1]")
+        raise ValueError(f"column {column!r} must be finite and in [0, 1]")
     return theta
 
 
-def _regressors_of(records, il, ol, coef, graded, outputs=OUTPUT_COLUMNS, n_feedback=2):
-    """``build_regressors``, with the strength appended as the last column when graded."""
+def _record_age(record):
+    return _record_strength(record, CHAMBER_AGE_COLUMN, "an age-aware model", "the chamber age")
+
+
+def _regressors_of(records, il, ol, coef, graded, outputs=OUTPUT_COLUMNS, n_feedback=2,
+                   aged=False):  # fmt: skip
+    """``build_regressors``, with the strength appended as the last column when graded, and
+    the chamber age after it when ``aged``."""
     Phi, T, idx = build_regressors(records, il, ol, coef, outputs, outputs[:n_feedback])
     if not graded:
         return Phi, T, idx
     recs = _as_record_list(records)
-    theta = np.empty(Phi.shape[0])
+    readers = [_record_strength, _record_age] if aged else [_record_strength]
+    extra = np.empty((Phi.shape[0], len(readers)))
     for i, rec in enumerate(recs):
         sel = idx[:, 0] == i
-        theta[sel] = _record_strength(rec)[idx[sel, 1]]
-    return np.column_stack([Phi, theta]), T, idx
+        for k, read in enumerate(readers):
+            extra[sel, k] = read(rec)[idx[sel, 1]]
+    return np.column_stack([Phi, extra]), T, idx
 
 
 def _network_inputs(Phi, T, k, position):

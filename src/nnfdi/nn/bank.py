@@ -115,6 +115,13 @@ class ModelBank:
         the NNFM(0) of ``models``, trained on the young plant; from it, the
         ageing model at the plant's age. With 0, the bank's NNFM(0) is the
         ageing model at age 0 (that of ``models`` is replaced).
+    fault_ageing_models : dict of int to NARXModel, optional
+        With an ``ageing_model``, age-aware faulty models: for a fault number
+        of a strength-aware model of ``models``, a ``NARXModel(strength_input=True,
+        age_input=True)`` of the same structure, trained on plants of many
+        chamber ages. From ``age_handover`` on, :meth:`at_age` gives that
+        fault's model at the plant's age, as it gives NNFM(0)'s; the decision
+        block also estimates the age from them while a fault is present.
 
     Attributes
     ----------
@@ -128,6 +135,8 @@ class ModelBank:
         Which models are strength-aware.
     ageing_model : NARXModel or None
     age_handover : float
+    fault_ageing_models : dict of int to NARXModel
+        Empty without age-aware faulty models.
 
     Notes
     -----
@@ -147,6 +156,7 @@ class ModelBank:
         strength_grid=None,
         ageing_model=None,
         age_handover=0.0,
+        fault_ageing_models=None,
     ):
         models = list(models)
         if not models:
@@ -192,6 +202,11 @@ class ModelBank:
                     "the ageing model must have NNFM(0)'s structure (layers, lags, outputs, "
                     "pressure taps and restarts) to take over from it"
                 )
+        self.fault_ageing_models = self._check_fault_ageing(models, nums, fault_ageing_models)
+        if self.age_handover == 0.0:
+            for f, model in self.fault_ageing_models.items():
+                i = nums.index(f)
+                models[i] = replace(models[i], model=model.at_age(0.0))
         virtual, columns = [], []
         for bm, graded in zip(models, self.graded, strict=True):
             if graded:
@@ -206,6 +221,34 @@ class ModelBank:
         self._virtual = virtual
         self._evaluator = NARXEvaluator(virtual)
         self._age_fold = None
+
+    def _check_fault_ageing(self, models, nums, fault_ageing_models):
+        """The age-aware faulty models as a dict, checked against the bank's models."""
+        if not fault_ageing_models:
+            return {}
+        if self.ageing_model is None:
+            raise ValueError("age-aware faulty models need an ageing_model (an age-aware NNFM(0))")
+        out = {}
+        for f, model in dict(fault_ageing_models).items():
+            f = int(f)
+            if f == 0 or f not in nums or not self.graded[nums.index(f)]:
+                raise ValueError(
+                    f"fault_ageing_models: {fault_label(f)} is not a strength-aware faulty "
+                    "model of the bank"
+                )
+            if not isinstance(model, NARXModel) or not model.age_input:
+                raise ValueError(
+                    f"fault_ageing_models: the model of {fault_label(f)} must be a NARXModel "
+                    "with age_input=True"
+                )
+            young = models[nums.index(f)].model.at_strength(0.0)
+            if not _same_layout(young, model.at_age(0.0).at_strength(0.0)):
+                raise ValueError(
+                    f"fault_ageing_models: the model of {fault_label(f)} must have the "
+                    "structure of the bank's model of that fault"
+                )
+            out[f] = model
+        return out
 
     # ------------------------------------------------------------------ description
     def __len__(self):
@@ -299,8 +342,12 @@ class ModelBank:
             model repeats its estimate along the grid (``n_grid`` is 1 for a
             bank without strength-aware models).
         """
-        parallel = self._mode(mode)
         U, Y = record_arrays(record, self.outputs)
+        return self._grid_estimates(U, Y, mode, start)
+
+    def _grid_estimates(self, U, Y, mode=None, start=None):
+        """:meth:`grid_estimates` of a record's arrays (``record_arrays``)."""
+        parallel = self._mode(mode)
         est = self._evaluator.estimates(U, Y, RESIDUAL_MODES[int(parallel)], start)
         return est[:, self._columns, :]
 
@@ -387,7 +434,8 @@ class ModelBank:
         -------
         ModelBank
             The same models and calibration, NNFM(0) the ageing model at
-            ``age``; this bank itself at age 0, and below ``age_handover``.
+            ``age``, and so the faulty models of ``fault_ageing_models``; this
+            bank itself at age 0, and below ``age_handover``.
         """
         if self.ageing_model is None:
             raise ValueError("at_age needs a bank with an ageing_model")
@@ -397,11 +445,15 @@ class ModelBank:
         i0 = self.index_of(0)
         models = list(self.models)
         models[i0] = replace(models[i0], model=self.ageing_model.at_strength(age))
+        for f, model in self.fault_ageing_models.items():
+            i = self.index_of(f)
+            models[i] = replace(models[i], model=model.at_age(age))
         bank = ModelBank(models, residual_mode=self.residual_mode, calibration=self.calibration,
                          settings=self.settings, strength_grid=self.strength_grid)  # fmt: skip
-        # given to the constructor, the ageing model would put NNFM(0) back at age 0
+        # given to the constructor, the ageing models would put the bank back at age 0
         bank.ageing_model = self.ageing_model
         bank.age_handover = self.age_handover
+        bank.fault_ageing_models = self.fault_ageing_models
         return bank
 
     def aged(self, age):
@@ -420,7 +472,8 @@ class ModelBank:
         positions : ndarray of int64
             The entries of the bank kernel's ``fc`` buffer that depend on the
             age: NNFM(0)'s first-layer biases, and with an ``age_handover``
-            every entry in which NNFM(0) and the ageing model differ.
+            every entry in which NNFM(0) and the ageing model differ; the same
+            for the models of ``fault_ageing_models``.
         values : ndarray of float64
             Their values at ``age``: writing them into a copy of this bank's
             ``fc`` gives exactly the buffer of :meth:`at_age`.
@@ -428,9 +481,39 @@ class ModelBank:
         if self.ageing_model is None:
             raise ValueError("age_parameters needs a bank with an ageing_model")
         age = _check_age(age)
+        if self.fault_ageing_models:
+            full = self._all_age_positions()
+            if not self.aged(age):
+                return full, self._evaluator.fc[full]
+            return full, NARXEvaluator(self._aged_virtual(age)).fc[full]
         if not self.aged(age):
             return self._age_parameters(NARXEvaluator([self.models[self.index_of(0)].model]).fc)
         return self._age_parameters(NARXEvaluator([self.ageing_model.at_strength(age)]).fc)
+
+    def _aged_virtual(self, age):
+        """The networks the bank evaluates, of a plant of ``age`` (the handover aside)."""
+        virtual = list(self._virtual)
+        virtual[int(self._columns[self.index_of(0), 0])] = self.ageing_model.at_strength(age)
+        for f, model in self.fault_ageing_models.items():
+            at_age = model.at_age(age)
+            first = int(self._columns[self.index_of(f), 0])
+            for g, strength in enumerate(self.strength_grid):
+                virtual[first + g] = at_age.at_strength(float(strength))
+        return virtual
+
+    def _all_age_positions(self):
+        """The entries of ``fc`` that depend on the age, with age-aware faulty models."""
+        if self._age_fold is None:
+            # an entry equal in this bank and in the bank at ages 0 and 1 is equal at every
+            # age, since each age-dependent entry is linear in the age
+            young = self._evaluator
+            flat = [NARXEvaluator(self._aged_virtual(age)) for age in (0.0, 1.0)]
+            if any(e.fc.shape != young.fc.shape or not np.array_equal(e.ic, young.ic)
+                   for e in flat):  # fmt: skip
+                raise RuntimeError("the age-aware models do not fit the bank's layout")
+            changed = (young.fc != flat[0].fc) | (flat[0].fc != flat[1].fc)
+            self._age_fold = np.flatnonzero(changed)
+        return self._age_fold
 
     def _age_parameters(self, alone_fc):
         """:meth:`age_parameters` from the flattened NNFM(0) alone at that age."""

@@ -124,6 +124,11 @@ class ModelSettings:
         The chamber age from which the age-aware NNFM(0) and its thresholds
         replace NNFM(0), trained on the young plant; 0: the age-aware model is
         NNFM(0) from the start, and no other NNFM(0) is trained.
+    fault_ageing : bool
+        With ``reference_ageing``, an ``age_handover`` above 0 and
+        strength-aware faulty models: each faulty model has an age-aware twin
+        (``ModelBank.fault_ageing_models``), trained on records of plants
+        held at many chamber ages, which takes over with the age-aware NNFM(0).
     """
 
     hidden_layer_sizes: tuple[int, ...] = D.HIDDEN_LAYER_SIZES
@@ -145,6 +150,7 @@ class ModelSettings:
     outputs: tuple[str, ...] = OUTPUT_COLUMNS
     reference_ageing: bool = D.REFERENCE_AGEING
     age_handover: float = D.AGE_HANDOVER
+    fault_ageing: bool = D.FAULT_AGEING
 
     def __post_init__(self):
         from nnfdi.nn import COMBINE_RESTARTS
@@ -164,6 +170,8 @@ class ModelSettings:
         ):
             raise ValueError(f"age_handover must be a real in [0, 1], got {handover!r}")
         object.__setattr__(self, "age_handover", float(handover))
+        if not isinstance(self.fault_ageing, bool):
+            raise ValueError(f"fault_ageing must be a bool, got {self.fault_ageing!r}")
         if self.fault_models not in FAULT_MODELS:
             raise ValueError(
                 f"fault_models must be one of {FAULT_MODELS}, got {self.fault_models!r}"

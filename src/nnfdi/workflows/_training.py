@@ -139,6 +139,11 @@ def _ageing_records(settings: RecordSettings) -> list:
     return ageing_records(settings.for_ageing())
 
 
+def _fault_ageing_records(fault_number: int, settings: RecordSettings) -> list:
+    """An age-aware faulty model's records (a top-level function, so it pickles)."""
+    return graded_fault_records(fault_number, settings, STRENGTH_GRID, aged=True)
+
+
 def _simulated_records(
     fault_number: int, settings: RecordSettings, strengths: dict, ageing: bool = False
 ) -> list:
@@ -297,6 +302,10 @@ def _damadics_arguments(faults, model, records, strengths, data, random_state, m
     if arguments["reference_ageing"] and model.age_handover > 0:
         arguments["ageing_records"] = functools.partial(_ageing_records, records)
         arguments["age_handover"] = model.age_handover
+        if model.fault_ageing and graded:
+            arguments["fault_ageing_records"] = functools.partial(
+                _fault_ageing_records, settings=records
+            )
     return arguments
 
 
@@ -474,6 +483,11 @@ def bank_summary(bank) -> pd.DataFrame:
                 narx, strength = bank.ageing_model, f"age-aware, from age {bank.age_handover:g}"
                 data = bank.settings.get("ageing_model") or {}
         entries.append((m, narx, strength, data))
+        twin = getattr(bank, "fault_ageing_models", {}).get(m.fault_number)
+        if twin is not None:
+            data = (bank.settings.get("fault_ageing_models") or {}).get(str(m.fault_number))
+            entries.append((m, twin, f"{strength}, age-aware from age {bank.age_handover:g}",
+                            data or {}))  # fmt: skip
     for m, narx, strength, data in entries:
         rows.append(
             {
