@@ -11,6 +11,7 @@ CLI can build its options from it.
 
 __all__ = [
     "AGE_CANDIDATES",
+    "AGE_SCORED_FAULTS",
     "AGE_HANDOVER",
     "AGE_MAX_STEP",
     "AGE_UPDATE_S",
@@ -134,6 +135,10 @@ AGE_MAX_STEP = 0.006
 #: Candidate ages per period, from the estimate to AGE_MAX_STEP above it (each costs one
 #: evaluation of NNFM(0) over the period).
 AGE_CANDIDATES = 3
+#: While a fault is present, the faults whose age-aware twins score each candidate age: those
+#: whose models fit the period best at the current age (each costs one evaluation of its twin
+#: over the grid of strengths per candidate).
+AGE_SCORED_FAULTS = 3
 #: The bank also holds an age-aware NNFM(0) (``ModelBank.ageing_model``), trained on records
 #: of plants held at many chamber ages (``nnfdi.damadics.records.ageing_records``), which takes
 #: over from NNFM(0) once the plant has aged to AGE_HANDOVER.

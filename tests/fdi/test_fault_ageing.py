@@ -183,27 +183,43 @@ def test_the_bank_checks_its_age_aware_faulty_models(bank):
 def test_a_faulty_period_moves_the_estimate_to_the_best_faulty_fit(bank):
     record = _faulty_record(3500, onset_s=200.0)
     U, Y = record_arrays(record, bank.outputs)
-    tracker = ChamberAgeTracker(
-        bank, np.array(bank.calibration["fdi"]["aged_thresholds"]["thresholds"])
-    )
+    thresholds = np.array(bank.calibration["fdi"]["aged_thresholds"]["thresholds"])
+    tracker = ChamberAgeTracker(bank, thresholds)
     lo, hi = 1000, 2000
-    r0 = bank.residuals(record)[lo:hi, 0]
+    grid = bank.grid_residuals(record)
+    r0 = grid[lo:hi, 0, 0]
     assert np.any(np.abs(r0) > tracker.young_scale)  # a faulty period
+    fits = tracker.period_fits(grid[lo:hi], r0)
+    np.testing.assert_allclose(
+        fits, np.mean(np.sum((grid[lo:hi] / thresholds) ** 2, axis=-1), axis=0), rtol=1e-12
+    )
     age = 0.1
     window = slice(lo - tracker.history, hi)
-    chosen = tracker.next_age(age, U[window], Y[window], r0)
-    # the cost of each candidate, from the models' own predictions over the record
-    costs = []
-    for a in tracker.candidates(age):
-        best = np.inf
-        for twin in bank.fault_ageing_models.values():
+    ages = tracker.candidates(age)
+
+    def twin_costs(fault):
+        twin = bank.fault_ageing_models[fault]
+        out = []
+        for a in ages:
+            costs = []
             for g in bank.strength_grid:
                 r = (Y - twin.at_age(float(a)).at_strength(float(g)).predict(record))[lo:hi]
-                best = min(best, np.mean(np.sum((r / tracker.scale) ** 2, axis=1)))
-        costs.append(best)
-    assert chosen == tracker.candidates(age)[int(np.argmin(costs))]
-    assert len(set(np.round(costs, 12))) == len(costs)  # the candidates differ
-    # without age-aware faulty models a faulty period leaves the estimate where it is
+                costs.append(np.mean(np.sum((r / thresholds) ** 2, axis=1)))
+            out.append(min(costs))
+        return np.array(out)
+
+    costs = {f: twin_costs(f) for f in (3, 13)}
+    best = np.minimum(costs[3], costs[13])
+    assert len(set(np.round(best, 12))) == len(best)  # the candidates differ
+    chosen = tracker.next_age(age, U[window], Y[window], r0, fits)
+    assert chosen == ages[int(np.argmin(best))]
+    # only the best fitting fault's twin scores the candidates
+    tracker.n_scored = 1
+    first = min((3, 13), key=lambda f: fits[bank.index_of(f)].min())
+    chosen = tracker.next_age(age, U[window], Y[window], r0, lambda: fits)
+    assert chosen == ages[int(np.argmin(costs[first]))]
+    # without the fits, or without age-aware faulty models, a faulty period leaves the estimate
+    assert tracker.next_age(age, U[window], Y[window], r0) == age
     plain = ModelBank(
         bank.models,
         strength_grid=bank.strength_grid,
@@ -211,7 +227,7 @@ def test_a_faulty_period_moves_the_estimate_to_the_best_faulty_fit(bank):
         age_handover=HANDOVER,
     )
     frozen = ChamberAgeTracker(plain, tracker.scale)
-    assert frozen.next_age(age, U[window], Y[window], r0) == age
+    assert frozen.next_age(age, U[window], Y[window], r0, fits) == age
 
 
 def test_monitor_equals_batch_with_a_fault_across_the_handover_and_restarts(bank, tmp_path):

@@ -96,7 +96,8 @@ class ChamberAgeTracker:
         self.n_candidates = int(n_candidates)
         self.history = int(bank.max_lag)
         self._i0 = bank.index_of(0)
-        self._faulty_at = {}
+        self._twins = {}
+        self.n_scored = int(D.AGE_SCORED_FAULTS)
 
     def candidates(self, age):
         """The ages tried after a period whose estimate was ``age``."""
@@ -104,7 +105,7 @@ class ChamberAgeTracker:
         # rounded, so that a sum of steps meets an age such as the bank's handover exactly
         return np.unique(np.minimum(np.round(age + steps, 12), 1.0))
 
-    def next_age(self, age, U, Y, r0):
+    def next_age(self, age, U, Y, r0, fits=None):
         """The estimate after one period.
 
         Parameters
@@ -117,14 +118,43 @@ class ChamberAgeTracker:
         r0 : ndarray of shape (n_update, n_outputs)
             NNFM(0)'s residuals at ``age`` over the period (NaN where no
             decision was made).
+        fits : ndarray of shape (n_models, n_grid) or callable, optional
+            With age-aware faulty models: each model's mean scaled squared
+            residual at each strength over the period's decided samples, as
+            the decision had them (:meth:`period_fits`), or a callable that
+            returns it when it is needed; a period beyond
+            NNFM(0)'s thresholds scores the twins of the ``AGE_SCORED_FAULTS``
+            best fitting faults at each candidate age.
 
         Returns
         -------
         float
         """
-        return self._choose(age, U, Y, r0)[0]
+        return self._choose(age, U, Y, r0, fits)[0]
 
-    def _choose(self, age, U, Y, r0):
+    def period_fits(self, residuals, r0):
+        """:meth:`next_age`'s ``fits`` from the period's residuals of every model.
+
+        Parameters
+        ----------
+        residuals : ndarray of shape (n_update, n_models, n_grid, n_outputs)
+        r0 : ndarray of shape (n_update, n_outputs)
+            NNFM(0)'s, which say which samples were decided.
+
+        Returns
+        -------
+        ndarray of shape (n_models, n_grid)
+        """
+        sums = np.zeros(residuals.shape[1:3])
+        count = 0
+        # sample by sample, in the order in which the monitor adds them up
+        for row, decided in zip(residuals, np.all(np.isfinite(r0), axis=1), strict=True):
+            if decided:
+                sums += np.sum((row / self.scale) ** 2, axis=-1)
+                count += 1
+        return sums / max(count, 1)
+
+    def _choose(self, age, U, Y, r0, fits=None):
         """:meth:`next_age`, and the flattened NNFM(0) at the new age when it changed."""
         ok = np.all(np.isfinite(r0), axis=1)
         aged = self.bank.aged(age)
@@ -132,11 +162,12 @@ class ChamberAgeTracker:
         if 2 * int(ok.sum()) < self.n_update:
             return age, None
         if np.any(np.abs(r0[ok]) > limit):
-            if not self.bank.fault_ageing_models:
+            if not self.bank.fault_ageing_models or fits is None:
                 return age, None
             ages = self.candidates(age)
-            costs = [self._faulty_cost(float(a), U, Y, ok) for a in ages]
-            if not np.all(np.isfinite(costs)):
+            faults = self._best_fitting(fits() if callable(fits) else fits)
+            costs = [min(self._twin_cost(f, float(a), U, Y, ok) for f in faults) for a in ages]
+            if not faults or not np.all(np.isfinite(costs)):
                 return age, None
             return float(ages[int(np.argmin(costs))]), None
         ages = self.candidates(age)
@@ -158,23 +189,36 @@ class ChamberAgeTracker:
             return float(ages[best]), None  # the young plant's NNFM(0) stays
         return float(ages[best]), buffers[best]
 
-    def _faulty_cost(self, age, U, Y, ok):
-        """The smallest mean scaled squared residual over the period of an age-aware faulty
-        model at ``age``, over the models and the strengths of the grid."""
-        evaluator = self._faulty_at.get(age)
-        if evaluator is None:
-            bank = self.bank
-            networks = [model.at_age(age).at_strength(float(g))
-                        for model in bank.fault_ageing_models.values()
-                        for g in bank.strength_grid]  # fmt: skip
-            evaluator = NARXEvaluator(networks)
-            if len(self._faulty_at) >= 8:  # consecutive periods share candidates
-                self._faulty_at.pop(next(iter(self._faulty_at)))
-            self._faulty_at[age] = evaluator
+    def _best_fitting(self, fits):
+        """The faults with twins whose models fit the period best at the current age."""
+        bank = self.bank
+        scored = []
+        for f in bank.fault_ageing_models:
+            best = np.min(fits[bank.index_of(f)])
+            if np.isfinite(best):
+                scored.append((float(best), f))
+        return [f for _, f in sorted(scored)[: self.n_scored]]
+
+    def _twin_cost(self, fault, age, U, Y, ok):
+        """The mean scaled squared residual over the period of the twin of ``fault`` at
+        ``age``, at the strength of the grid that fits best."""
+        twin = self._twins.get(fault)
+        if twin is None:
+            # the twin at every strength of the grid, at ages 0 and 1; its parameters at an
+            # age lie on the line between (the age enters the first-layer biases linearly)
+            model = self.bank.fault_ageing_models[fault]
+            grid = [float(g) for g in self.bank.strength_grid]
+            ends = [NARXEvaluator([model.at_age(a).at_strength(g) for g in grid])
+                    for a in (0.0, 1.0)]  # fmt: skip
+            positions = np.flatnonzero(ends[0].fc != ends[1].fc)
+            base = ends[0].fc[positions]
+            twin = (ends[0], positions, base, ends[1].fc[positions] - base)
+            self._twins[fault] = twin
+        evaluator, positions, base, slope = twin
+        evaluator.fc[positions] = base + age * slope
         n = len(ok)
         r = Y[-n:, None, :] - evaluator.estimates(U, Y, "series-parallel")[-n:]
-        costs = np.mean(np.sum((r[ok] / self.scale) ** 2, axis=-1), axis=0)
-        return float(np.min(costs))
+        return float(np.min(np.mean(np.sum((r[ok] / self.scale) ** 2, axis=-1), axis=0)))
 
     def track(self, U, Y, residuals, initial_age=0.0):
         """The estimate over a whole record, and NNFM(0)'s residuals at it.
@@ -221,9 +265,17 @@ class ChamberAgeTracker:
 
         decide_at(age, 0)
         b = self.n_update
+        scoring = bool(self.bank.fault_ageing_models) and residuals.ndim == 4
         while b < n:
             lo = max(b - self.n_update - self.history, 0)
-            age = self.next_age(age, U[lo:b], Y[lo:b], own[b - self.n_update : b])
+            period = slice(b - self.n_update, b)
+            fits = None
+            if scoring:
+
+                def fits(period=period):
+                    return self.period_fits(residuals[period], own[period])
+
+            age = self.next_age(age, U[lo:b], Y[lo:b], own[period], fits)
             decide_at(age, b)
             ages[b:] = age
             b += self.n_update
@@ -279,16 +331,23 @@ class AgeStream:
         self._length = tracker.history + tracker.n_update
         self._values = np.full((self._length, 4 + n_outputs), np.nan)
         self._r0 = np.full((tracker.n_update, n_outputs), np.nan)
+        bank = tracker.bank
+        # with age-aware faulty models, the period's fits of every model (period_fits)
+        scoring = bool(bank.fault_ageing_models) and bank.strength_grid is not None
+        self._fits = np.zeros((len(bank), bank.strength_grid.size)) if scoring else None
         self.reset()
 
     def reset(self, age=0.0):
         """Back to ``age`` (the estimate of the first period), no samples."""
         self.age = float(age)
         self.count = 0
+        self._decided = 0
         self._values[:] = np.nan
         self._r0[:] = np.nan
+        if self._fits is not None:
+            self._fits[:] = 0.0
 
-    def push(self, values, r0):
+    def push(self, values, r0, r=None):
         """Take one sample; at the end of a period, the new estimate.
 
         Parameters
@@ -298,6 +357,9 @@ class AgeStream:
             missing sample).
         r0 : ndarray of shape (n_outputs,)
             NNFM(0)'s residuals of the sample at :attr:`age` (NaN: not decided).
+        r : ndarray of shape (n_models, n_grid, n_outputs), optional
+            Every model's residuals of the sample, for a bank with age-aware
+            faulty models.
 
         Returns
         -------
@@ -310,12 +372,21 @@ class AgeStream:
         self._values[self.count % self._length] = values
         self._r0[self.count % tracker.n_update] = r0
         self.count += 1
+        if self._fits is not None and r is not None and np.all(np.isfinite(r0)):
+            # as ChamberAgeTracker.period_fits adds them up
+            self._fits += np.sum((r / tracker.scale) ** 2, axis=-1)
+            self._decided += 1
         if self.count % tracker.n_update:
             return None
         n = min(self.count, self._length)
         rows = (self.count - n + np.arange(n)) % self._length
         window = self._values[rows]
-        new, alone = tracker._choose(self.age, window[:, :4], window[:, 4:], self._r0)
+        fits = None
+        if self._fits is not None:
+            fits = self._fits / max(self._decided, 1)
+            self._fits[:] = 0.0
+            self._decided = 0
+        new, alone = tracker._choose(self.age, window[:, :4], window[:, 4:], self._r0, fits)
         if new == self.age:
             return None
         self.age = new
@@ -327,14 +398,25 @@ class AgeStream:
         return bank._age_parameters(alone)
 
     def state_arrays(self):
-        """The state as arrays: ``(scalars, values, r0)``, scalars ``[age, count]``."""
-        return np.array([self.age, float(self.count)]), self._values.copy(), self._r0.copy()
+        """The state as arrays: ``(scalars, values, r0, fits)``, scalars ``[age, count,
+        decided samples of the period]``, ``fits`` the period's sums of every model's scaled
+        squared residuals (an empty array without age-aware faulty models)."""
+        fits = np.zeros((0, 0)) if self._fits is None else self._fits.copy()
+        scalars = np.array([self.age, float(self.count), float(self._decided)])
+        return scalars, self._values.copy(), self._r0.copy(), fits
 
-    def load_state_arrays(self, scalars, values, r0):
+    def load_state_arrays(self, scalars, values, r0, fits=None):
         """Resume from :meth:`state_arrays`; returns the ``(positions, values)`` of the age."""
-        if values.shape != self._values.shape or r0.shape != self._r0.shape or scalars.size != 2:
+        own = np.zeros((0, 0)) if self._fits is None else self._fits
+        # a state written before the fits were kept has none, and two scalars
+        fits = own * 0.0 if fits is None else fits
+        if (values.shape != self._values.shape or r0.shape != self._r0.shape
+                or scalars.size not in (2, 3) or fits.shape != own.shape):  # fmt: skip
             raise ValueError("the saved age estimate does not fit this bank")
         self.age, self.count = float(scalars[0]), int(scalars[1])
+        self._decided = int(scalars[2]) if scalars.size == 3 else 0
         np.copyto(self._values, values)
         np.copyto(self._r0, r0)
+        if self._fits is not None:
+            np.copyto(self._fits, fits)
         return self.tracker.bank.age_parameters(self.age)

@@ -275,7 +275,8 @@ class Monitor:
         age writes the age-aware NNFM(0) at it over NNFM(0), in place, and its thresholds
         over the decision's (the kernel reads them from its buffer, which the saved state
         holds)."""
-        changed = self._age_stream.push(values, r[0] if r.ndim == 2 else r[0, 0])
+        changed = self._age_stream.push(values, r[0] if r.ndim == 2 else r[0, 0],
+                                        r if r.ndim == 3 else None)  # fmt: skip
         if changed is not None:
             self._streamer.write_parameters(*changed)
             self._views["thresholds"][:] = self._plan.aged_thresholds
@@ -401,9 +402,8 @@ class Monitor:
         if self._strength_stream is not None:
             arrays["strength_fbuf"], arrays["strength_ibuf"] = self._strength_stream.state_arrays()
         if self._age_stream is not None:
-            arrays["age_scalars"], arrays["age_values"], arrays["age_r0"] = (
-                self._age_stream.state_arrays()
-            )
+            (arrays["age_scalars"], arrays["age_values"], arrays["age_r0"],
+             arrays["age_fits"]) = self._age_stream.state_arrays()  # fmt: skip
         header["has_last_strength"] = self._last_strength is not None
         if self._last_strength is not None:
             for name, value in zip(_STRENGTH_FIELDS, self._last_strength, strict=True):
@@ -499,7 +499,8 @@ class Monitor:
             stream = self._strength_stream
             stream.load_state_arrays(arrays["strength_fbuf"], arrays["strength_ibuf"])
         if self._age_stream is not None:
-            saved = (arrays["age_scalars"], arrays["age_values"], arrays["age_r0"])
+            saved = (arrays["age_scalars"], arrays["age_values"], arrays["age_r0"],
+                     arrays.get("age_fits"))  # fmt: skip
             self._streamer.write_parameters(*self._age_stream.load_state_arrays(*saved))
         if header["has_last_strength"]:
             self._last_strength = tuple(arrays[f"last_{name}"] for name in _STRENGTH_FIELDS)
