@@ -137,7 +137,11 @@ def test_the_bank_takes_its_faulty_models_to_the_age(bank, tmp_path):
         fc = bank._evaluator.fc.copy()
         positions, values = bank.age_parameters(age)
         fc[positions] = values
-        np.testing.assert_array_equal(fc, bank.at_age(age)._evaluator.fc)
+        # the parameters at an age on the line between ages 0 and 1: those of at_age, which
+        # folds the age in, up to rounding
+        np.testing.assert_allclose(fc, bank.at_age(age)._evaluator.fc, rtol=1e-12, atol=1e-14)
+        if age < HANDOVER:
+            np.testing.assert_array_equal(fc, bank._evaluator.fc)
     old = bank.at_age(0.4)
     i3 = bank.index_of(3)
     expected = bank.fault_ageing_models[3].at_age(0.4).at_strength(float(bank.strength_grid[2]))
@@ -241,13 +245,23 @@ def test_monitor_equals_batch_with_a_fault_across_the_handover_and_restarts(bank
     assert handover < 2500 and ages[-1] > ages[handover]  # the estimate goes on in the fault
     # every model's residuals are those of the bank at the estimate from the handover on
     aged = {float(a): bank.at_age(float(a)).grid_residuals(record) for a in np.unique(ages)}
+    tracker = ChamberAgeTracker(
+        bank, np.array(bank.calibration["fdi"]["aged_thresholds"]["thresholds"])
+    )
+    U, Y = record_arrays(record, bank.outputs)
     rows = record.to_numpy()
     monitor = diagnoser.monitor()
     streamed = []
     for k, row in enumerate(rows):
         streamed.extend(monitor.update_all(row))
         if k > bank.max_lag:
-            np.testing.assert_array_equal(monitor._last_r, aged[float(ages[k])][k])
+            np.testing.assert_allclose(
+                monitor._last_r, aged[float(ages[k])][k], rtol=1e-9, atol=1e-13
+            )
+        if k >= handover and k % 700 == 0:
+            # bit for bit those of the batch decision
+            own = tracker.bank_residuals_at(float(ages[k]), U, Y, k, k + 1)[0]
+            np.testing.assert_array_equal(monitor._last_r, own)
     assert [d.most_probable for d in streamed] == list(batch.most_probable)
     np.testing.assert_array_equal([d.confidence for d in streamed], batch.confidence)
     assert [d.detected for d in streamed] == list(batch.detected)

@@ -15,8 +15,9 @@ does not move the estimate:
 - a period with fewer than half of its samples decided (data quality) leaves the estimate
   where it is, and so does a period in which one of NNFM(0)'s residuals exceeds its
   threshold, unless the bank has age-aware faulty models (``ModelBank.fault_ageing_models``):
-  then the candidate age is the one at which the best of them, at the best strength of the
-  grid, fits the period best, so that the estimate goes on while a fault is present.
+  then the twins of the faults whose models fit the period best (``AGE_SCORED_FAULTS``)
+  score the candidate ages, each at its best strength of the grid, so that the estimate goes
+  on while a fault is present.
 
 With an ``age_handover`` (``ModelBank.age_handover``), the bank's own NNFM(0), trained on
 the young plant, decides until the estimate reaches it; from then on the ageing model at
@@ -97,6 +98,7 @@ class ChamberAgeTracker:
         self.history = int(bank.max_lag)
         self._i0 = bank.index_of(0)
         self._twins = {}
+        self._aged = None
         self.n_scored = int(D.AGE_SCORED_FAULTS)
 
     def candidates(self, age):
@@ -164,10 +166,13 @@ class ChamberAgeTracker:
         if np.any(np.abs(r0[ok]) > limit):
             if not self.bank.fault_ageing_models or fits is None:
                 return age, None
-            ages = self.candidates(age)
             faults = self._best_fitting(fits() if callable(fits) else fits)
-            costs = [min(self._twin_cost(f, float(a), U, Y, ok) for f in faults) for a in ages]
-            if not faults or not np.all(np.isfinite(costs)):
+            if not faults:
+                return age, None
+            ages = self.candidates(age)
+            costs = [min(self._twin_cost(f, g, float(a), U, Y, ok) for f, g in faults)
+                     for a in ages]  # fmt: skip
+            if not np.all(np.isfinite(costs)):
                 return age, None
             return float(ages[int(np.argmin(costs))]), None
         ages = self.candidates(age)
@@ -190,35 +195,43 @@ class ChamberAgeTracker:
         return float(ages[best]), buffers[best]
 
     def _best_fitting(self, fits):
-        """The faults with twins whose models fit the period best at the current age."""
+        """``(fault, grid index)`` of the faults with twins whose models fit the period best
+        at the current age, and the strength at which each fits best."""
         bank = self.bank
         scored = []
         for f in bank.fault_ageing_models:
-            best = np.min(fits[bank.index_of(f)])
-            if np.isfinite(best):
-                scored.append((float(best), f))
-        return [f for _, f in sorted(scored)[: self.n_scored]]
+            own = fits[bank.index_of(f)]
+            if np.any(np.isfinite(own)):
+                g = int(np.nanargmin(own))
+                scored.append((float(own[g]), f, g))
+        return [(f, g) for _, f, g in sorted(scored)[: self.n_scored]]
 
-    def _twin_cost(self, fault, age, U, Y, ok):
+    def _twin_cost(self, fault, g, age, U, Y, ok):
         """The mean scaled squared residual over the period of the twin of ``fault`` at
-        ``age``, at the strength of the grid that fits best."""
+        ``age``, at the best of the grid's strengths next to and at index ``g``."""
+        grid = self.bank.strength_grid
         twin = self._twins.get(fault)
         if twin is None:
-            # the twin at every strength of the grid, at ages 0 and 1; its parameters at an
+            # the twin at each strength of the grid, at ages 0 and 1; its parameters at an
             # age lie on the line between (the age enters the first-layer biases linearly)
             model = self.bank.fault_ageing_models[fault]
-            grid = [float(g) for g in self.bank.strength_grid]
-            ends = [NARXEvaluator([model.at_age(a).at_strength(g) for g in grid])
-                    for a in (0.0, 1.0)]  # fmt: skip
-            positions = np.flatnonzero(ends[0].fc != ends[1].fc)
-            base = ends[0].fc[positions]
-            twin = (ends[0], positions, base, ends[1].fc[positions] - base)
+            twin = []
+            for strength in grid:
+                ends = [NARXEvaluator([model.at_age(a).at_strength(float(strength))])
+                        for a in (0.0, 1.0)]  # fmt: skip
+                positions = np.flatnonzero(ends[0].fc != ends[1].fc)
+                base = ends[0].fc[positions]
+                twin.append((ends[0], positions, base, ends[1].fc[positions] - base))
             self._twins[fault] = twin
-        evaluator, positions, base, slope = twin
-        evaluator.fc[positions] = base + age * slope
         n = len(ok)
-        r = Y[-n:, None, :] - evaluator.estimates(U, Y, "series-parallel")[-n:]
-        return float(np.min(np.mean(np.sum((r[ok] / self.scale) ** 2, axis=-1), axis=0)))
+        costs = []
+        # the strength changes little with an age a step away: the best at the current age
+        # and its neighbours
+        for evaluator, positions, base, slope in twin[max(g - 1, 0) : g + 2]:
+            evaluator.fc[positions] = base + age * slope
+            r = Y[-n:] - evaluator.estimates(U, Y, "series-parallel")[-n:, 0]
+            costs.append(np.mean(np.sum((r[ok] / self.scale) ** 2, axis=-1)))
+        return float(np.min(costs))
 
     def track(self, U, Y, residuals, initial_age=0.0):
         """The estimate over a whole record, and NNFM(0)'s residuals at it.
@@ -295,12 +308,16 @@ class ChamberAgeTracker:
 
     def bank_residuals_at(self, age, U, Y, lo, hi):
         """Every model's residuals at ``age`` for the samples ``lo:hi``, per strength of the
-        grid: those of ``ModelBank.at_age``, which the monitor's kernel computes once the
-        age's parameters are written into it."""
+        grid: with ``ModelBank.age_parameters`` written into a copy of the bank's kernel
+        buffer, as the monitor writes them into its own."""
+        bank = self.bank
+        if self._aged is None:
+            self._aged = bank._evaluator_copy()
+        positions, values = bank.age_parameters(age)
+        self._aged.fc[positions] = values
         start = max(lo - self.history, 0)
-        bank = self.bank.at_age(age)
-        est = bank._grid_estimates(U[start:hi], Y[start:hi], "series-parallel")
-        return Y[lo:hi, None, None, :] - est[lo - start :]
+        est = self._aged.estimates(U[start:hi], Y[start:hi], "series-parallel")
+        return Y[lo:hi, None, None, :] - est[lo - start :][:, bank._columns, :]
 
 
 def _check_scale(scale, name):

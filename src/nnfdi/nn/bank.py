@@ -476,16 +476,20 @@ class ModelBank:
             for the models of ``fault_ageing_models``.
         values : ndarray of float64
             Their values at ``age``: writing them into a copy of this bank's
-            ``fc`` gives exactly the buffer of :meth:`at_age`.
+            ``fc`` gives exactly the buffer of :meth:`at_age`, up to rounding
+            with age-aware faulty models (the age-dependent entries from those
+            at ages 0 and 1, on the line between).
         """
         if self.ageing_model is None:
             raise ValueError("age_parameters needs a bank with an ageing_model")
         age = _check_age(age)
         if self.fault_ageing_models:
-            full = self._all_age_positions()
+            full, at_zero, slope = self._all_age_positions()
             if not self.aged(age):
                 return full, self._evaluator.fc[full]
-            return full, NARXEvaluator(self._aged_virtual(age)).fc[full]
+            # the age enters every age-dependent entry linearly: those of the bank at ages 0
+            # and 1 give them at any age, up to rounding (at_age folds the age in instead)
+            return full, at_zero + age * slope
         if not self.aged(age):
             return self._age_parameters(NARXEvaluator([self.models[self.index_of(0)].model]).fc)
         return self._age_parameters(NARXEvaluator([self.ageing_model.at_strength(age)]).fc)
@@ -502,7 +506,8 @@ class ModelBank:
         return virtual
 
     def _all_age_positions(self):
-        """The entries of ``fc`` that depend on the age, with age-aware faulty models."""
+        """With age-aware faulty models: the entries of ``fc`` that depend on the age, their
+        values at age 0 and their change from age 0 to age 1."""
         if self._age_fold is None:
             # an entry equal in this bank and in the bank at ages 0 and 1 is equal at every
             # age, since each age-dependent entry is linear in the age
@@ -511,9 +516,17 @@ class ModelBank:
             if any(e.fc.shape != young.fc.shape or not np.array_equal(e.ic, young.ic)
                    for e in flat):  # fmt: skip
                 raise RuntimeError("the age-aware models do not fit the bank's layout")
-            changed = (young.fc != flat[0].fc) | (flat[0].fc != flat[1].fc)
-            self._age_fold = np.flatnonzero(changed)
+            full = np.flatnonzero((young.fc != flat[0].fc) | (flat[0].fc != flat[1].fc))
+            at_zero = flat[0].fc[full]
+            self._age_fold = (full, at_zero, flat[1].fc[full] - at_zero)
         return self._age_fold
+
+    def _evaluator_copy(self):
+        """A compiled evaluator of this bank's networks with a buffer of its own, into which
+        :meth:`age_parameters` can be written."""
+        evaluator = copy.copy(self._evaluator)
+        evaluator.fc = self._evaluator.fc.copy()
+        return evaluator
 
     def _age_parameters(self, alone_fc):
         """:meth:`age_parameters` from the flattened NNFM(0) alone at that age."""
