@@ -16,7 +16,8 @@ ReproductionSettings
 ShowcaseScenario
     One of the paper's showcase runs (fault, onset, strength, ramp).
 full_settings, quick_settings, smoke_settings
-    Presets (full: under 20 min on 2 cores; quick: under 3 min; smoke: tests).
+    Presets (full: the whole evaluation; quick: shorter, for a first look; smoke:
+    tests); docs/reproduction.md gives their run times.
 NOISE_SETTINGS
     The two noise settings ("noise-off", "noise-on").
 

@@ -272,7 +272,7 @@ def code_fingerprint(kind: str) -> str:
 
 
 def full_settings(random_state: int = 0) -> ReproductionSettings:
-    """The full reproduction (under 20 min on 2 cores).
+    """The full reproduction (its run time: docs/reproduction.md).
 
     The project's model defaults ((10, 8) network per output, input lags
     0-2, X and F at t - 1, the flow network also taking X(t), series-parallel
@@ -287,7 +287,8 @@ def full_settings(random_state: int = 0) -> ReproductionSettings:
 
 
 def quick_settings(random_state: int = 0) -> ReproductionSettings:
-    """Fewer, shorter records and fewer epochs; same code path (under 3 min).
+    """Fewer, shorter records and fewer epochs; same code path (its run time:
+    docs/reproduction.md).
 
     The 44 scenarios are cut at 2400 s (the 5100 s and 85500 s incipient
     scenarios are truncated, so their faults barely develop); no bank with
