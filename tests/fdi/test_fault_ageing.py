@@ -22,6 +22,8 @@ from nnfdi.nn import ModelBank, NARXModel
 from nnfdi.nn._regressors import record_arrays
 from nnfdi.workflows import ModelSettings, bank_summary, train_damadics_bank
 
+from .test_ageing import _stopped_and_resumed
+
 SMALL = ModelSettings(
     hidden_layer_sizes=(4, 3),
     pressure_taps=2,
@@ -266,12 +268,7 @@ def test_monitor_equals_batch_with_a_fault_across_the_handover_and_restarts(bank
     np.testing.assert_array_equal([d.confidence for d in streamed], batch.confidence)
     assert [d.detected for d in streamed] == list(batch.detected)
     for stop in (handover - 500, handover + 1500):
-        monitor_first = diagnoser.monitor()
-        for row in rows[:stop]:
-            monitor_first.update_all(row)
-        monitor_first.save_state(tmp_path / "state.npz")
-        resumed = diagnoser.monitor()
-        resumed.load_state(tmp_path / "state.npz")
+        _, resumed = _stopped_and_resumed(diagnoser, rows, stop, tmp_path / "state.npz")
         for row in rows[stop:]:
             resumed.update_all(row)
         np.testing.assert_array_equal(resumed._last_r, monitor._last_r)

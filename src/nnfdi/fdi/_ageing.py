@@ -134,27 +134,35 @@ class ChamberAgeTracker:
         """
         return self._choose(age, U, Y, r0, fits)[0]
 
-    def period_fits(self, residuals, r0):
+    def period_fits(self, residuals, r0, sums=None, count=0):
         """:meth:`next_age`'s ``fits`` from the period's residuals of every model.
 
         Parameters
         ----------
-        residuals : ndarray of shape (n_update, n_models, n_grid, n_outputs)
-        r0 : ndarray of shape (n_update, n_outputs)
+        residuals : ndarray of shape (n, n_models, n_grid, n_outputs)
+            The period's samples, or its last ``n`` ones with ``sums``.
+        r0 : ndarray of shape (n, n_outputs)
             NNFM(0)'s, which say which samples were decided.
+        sums, count : ndarray of shape (n_models, n_grid) and int, optional
+            What :meth:`period_sums` gave for the period's earlier samples.
 
         Returns
         -------
         ndarray of shape (n_models, n_grid)
         """
-        sums = np.zeros(residuals.shape[1:3])
-        count = 0
-        # sample by sample, in the order in which the monitor adds them up
+        sums, count = self.period_sums(residuals, r0, sums, count)
+        return sums / max(count, 1)
+
+    def period_sums(self, residuals, r0, sums=None, count=0):
+        """The sums of :meth:`period_fits` and the number of decided samples, sample by
+        sample, so that they come out the same however a period is cut (a monitor saved and
+        resumed within it)."""
+        sums = np.zeros(residuals.shape[1:3]) if sums is None else sums.copy()
         for row, decided in zip(residuals, np.all(np.isfinite(r0), axis=1), strict=True):
             if decided:
                 sums += np.sum((row / self.scale) ** 2, axis=-1)
                 count += 1
-        return sums / max(count, 1)
+        return sums, count
 
     def _choose(self, age, U, Y, r0, fits=None):
         """:meth:`next_age`, and the flattened NNFM(0) at the new age when it changed."""
@@ -349,20 +357,28 @@ class AgeStream:
         self._values = np.full((self._length, 4 + n_outputs), np.nan)
         self._r0 = np.full((tracker.n_update, n_outputs), np.nan)
         bank = tracker.bank
-        # with age-aware faulty models, the period's fits of every model (period_fits)
-        scoring = bool(bank.fault_ageing_models) and bank.strength_grid is not None
-        self._fits = np.zeros((len(bank), bank.strength_grid.size)) if scoring else None
+        # with age-aware faulty models: the period's residuals of every model, added up
+        # (period_fits) only when a period beyond NNFM(0)'s thresholds needs them, from the
+        # sums carried over a restart within the period and the samples since (from ``_first``)
+        self._period = None
+        if bank.fault_ageing_models and bank.strength_grid is not None:
+            shape = (tracker.n_update, len(bank), bank.strength_grid.size, n_outputs)
+            self._period = np.full(shape, np.nan)
+            self._carried = np.zeros(shape[1:3])
         self.reset()
 
     def reset(self, age=0.0):
         """Back to ``age`` (the estimate of the first period), no samples."""
         self.age = float(age)
         self.count = 0
-        self._decided = 0
         self._values[:] = np.nan
         self._r0[:] = np.nan
-        if self._fits is not None:
-            self._fits[:] = 0.0
+        self._new_period()
+
+    def _new_period(self):
+        self._first, self._carried_count = 0, 0
+        if self._period is not None:
+            self._carried[:] = 0.0
 
     def push(self, values, r0, r=None):
         """Take one sample; at the end of a period, the new estimate.
@@ -388,21 +404,23 @@ class AgeStream:
         tracker = self.tracker
         self._values[self.count % self._length] = values
         self._r0[self.count % tracker.n_update] = r0
+        if self._period is not None:
+            self._period[self.count % tracker.n_update] = r
         self.count += 1
-        if self._fits is not None and r is not None and np.all(np.isfinite(r0)):
-            # as ChamberAgeTracker.period_fits adds them up
-            self._fits += np.sum((r / tracker.scale) ** 2, axis=-1)
-            self._decided += 1
         if self.count % tracker.n_update:
             return None
         n = min(self.count, self._length)
         rows = (self.count - n + np.arange(n)) % self._length
         window = self._values[rows]
         fits = None
-        if self._fits is not None:
-            fits = self._fits / max(self._decided, 1)
-            self._fits[:] = 0.0
-            self._decided = 0
+        if self._period is not None:
+            first, carried, carried_count = self._first, self._carried.copy(), self._carried_count
+
+            def fits():
+                return tracker.period_fits(self._period[first:], self._r0[first:], carried,
+                                           carried_count)  # fmt: skip
+
+        self._new_period()
         new, alone = tracker._choose(self.age, window[:, :4], window[:, 4:], self._r0, fits)
         if new == self.age:
             return None
@@ -418,22 +436,31 @@ class AgeStream:
         """The state as arrays: ``(scalars, values, r0, fits)``, scalars ``[age, count,
         decided samples of the period]``, ``fits`` the period's sums of every model's scaled
         squared residuals (an empty array without age-aware faulty models)."""
-        fits = np.zeros((0, 0)) if self._fits is None else self._fits.copy()
-        scalars = np.array([self.age, float(self.count), float(self._decided)])
+        fits, decided = np.zeros((0, 0)), 0
+        if self._period is not None:
+            done = self.count % self.tracker.n_update
+            fits, decided = self.tracker.period_sums(
+                self._period[self._first : done], self._r0[self._first : done],
+                self._carried, self._carried_count,
+            )  # fmt: skip
+        scalars = np.array([self.age, float(self.count), float(decided)])
         return scalars, self._values.copy(), self._r0.copy(), fits
 
     def load_state_arrays(self, scalars, values, r0, fits=None):
         """Resume from :meth:`state_arrays`; returns the ``(positions, values)`` of the age."""
-        own = np.zeros((0, 0)) if self._fits is None else self._fits
+        own = np.zeros((0, 0)) if self._period is None else self._carried
         # a state written before the fits were kept has none, and two scalars
         fits = own * 0.0 if fits is None else fits
         if (values.shape != self._values.shape or r0.shape != self._r0.shape
                 or scalars.size not in (2, 3) or fits.shape != own.shape):  # fmt: skip
             raise ValueError("the saved age estimate does not fit this bank")
         self.age, self.count = float(scalars[0]), int(scalars[1])
-        self._decided = int(scalars[2]) if scalars.size == 3 else 0
         np.copyto(self._values, values)
         np.copyto(self._r0, r0)
-        if self._fits is not None:
-            np.copyto(self._fits, fits)
+        self._new_period()
+        if self._period is not None:
+            # the period's samples so far are in the saved sums; the buffer takes the rest
+            np.copyto(self._carried, fits)
+            self._carried_count = int(scalars[2]) if scalars.size == 3 else 0
+            self._first = self.count % self.tracker.n_update
         return self.tracker.bank.age_parameters(self.age)
