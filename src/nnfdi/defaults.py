@@ -18,6 +18,7 @@ __all__ = [
     "AGEING_MAX_AGE",
     "AGEING_RECORDS",
     "AGEING_SEGMENTS",
+    "AMBIGUITY_RATIO",
     "FAULT_AGEING",
     "CHECKPOINT_EVERY",
     "DEMO_DURATION_S",
@@ -93,6 +94,9 @@ DETECTION_CONFIRMATION = 2
 DEFAULT_WINDOW_S = 50.0
 #: Decision scheme: hierarchical detection, then the single-stage probability test.
 DEFAULT_SCHEME = "combined"
+#: A candidate whose probability is at least this share of the most probable fault's is named
+#: with it (``Diagnosis.ambiguous``): the faults the decision cannot tell apart at that size.
+AMBIGUITY_RATIO = 0.5
 #: First time [s] diagnosed: records of the simulator begin with a 20 s start-up transient,
 #: which ``RecordSettings.discard_s`` also drops from the training records.
 DEFAULT_START_S = 20.0

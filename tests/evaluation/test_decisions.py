@@ -78,3 +78,37 @@ def test_false_detection_rate():
     assert idx["threshold"]["r_fd"] == pytest.approx(0.5)
     assert idx["threshold"]["t_dt"] is None
     assert idx["probability"]["r_mi"] == pytest.approx(899 / 1200)  # 600 .. 1499 s
+
+
+def test_ambiguous_set_signals():
+    """The set holds the candidates with P at least AMBIGUITY_RATIO of the most probable's."""
+    nan = np.nan
+    tau = np.array([nan, 2.0, 2.0, 2.0, 2.0])
+    detection_time = np.array([nan, 1.0, 1.0, 1.0, 1.0])
+    probabilities = np.array(
+        [
+            [nan, nan, nan, nan],
+            [0.1, 0.25, 0.3, 0.35],  # f1 named with f3 and f2 (0.25 >= 0.5 * 0.35)
+            [0.1, 0.1, 0.8, 0.0],  # f1 too unlikely
+            [0.1, 0.45, 0.45, nan],  # f1 and f2 tied, f3 not computed
+            [0.0, 0.6, 0.4, 0.0],  # f1 is no candidate
+        ]
+    )
+    candidates = np.ones((5, 4), bool)
+    candidates[4, 1] = False
+    most_probable = np.array(["fault-free", "f3", "f2", "f2", "f2"], dtype=object)
+    sig = decision_signals(
+        tau, detection_time, np.ones((5, 4), bool), most_probable, LABELS, "f1",
+        probabilities, candidates,
+    )  # fmt: skip
+    assert sig["DD_set"].tolist() == [0, 1, 1, 1, 1]
+    assert sig["PID_set"].tolist() == [0, 1, 0, 1, 0]
+    assert sig["CID_set"].tolist() == [0, 2, 1, 1, 1]
+    # the probability method is strict: f1 never most probable
+    assert sig["PID_p"].sum() == 0
+    t = np.arange(5.0)
+    idx = method_indices(t, np.ones(5), sig, t_on=0.0, t_hor=5.0, t_from=0.0)
+    assert set(idx) == {"threshold", "probability", "ambiguous-set"}
+    with pytest.raises(ValueError, match="probabilities and candidates"):
+        decision_signals(tau, detection_time, np.ones((5, 4), bool), most_probable, LABELS,
+                         "f1", probabilities[:, :3], candidates)  # fmt: skip

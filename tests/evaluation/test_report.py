@@ -174,6 +174,7 @@ def _context(**changes) -> dict:
         "indices": pd.DataFrame({"scenario": ["f1-abrupt-big"], "r_td thr": [1.0]}),
         "sweep_strengths": (0.2, 0.45, 1.0),
         "sweep_seeds": 2,
+        "ambiguity_ratio": "0.5",
         "with_ps": "noise-on-ps",
         "settings": ["window_s = 300.0", "name = <none>"],
         "max_horizon_s": 2400.0,

@@ -145,6 +145,14 @@ def test_table7_picks_big_abrupt_then_incipient_and_counts():
     assert c["isolation_threshold"]["paper_count"] == 12
     t7_on = table7(rows, "noise-on")
     assert len(t7_on) == 1 and not t7_on["fdi_probability"].iloc[0]
+    assert not t7_on["fdi_probability_named"].iloc[0]
+    # taken for its twin, but named with it: found by the ambiguous set only
+    twin = row("f1", noise="noise-on", isolated_probability=False, most_probable="f16",
+               ambiguous=["f16", "f1"])  # fmt: skip
+    t7_twin = table7([twin], "noise-on")
+    assert t7_twin["fdi_probability_named"].iloc[0] and not t7_twin["fdi_probability"].iloc[0]
+    assert t7_twin["ambiguous"].iloc[0] == "f16, f1"
+    assert counts(t7_twin)["fdi_probability_named"]["count"] == 1
 
 
 def test_indices_and_false_detection_tables():
@@ -162,7 +170,11 @@ def test_indices_and_false_detection_tables():
 def test_fault_model_comparison_rates_over_visible_scenarios():
     def scenario(fault, r_ti, effect, **kw):
         r = row(fault, noise="noise-on", effect_X=effect, effect_F=effect, **kw)
-        r["indices"] = {"threshold": {**IDX, "r_ti": 0.0}, "probability": {**IDX, "r_ti": r_ti}}
+        r["indices"] = {
+            "threshold": {**IDX, "r_ti": 0.0},
+            "probability": {**IDX, "r_ti": r_ti},
+            "ambiguous-set": {**IDX, "r_ti": 1.0 if r_ti else r_ti, "dacc": 0.5},
+        }
         return r
 
     rows = [
@@ -175,6 +187,8 @@ def test_fault_model_comparison_rates_over_visible_scenarios():
     assert comp["r_ti prob abrupt-big"] == pytest.approx((0.9 + 0.5 + 0.4) / 4)
     assert comp["r_ti prob abrupt-big, visible"] == pytest.approx((0.9 + 0.5 + 0.4) / 3)
     assert comp["visible scenarios abrupt-big"] == 3
+    assert comp["r_ti set abrupt-big, visible"] == pytest.approx(1.0)
+    assert comp["set size abrupt-big, visible"] == pytest.approx(2.0)
     assert comp["right at end abrupt-big"] == "2/4"
     assert comp["visible scenarios incipient"] == 0
     assert comp["r_ti prob incipient, visible"] is None

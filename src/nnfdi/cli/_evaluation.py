@@ -130,7 +130,8 @@ def reproduce(
     out.print(escape(f"report: {result.report_html} (and {result.report_md.name}, "
                      f"{result.summary_json.name})"), highlight=False)  # fmt: skip
     table = Table("noise", "detected (thresholds)", "isolated (thresholds)",
-                  "found (probabilities)", title="Table 7 counts: ours (paper)")  # fmt: skip
+                  "found (probabilities)", "named (ambiguous set)",
+                  title="Table 7 counts: ours (paper)")  # fmt: skip
 
     def cell(c: dict) -> str:
         return f"{c['count']}/{n} ({c['percent']:.0f} %) ({c['paper_percent']:.0f} %)"
@@ -142,6 +143,7 @@ def reproduce(
             cell(counts["detection_threshold"]),
             cell(counts["isolation_threshold"]),
             cell(counts["fdi_probability"]),
+            cell(counts["fdi_probability_named"]) if "fdi_probability_named" in counts else "",
         )
     out.print(table)
     stages = ", ".join(f"{k} {v:.0f} s" for k, v in result.timings.items())

@@ -13,6 +13,13 @@ Probability method
     probability test). ``PID_p(t)`` = DD_p and the most probable fault
     (smallest D_i) is f; ``CID_p(t)`` = DD_p and the most probable fault is
     another fault (0 or 1).
+Ambiguous set (the probability method, naming the faults it cannot tell apart)
+    ``DD_set(t)`` = DD_p. ``PID_set(t)`` = DD_set and f is a candidate whose
+    probability is at least ``AMBIGUITY_RATIO`` of the most probable fault's, as
+    ``Diagnosis.ambiguous`` names them; ``CID_set(t)`` = the number of other faults so
+    named (so ``dacc = 1/size of the set``). Where a fault has a twin that no residual
+    tells from it at that size (f1 and f16 at full strength), the probability method can
+    be right at most half of the time; this decision is the diagnosis an operator reads.
 """
 
 from __future__ import annotations
@@ -21,10 +28,20 @@ import numpy as np
 import pandas as pd
 
 from nnfdi.damadics.indices import benchmark_indices
+from nnfdi.defaults import AMBIGUITY_RATIO
 
-__all__ = ["INDEX_COLUMNS", "METHODS", "decision_signals", "method_indices", "signals_of_result"]
+__all__ = [
+    "INDEX_COLUMNS",
+    "METHODS",
+    "SET_METHOD",
+    "decision_signals",
+    "method_indices",
+    "signals_of_result",
+]
 
 METHODS = ("threshold", "probability")
+#: The probability method's decision when it names its ambiguous set (:func:`decision_signals`).
+SET_METHOD = "ambiguous-set"
 INDEX_COLUMNS = ("t_dt", "r_fd", "r_td", "t_it", "r_fi", "r_ti", "r_mi", "dacc")
 FAULT_FREE = "fault-free"
 
@@ -36,6 +53,8 @@ def decision_signals(
     most_probable: np.ndarray,
     labels: list[str],
     fault: str,
+    probabilities: np.ndarray | None = None,
+    candidates: np.ndarray | None = None,
 ) -> pd.DataFrame:
     """DD, PID and CID of both methods for a run of ``fault``.
 
@@ -53,12 +72,15 @@ def decision_signals(
         Model labels in the order of ``remaining``'s columns.
     fault : str
         The true fault.
+    probabilities, candidates : ndarray of shape (n_samples, n_models), optional
+        P_i of every model (NaN where not computed) and the candidates (bool). Given
+        both, the signals of the ambiguous set are added.
 
     Returns
     -------
     DataFrame
         Columns ``DD_thr, PID_thr, CID_thr, DD_p, PID_p, CID_p`` (floats, one
-        row per sample).
+        row per sample), and ``DD_set, PID_set, CID_set`` with the probabilities.
     """
     tau = np.asarray(tau, dtype=float)
     remaining = np.asarray(remaining, dtype=bool)
@@ -74,16 +96,39 @@ def decision_signals(
     dd_p = np.isfinite(np.asarray(detection_time, dtype=float))
     pid_p = dd_p & (most_probable == fault)
     cid_p = dd_p & (most_probable != fault) & (most_probable != FAULT_FREE)
-    return pd.DataFrame(
-        {
-            "DD_thr": dd_thr.astype(float),
-            "PID_thr": pid_thr.astype(float),
-            "CID_thr": cid_thr.astype(float),
-            "DD_p": dd_p.astype(float),
-            "PID_p": pid_p.astype(float),
-            "CID_p": cid_p.astype(float),
-        }
-    )
+    signals = {
+        "DD_thr": dd_thr.astype(float),
+        "PID_thr": pid_thr.astype(float),
+        "CID_thr": cid_thr.astype(float),
+        "DD_p": dd_p.astype(float),
+        "PID_p": pid_p.astype(float),
+        "CID_p": cid_p.astype(float),
+    }
+    if probabilities is not None and candidates is not None:
+        named = _ambiguous_sets(probabilities, candidates, most_probable, labels) & dd_p[:, None]
+        signals["DD_set"] = signals["DD_p"]
+        signals["PID_set"] = (named & true_col).any(axis=1).astype(float)
+        signals["CID_set"] = (named & faulty & ~true_col).sum(axis=1).astype(float)
+    return pd.DataFrame(signals)
+
+
+def _ambiguous_sets(probabilities, candidates, most_probable, labels) -> np.ndarray:
+    """Per sample, the candidates named with the most probable fault (bool, one column per
+    model): those whose P is at least ``AMBIGUITY_RATIO`` of its P, as ``Diagnosis.ambiguous``."""
+    p = np.asarray(probabilities, dtype=float)
+    cand = np.asarray(candidates, dtype=bool)
+    if p.shape != cand.shape or p.shape[1] != len(labels):
+        raise ValueError(
+            f"probabilities and candidates must have shape (n_samples, {len(labels)}), "
+            f"got {p.shape} and {cand.shape}"
+        )
+    column = {lab: j for j, lab in enumerate(labels)}
+    top = np.array([column.get(m, -1) for m in most_probable], dtype=np.int64)
+    rows = np.arange(len(p))
+    top_p = np.where(top >= 0, p[rows, np.maximum(top, 0)], np.nan)
+    with np.errstate(invalid="ignore"):
+        named = cand & np.isfinite(p) & (p >= AMBIGUITY_RATIO * top_p[:, None])
+    return named & np.isfinite(top_p)[:, None]
 
 
 def signals_of_result(result, fault: str) -> pd.DataFrame:
@@ -95,6 +140,8 @@ def signals_of_result(result, fault: str) -> pd.DataFrame:
         result.most_probable,
         list(result.fault_labels),
         fault,
+        result.probabilities,
+        result.candidates,
     )
 
 
@@ -122,11 +169,15 @@ def method_indices(
     Returns
     -------
     dict
-        ``{"threshold": {...}, "probability": {...}}``, each with the keys
-        of :data:`INDEX_COLUMNS` (None where undefined).
+        ``{"threshold": {...}, "probability": {...}}``, and ``SET_METHOD``'s
+        when ``signals`` has its columns, each with the keys of
+        :data:`INDEX_COLUMNS` (None where undefined).
     """
     out = {}
-    for method, suffix in zip(METHODS, ("thr", "p"), strict=True):
+    methods = list(zip(METHODS, ("thr", "p"), strict=True))
+    if "PID_set" in signals:
+        methods.append((SET_METHOD, "set"))
+    for method, suffix in methods:
         res = benchmark_indices(
             t,
             fault_strength,

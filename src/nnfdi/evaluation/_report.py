@@ -48,6 +48,7 @@ COLUMN_LABELS = {
     "isolation_threshold": "isolated by thresholds",
     "fdi_probability": "found by probabilities",
     "fdi_probability_combined": "found by the combined scheme",
+    "fdi_probability_named": "named by probabilities",
     "detection_delay_threshold": "detection delay, thresholds [s]",
     "isolation_delay_threshold": "isolation delay, thresholds [s]",
     "detection_delay": "detection delay [s]",

@@ -612,6 +612,7 @@ def evaluate_run(
         "most_probable": d.most_probable,
         "probability": d.probability,
         "confidence": d.confidence,
+        "ambiguous": list(d.ambiguous),
         "isolated_probability": bool(detected and d.most_probable == fault),
         "isolation_delay_probability": indices["probability"]["t_it"],
         "indices": indices,

@@ -325,11 +325,15 @@ def sweep_summary(sweep: pd.DataFrame, separability: pd.DataFrame | None = None)
         ambiguous set), ``median_size_error`` and ``interval_coverage`` over
         runs whose most probable fault is right, ``mean_isolation_rate``; with
         ``separability`` also ``visible_pairs``, ``right_visible_pairs``,
-        ``separable_pairs``, ``right_separable_pairs``.
+        ``separable_pairs``, ``right_separable_pairs``, and
+        ``named_visible_pairs``, ``named_separable_pairs``: the share of those
+        pairs whose true fault is named (in the ambiguous set) in the majority
+        of their seeds.
     """
     df = sweep if separability is None else _pair_flags(sweep, separability)
     pairs = df.groupby(["fault", "strength"])
     right = pairs["right"].mean() > 0.5
+    named = pairs["right_in_ambiguous"].mean() > 0.5
     ok = df[df["right"] & df["size_error"].notna()]
     out = {
         "runs": int(len(df)),
@@ -349,9 +353,10 @@ def sweep_summary(sweep: pd.DataFrame, separability: pd.DataFrame | None = None)
         for name in ("visible", "separable"):
             sel = flags[name].to_numpy(dtype=bool)
             out[f"{name}_pairs"] = int(sel.sum())
-            out[f"right_{name}_pairs"] = (
-                float(right.to_numpy()[sel].mean()) if sel.any() else float("nan")
-            )
+            for kind, rate in (("right", right), ("named", named)):
+                out[f"{kind}_{name}_pairs"] = (
+                    float(rate.to_numpy()[sel].mean()) if sel.any() else float("nan")
+                )
     return out
 
 

@@ -12,7 +12,7 @@ import pandas as pd
 
 from nnfdi.fdi import confidence_factor, fault_probabilities
 
-from ._decisions import INDEX_COLUMNS, METHODS
+from ._decisions import INDEX_COLUMNS, METHODS, SET_METHOD
 from ._strength_sweep import visible_effect
 
 __all__ = [
@@ -244,7 +244,9 @@ def table7(rows: list[dict], noise: str) -> pd.DataFrame:
     Uses each fault's big abrupt scenario (the paper gives results "in case
     of big magnitude"), or its incipient scenario when it has no abrupt mode.
     A decision is correct (+) when it holds at the end of the run and, for
-    detection, was taken at or after the onset.
+    detection, was taken at or after the onset. ``fdi_probability_named``: the
+    fault was detected and is the most probable one or named with it in the
+    ambiguous set (``Diagnosis.ambiguous``).
     """
     out = []
     for fault in FAULTS:
@@ -260,6 +262,11 @@ def table7(rows: list[dict], noise: str) -> pd.DataFrame:
                 "isolation_threshold": r["isolated_threshold_correct"],
                 "fdi_probability": r["isolated_probability"],
                 "fdi_probability_combined": r.get("ss_isolated_probability"),
+                "fdi_probability_named": bool(
+                    r["isolated_probability"]
+                    or (r["detected"] and r["fault"] in r.get("ambiguous", []))
+                ),
+                "ambiguous": ", ".join(r.get("ambiguous", [])),
                 "detection_delay_threshold": r["detection_delay_threshold"],
                 "isolation_delay_threshold": r["isolation_delay"],
                 "detection_delay": r["detection_delay"],
@@ -288,11 +295,12 @@ def counts(t7: pd.DataFrame) -> dict:
         "isolation_threshold",
         "fdi_probability",
         "fdi_probability_combined",
+        "fdi_probability_named",
     ):
         if col not in t7:
             continue
         k = int(t7[col].fillna(False).astype(bool).sum()) if n else 0
-        paper = "paper_fdi_probability" if col == "fdi_probability_combined" else f"paper_{col}"
+        paper = f"paper_{col}" if f"paper_{col}" in t7 else "paper_fdi_probability"
         kp = int(t7[paper].sum()) if n else 0
         out[col] = {
             "count": k,
@@ -309,7 +317,7 @@ def indices_table(rows: list[dict]) -> pd.DataFrame:
     for r in rows:
         if r["kind"] != "scenario":
             continue
-        methods = [(m, r["indices"][m]) for m in METHODS]
+        methods = list(r["indices"].items())
         if r.get("ss_indices") is not None:
             methods.append((r["ss_scheme"], r["ss_indices"]))
         for method, idx in methods:
@@ -519,14 +527,17 @@ def fault_model_comparison(rows_by_kind: dict[str, list[dict]]) -> pd.DataFrame:
     Returns
     -------
     pandas.DataFrame
-        One row per kind: Table 7 counts of the three techniques, then per
-        benchmark mode the mean true isolation rate r_ti of the probability
-        and the threshold methods, the probability method's r_ti over the
-        scenarios whose fault is visible (:func:`visible_effect` of the run's
-        ``effect_X`` and ``effect_F``; a run without them counts as visible)
-        and their number, and the share of scenarios whose most probable
-        fault at the end is the right one; last the mean false detection
-        rate r_fd of the probability method.
+        One row per kind: Table 7 counts of the three techniques and of the
+        faults named by probabilities (most probable, or in the ambiguous set),
+        then per benchmark mode the mean true isolation rate r_ti of the
+        probability and the threshold methods, the probability method's r_ti
+        over the scenarios whose fault is visible (:func:`visible_effect` of
+        the run's ``effect_X`` and ``effect_F``; a run without them counts as
+        visible) and their number, the r_ti of the ambiguous set
+        (``SET_METHOD``) over the same scenarios with the set's mean size at
+        the end, and the share of scenarios whose most probable fault at the
+        end is the right one; last the mean false detection rate r_fd of the
+        probability method.
     """
     out = []
     for kind, rows in rows_by_kind.items():
@@ -536,7 +547,8 @@ def fault_model_comparison(rows_by_kind: dict[str, list[dict]]) -> pd.DataFrame:
         c = counts(table7(rows, noises[0]))
         n = c["n_faults"]
         row = {"fault models": kind}
-        for key in ("detection_threshold", "isolation_threshold", "fdi_probability"):
+        for key in ("detection_threshold", "isolation_threshold", "fdi_probability",
+                    "fdi_probability_named"):  # fmt: skip
             row[f"Table 7 {key}"] = f"{c[key]['count']}/{n}"
         ind = indices_table(rows)
         scen = [r for r in rows if r["kind"] == "scenario"]
@@ -552,10 +564,17 @@ def fault_model_comparison(rows_by_kind: dict[str, list[dict]]) -> pd.DataFrame:
                 if r["mode"] == mode
                 and visible_effect(r.get("effect_X"), r.get("effect_F")) is not False
             }
-            values = sel.loc[(sel["method"] == "probability") & sel["scenario"].isin(seen), "r_ti"]
-            values = pd.to_numeric(values, errors="coerce").fillna(0.0)
-            row[f"r_ti prob {mode}, visible"] = float(values.mean()) if len(values) else None
-            row[f"visible scenarios {mode}"] = len(values)
+            for method, name in (("probability", "prob"), (SET_METHOD, "set")):
+                chosen = (sel["method"] == method) & sel["scenario"].isin(seen)
+                values = pd.to_numeric(sel.loc[chosen, "r_ti"], errors="coerce").fillna(0.0)
+                if method == SET_METHOD and not len(values):
+                    continue  # rows from before the set's indices
+                row[f"r_ti {name} {mode}, visible"] = float(values.mean()) if len(values) else None
+                if method == SET_METHOD:
+                    dacc = pd.to_numeric(sel.loc[chosen, "dacc"], errors="coerce")
+                    row[f"set size {mode}, visible"] = float((1.0 / dacc).mean())
+                else:
+                    row[f"visible scenarios {mode}"] = len(values)
             right = [r["most_probable"] == r["fault"] for r in scen if r["mode"] == mode]
             row[f"right at end {mode}"] = f"{sum(right)}/{len(right)}"
         fd = pd.to_numeric(ind.loc[ind["method"] == "probability", "r_fd"], errors="coerce")

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from nnfdi.defaults import AMBIGUITY_RATIO
 from nnfdi.fdi import read_calibration
 
 from . import _figures as F
@@ -55,6 +56,7 @@ _COUNT_KEYS = (
     "isolation_threshold",
     "fdi_probability",
     "fdi_probability_combined",
+    "fdi_probability_named",
 )
 
 
@@ -695,6 +697,7 @@ def _report_context(result: ReproductionResult, cache: StageCache, extra: dict) 
         "indices": _indices_wide(tables["indices_scenarios"]),
         "sweep_strengths": s.sweep_strengths,
         "sweep_seeds": s.sweep_seeds,
+        "ambiguity_ratio": f"{AMBIGUITY_RATIO:g}",
         "with_ps": WITH_PS,
         "settings": _flatten(s.to_dict()),
         "max_horizon_s": s.max_horizon_s,

@@ -11,7 +11,12 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import pandas as pd
 
-from nnfdi.defaults import DEFAULT_SCHEME, DEFAULT_WINDOW_S, DETECTION_CONFIRMATION
+from nnfdi.defaults import (
+    AMBIGUITY_RATIO,
+    DEFAULT_SCHEME,
+    DEFAULT_WINDOW_S,
+    DETECTION_CONFIRMATION,
+)
 
 from . import _kernels as K
 from ._calibration import read_calibration
@@ -124,7 +129,8 @@ class Diagnosis:
         Its growth in strength per hour, once significant (None before).
     ambiguous : list of str
         The candidates the decision cannot tell from the most probable one
-        (probability at least half of its own), the most probable first;
+        (probability at least ``nnfdi.defaults.AMBIGUITY_RATIO`` of its own), the most
+        probable first;
         with more than one entry, name them all rather than the first.
     ambiguous_probabilities : list of float
         Their probabilities, in the same order.
@@ -487,7 +493,7 @@ class _Plan:
                 (m for m in np.flatnonzero(last_cand & K.C_CANDIDATE) if np.isfinite(last_p[m])),
                 key=lambda m: -last_p[m],
             )
-            ambiguous = [m for m in ranked if last_p[m] >= 0.5 * probability]
+            ambiguous = [m for m in ranked if last_p[m] >= AMBIGUITY_RATIO * probability]
         return Diagnosis(
             detected=detected,
             detection_time=time_of(det_idx) if detected else None,
