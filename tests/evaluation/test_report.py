@@ -175,6 +175,7 @@ def _context(**changes) -> dict:
         "sweep_strengths": (0.2, 0.45, 1.0),
         "sweep_seeds": 2,
         "ambiguity_ratio": "0.5",
+        "fault_models": pd.DataFrame({"measure": ["r_ti prob abrupt-big"], "strength": [0.8]}),
         "with_ps": "noise-on-ps",
         "settings": ["window_s = 300.0", "name = <none>"],
         "max_horizon_s": 2400.0,
@@ -307,3 +308,22 @@ def test_write_pages(tmp_path):
     assert md.name == "report.md" and page.name == "report.html"
     assert md.read_text(encoding="utf-8").startswith("# nnfdi: reproduction")
     assert "§3" in page.read_text(encoding="utf-8")
+
+
+def test_fault_models_compared_reads_one_measure_per_row():
+    from nnfdi.evaluation.reproduce import _measures_by_row
+
+    wide = pd.DataFrame(
+        {
+            "fault models": ["strength", "fixed"],
+            "Table 7 fdi_probability_named": ["16/19", "14/19"],
+            "r_ti prob abrupt-big, visible": [0.85, 0.96],
+        }
+    )
+    long = _measures_by_row(wide, "fault models")
+    assert list(long.columns) == ["measure", "strength", "fixed"]
+    assert long["measure"].tolist() == [
+        "Table 7 named by probabilities",
+        "r_ti prob abrupt-big, visible",
+    ]
+    assert long.iloc[1]["fixed"] == 0.96

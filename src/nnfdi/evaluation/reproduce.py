@@ -18,7 +18,7 @@ from . import _figures as F
 from . import _tables as T
 from ._decisions import INDEX_COLUMNS
 from ._observability import ps_residual_analysis
-from ._report import write_pages
+from ._report import column_label, write_pages
 from ._runs import (
     StageCache,
     bank_stage,
@@ -658,6 +658,17 @@ def _indices_wide(ind: pd.DataFrame) -> pd.DataFrame | None:
     return wide.reset_index()
 
 
+def _measures_by_row(table: pd.DataFrame, key: str) -> pd.DataFrame:
+    """A wide table with one row per ``key`` turned into one row per measure, in words."""
+
+    def words(name: str) -> str:
+        return " ".join(column_label(part) if "_" in part else part for part in name.split(" "))
+
+    long = table.set_index(key).T
+    long.index = [words(str(name)) for name in long.index]
+    return long.rename_axis("measure").reset_index()
+
+
 def _report_context(result: ReproductionResult, cache: StageCache, extra: dict) -> dict:
     """The variables of the report's template ``templates/report.j2`` (which holds the words)."""
     s, out, tables = result.settings, result.out_dir, result.tables
@@ -695,6 +706,11 @@ def _report_context(result: ReproductionResult, cache: StageCache, extra: dict) 
         },
         "delayed": delayed,
         "indices": _indices_wide(tables["indices_scenarios"]),
+        "fault_models": (
+            _measures_by_row(tables["fault_models_compared"], "fault models")
+            if "fault_models_compared" in tables
+            else None
+        ),
         "sweep_strengths": s.sweep_strengths,
         "sweep_seeds": s.sweep_seeds,
         "ambiguity_ratio": f"{AMBIGUITY_RATIO:g}",
