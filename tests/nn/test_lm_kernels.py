@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from nnfdi.nn import mlp_forward, mlp_jacobian, mlp_n_weights, nguyen_widrow
-from nnfdi.nn._lm_kernels import _lm_normal_equations, _lm_sse
+from nnfdi.nn._lm_kernels import BLOCK, _lm_normal_equations, _lm_sse
 
 
 @pytest.mark.parametrize(
@@ -42,7 +42,7 @@ def test_sse_matches_numpy_forward():
     X = rng.uniform(-1, 1, size=(777, 6))
     T = rng.normal(size=(777, 2))
     ref = float(np.sum((T - mlp_forward(w, X, sizes)) ** 2))
-    assert _lm_sse(w, X, T, np.array(sizes, dtype=np.int64)) == pytest.approx(ref, rel=1e-13)
+    assert _lm_sse(w, X, T, np.array(sizes, dtype=np.int64), BLOCK) == pytest.approx(ref, rel=1e-13)
 
 
 def test_non_finite_weights_propagate():
@@ -50,5 +50,5 @@ def test_non_finite_weights_propagate():
     w = np.full(mlp_n_weights(sizes), np.nan)
     X, T = np.zeros((4, 2)), np.zeros((4, 1))
     JJ, JE = np.empty((13, 13)), np.empty(13)
-    sse = _lm_normal_equations(w, X, T, np.array(sizes, dtype=np.int64), JJ, JE)
+    sse = _lm_normal_equations(w, X, T, np.array(sizes, dtype=np.int64), JJ, JE, BLOCK)
     assert np.isnan(sse) and np.isnan(JJ).any() and np.isnan(JE).any()

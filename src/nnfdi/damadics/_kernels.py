@@ -367,7 +367,7 @@ def _run_chunk(
     cvi = memory[MEM_CVI]
     contact_prev = memory[MEM_CONTACT]
 
-    cursor = 0
+    cursor = np.int64(0)  # not a literal 0, which would compile _inputs a second time
     t = n_first * h
     cv, p1, p2, t1, cursor = _inputs(t, in_mode, sine_par, tab_t, tab_v, cursor)
     # Sinusoidal sources advance by rotation over half steps instead of nine

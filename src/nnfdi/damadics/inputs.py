@@ -254,8 +254,10 @@ def series_inputs(data: pd.DataFrame | str | Path, description: str | None = Non
     _check_ranges(values, "input series")
     return InputSignals(
         kind="series",
-        table_t=np.ascontiguousarray(t),
-        table_values=np.ascontiguousarray(values),
+        # writable copies: a read-only view (pandas' copy on write) is another type to the
+        # simulator's kernel, which would compile a second time for it
+        table_t=np.array(t, dtype=float),
+        table_values=np.array(values, dtype=float, order="C"),
         description=name,
     )
 

@@ -587,5 +587,5 @@ def _diagnose_sample_packed(r, fbuf, ibuf, offsets):
         ibuf[o[_OUT_I] : o[_OUT_I + 1]].reshape((1, o[_OUT_I + 1] - o[_OUT_I])),
         ibuf[o[_OUT_TV] : o[_OUT_TV + 1]].reshape((1, n_out)),
         ibuf[o[_OUT_CAND] : o[_OUT_CAND + 1]].reshape((1, n_models)),
-        0,
+        np.int64(0),  # not a literal 0, which would compile _diagnose_sample a second time
     )

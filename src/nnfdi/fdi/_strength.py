@@ -575,7 +575,7 @@ def _strength_sample_packed(r, fbuf, ibuf, offsets, growth_on):
         fbuf[o[_OUT_RES] : o[_OUT_RES + 1]].reshape((1, n_models, n_out)),
         fbuf[o[_OUT_F] : o[_OUT_F + 1]].reshape((N_OUT_F, 1, n_models)),
         ibuf[o[_OUT_I] : o[_OUT_I + 1]].reshape((N_OUT_I, 1, n_models)),
-        0,
+        np.int64(0),  # not a literal 0, which would compile _strength_sample a second time
         growth_on,
     )
 

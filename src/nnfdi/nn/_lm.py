@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import lapack
 
-from ._lm_kernels import _lm_normal_equations, _lm_sse
+from ._lm_kernels import BLOCK, _lm_normal_equations, _lm_sse
 from ._mlp import mlp_n_weights
 
 __all__ = ["LM_DEFAULTS", "STOP_MESSAGES", "LMResult", "TrainingRecord", "train_lm"]
@@ -126,7 +126,7 @@ def _mse(w, X, T, sizes):
     """MSE of the MLP ``w`` on C-contiguous float64 ``X``, ``T`` (2-D)."""
     if T.size == 0:
         return float("nan")
-    return _lm_sse(w, X, T, np.asarray(sizes, dtype=np.int64)) / T.size
+    return _lm_sse(w, X, T, np.asarray(sizes, dtype=np.int64), BLOCK) / T.size
 
 
 def _solve_damped(JJ, JE, mu):
@@ -306,7 +306,7 @@ def _train_lm(
     JE_buf = np.empty(nw)
 
     def evaluate(wv):
-        sse = _lm_normal_equations(wv, X, T, sizes_arr, JJ_buf, JE_buf)
+        sse = _lm_normal_equations(wv, X, T, sizes_arr, JJ_buf, JE_buf, BLOCK)
         perf_ = sse / T.size if T.size else float("nan")
         return perf_, JE_buf, JJ_buf, float(np.sqrt(JE_buf @ JE_buf))
 

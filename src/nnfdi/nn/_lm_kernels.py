@@ -11,7 +11,11 @@ from numba import njit
 
 from ._kernels import _tanh
 
-__all__ = ["_lm_normal_equations", "_lm_sse"]
+__all__ = ["BLOCK", "_lm_normal_equations", "_lm_sse"]
+
+#: Samples per block of the kernels below. Every caller passes it (no default argument):
+#: numba compiles a kernel once for each way its arguments are given.
+BLOCK = 256
 
 
 @njit(cache=True)
@@ -93,7 +97,7 @@ def _sse_block(T, start, nb, K, Yt, Et):
 
 
 @njit(cache=True)
-def _lm_sse(w, X, T, sizes, block=256):
+def _lm_sse(w, X, T, sizes, block):
     """Sum of squared errors ``sum((T - Y)**2)`` of the MLP ``w`` on ``X``.
 
     Parameters
@@ -108,7 +112,7 @@ def _lm_sse(w, X, T, sizes, block=256):
         Layer widths.
     block : int
         Samples per block (must equal the one of ``_lm_normal_equations`` for
-        bitwise equal results; both default to 256).
+        bitwise equal results; the trainer gives both ``BLOCK``).
 
     Returns
     -------
@@ -361,7 +365,7 @@ def _scatter_pairs(M, sizes, offs, JJ):
 
 
 @njit(cache=True)
-def _lm_normal_equations(w, X, T, sizes, JJ, JE, block=256):
+def _lm_normal_equations(w, X, T, sizes, JJ, JE, block):
     """``J^T J``, ``J^T e`` and the SSE of the MLP without forming ``J``.
 
     Parameters
