@@ -253,6 +253,9 @@ def test_shelve_and_unshelve_on_the_valve_page(page, live):
     form.locator("[data-testid=shelve-reason]").fill("transmitter check")
     form.locator("[data-testid=shelve-confirm]").click()
     page.wait_for_selector("[data-testid=alarm-row][data-alarm=f7][data-state=SHELVED]")
+    # the form closes when the page's shelve request returns, which can come after a refresh of
+    # the rows has already shown the new state
+    form.wait_for(state="hidden")
     assert form.is_hidden()
     assert row.locator("[data-testid=alarm-until]").inner_text() not in ("", "–")
     with _store(live) as store:
