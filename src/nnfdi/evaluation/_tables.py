@@ -515,6 +515,11 @@ def summary_records(rows: list[dict]) -> list[dict]:
     return out
 
 
+def _rates(indices: pd.DataFrame, method: str, column: str) -> pd.Series:
+    """One index of one method from :func:`indices_table`'s rows, as floats (NaN: undefined)."""
+    return pd.to_numeric(indices.loc[indices["method"] == method, column], errors="coerce")
+
+
 def fault_model_comparison(rows_by_kind: dict[str, list[dict]]) -> pd.DataFrame:
     """Strength-aware against fixed-strength fault models on the same scenarios.
 
@@ -555,8 +560,9 @@ def fault_model_comparison(rows_by_kind: dict[str, list[dict]]) -> pd.DataFrame:
         for mode in ("abrupt-big", "abrupt-medium", "abrupt-small", "incipient"):
             sel = ind[(ind["mode"] == mode)]
             for method in METHODS:
-                values = pd.to_numeric(sel.loc[sel["method"] == method, "r_ti"], errors="coerce")
-                row[f"r_ti {method[:4]} {mode}"] = float(values.fillna(0.0).mean())
+                row[f"r_ti {method[:4]} {mode}"] = float(
+                    _rates(sel, method, "r_ti").fillna(0.0).mean()
+                )
             # a run without its effect counts as visible
             seen = {
                 r["id"]
@@ -564,20 +570,17 @@ def fault_model_comparison(rows_by_kind: dict[str, list[dict]]) -> pd.DataFrame:
                 if r["mode"] == mode
                 and visible_effect(r.get("effect_X"), r.get("effect_F")) is not False
             }
-            for method, name in (("probability", "prob"), (SET_METHOD, "set")):
-                chosen = (sel["method"] == method) & sel["scenario"].isin(seen)
-                values = pd.to_numeric(sel.loc[chosen, "r_ti"], errors="coerce").fillna(0.0)
-                if method == SET_METHOD and not len(values):
-                    continue  # rows from before the set's indices
-                row[f"r_ti {name} {mode}, visible"] = float(values.mean()) if len(values) else None
-                if method == SET_METHOD:
-                    dacc = pd.to_numeric(sel.loc[chosen, "dacc"], errors="coerce")
-                    row[f"set size {mode}, visible"] = float((1.0 / dacc).mean())
-                else:
-                    row[f"visible scenarios {mode}"] = len(values)
+            visible = sel[sel["scenario"].isin(seen)]
+            prob = _rates(visible, "probability", "r_ti").fillna(0.0)
+            row[f"r_ti prob {mode}, visible"] = float(prob.mean()) if len(prob) else None
+            row[f"visible scenarios {mode}"] = len(prob)
+            named = _rates(visible, SET_METHOD, "r_ti").fillna(0.0)
+            if len(named):  # rows from before the set's indices have none
+                row[f"r_ti set {mode}, visible"] = float(named.mean())
+                size = 1.0 / _rates(visible, SET_METHOD, "dacc")
+                row[f"set size {mode}, visible"] = float(size.mean())
             right = [r["most_probable"] == r["fault"] for r in scen if r["mode"] == mode]
             row[f"right at end {mode}"] = f"{sum(right)}/{len(right)}"
-        fd = pd.to_numeric(ind.loc[ind["method"] == "probability", "r_fd"], errors="coerce")
-        row["r_fd probability"] = float(fd.mean())
+        row["r_fd probability"] = float(_rates(ind, "probability", "r_fd").mean())
         out.append(row)
     return pd.DataFrame(out)

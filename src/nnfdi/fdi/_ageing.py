@@ -450,7 +450,7 @@ class AgeStream:
         """Resume from :meth:`state_arrays`; returns the ``(positions, values)`` of the age."""
         own = np.zeros((0, 0)) if self._period is None else self._carried
         # a state written before the fits were kept has none, and two scalars
-        fits = own * 0.0 if fits is None else fits
+        fits = np.zeros_like(own) if fits is None else fits
         if (values.shape != self._values.shape or r0.shape != self._r0.shape
                 or scalars.size not in (2, 3) or fits.shape != own.shape):  # fmt: skip
             raise ValueError("the saved age estimate does not fit this bank")
