@@ -7,7 +7,9 @@ reported.
 - ``sweep``: :func:`nnfdi.evaluation.sweep.run_sweep` of ``--runs`` runs (the issue's target
   is 1000) in this process (``jobs=1``), on a LocalCluster of 1 worker and of 2 workers.
 - ``simulate``: ``simulate_many`` of ``--records`` records, the current threads against
-  LocalClusters of 1 and 2 workers.
+  ``scheduler="local"`` (a LocalCluster of one worker with 1 or 2 threads in the process,
+  ``dask1``, ``dask2``) and against LocalClusters of 2 worker processes (``dask2-fork``,
+  ``dask2-spawn``).
 - ``train``: the models of one bank, the current process pool against LocalClusters.
 - ``reproduce``: the smoke (or ``--preset quick`` or ``full``) reproduction, stage by stage:
   the current pool against LocalClusters of 1 and 2 workers.
@@ -94,12 +96,15 @@ def child_simulate(args) -> dict:
 
     configs = _records(args.records)
     t0 = time.perf_counter()
-    scheduler, jobs, close = _backend(args.kind)
     if args.kind == "pool2":
         simulate_many(configs, n_jobs=2)
-    else:
+    elif args.kind in ("dask1", "dask2"):
+        # what a user of simulate_many(scheduler="local") gets: one worker of N threads
+        simulate_many(configs, n_jobs=int(args.kind.removeprefix("dask")), scheduler="local")
+    else:  # a LocalCluster of worker processes: dask2-fork, dask2-spawn
+        scheduler, jobs, close = _backend(args.kind)
         simulate_many(configs, n_jobs=jobs, scheduler=scheduler)
-    close()
+        close()
     return {"seconds": time.perf_counter() - t0}
 
 
@@ -268,6 +273,7 @@ NAMES = {
     "dask2": "2 workers",
     "dask1-spawn": "1 worker, spawned",
     "dask2-spawn": "2 workers, spawned",
+    "dask2-fork": "2 workers, forked",
 }
 
 
@@ -295,6 +301,11 @@ def _report(results: dict) -> None:
             name = f"sweep ({results['sweep_runs']} runs)" if part == "sweep" else part
             cells = [f"{m[k]:.1f} ({m[k] / base - 1:+.0%})" if k in m else "-" for k in kinds]
             print(f"| {name} | " + " | ".join(cells) + " |")
+    if "simulate" in results:
+        print(
+            "(simulate: 1 worker and 2 workers are simulate_many(scheduler='local'), one "
+            "worker of 1 or 2 threads in the process; forked and spawned: worker processes)"
+        )
     if "reproduce" in results:
         print("\nreproduction stages (medians, s)")
         runs = results["reproduce"]

@@ -95,6 +95,24 @@ def test_local_cluster_simulates_the_same_records_as_threads_and_in_process(clie
         assert a.attrs == b.attrs
 
 
+def test_simulate_many_on_a_local_cluster_of_threads_gives_the_same_records():
+    configs = _configs()
+    lines = []
+    with open_client(jobs=2, announce=lines.append, processes=False) as threaded:
+        assert threaded.cluster.processes is False
+        assert len(threaded.scheduler_info()["workers"]) == 1
+        assert run_tasks([Task(square, {"x": 3.0})], scheduler=threaded).backend == (
+            "LocalCluster (1 worker, 2 threads)"
+        )
+    assert lines and lines[0].startswith("Dask LocalCluster of 1 worker of 2 threads")
+    # "local": simulate_many starts a cluster of threads of its own; it runs the longest
+    # first and gives the records back in the order of the configs (of different lengths)
+    on_dask = simulate_many(configs, n_jobs=2, scheduler="local")
+    for a, b in zip(simulate_many(configs, n_jobs=2), on_dask, strict=True):
+        pd.testing.assert_frame_equal(a, b)
+        assert a.attrs == b.attrs
+
+
 def test_bank_training_on_dask_is_bit_identical_to_the_process_pool(client):
     from _banks import SHORT, SMALL
     from nnfdi.workflows import train_damadics_bank

@@ -290,14 +290,16 @@ def open_client(
     scheduler=None,
     announce: Callable[[str], None] | None = None,
     connect_timeout: float = 10.0,
+    processes: bool = True,
 ) -> Iterator[Any]:
     """A Dask client for a campaign, or None for the in-process path.
 
     Parameters
     ----------
     jobs : int
-        Worker processes of a local cluster (1 thread each); ``jobs=1`` with
-        ``scheduler`` None or ``"local"`` gives the in-process path (None).
+        Worker processes of a local cluster (1 thread each), or its threads
+        with ``processes=False``; ``jobs=1`` with ``scheduler`` None or
+        ``"local"`` gives the in-process path (None).
     scheduler : None, "local", "in-process", str or distributed.Client
         None or ``"local"``: a ``LocalCluster`` of ``jobs`` processes, started
         here (forked on Linux, see Notes) and closed on exit; ``"in-process"``:
@@ -312,6 +314,12 @@ def open_client(
         to a page without the dashboard.
     connect_timeout : float
         Seconds to wait for a remote scheduler.
+    processes : bool, default True
+        For a local cluster: worker processes, or (False) one worker in this
+        process with ``jobs`` threads, for tasks whose compiled kernels
+        release the GIL (the simulator's). Such a cluster starts no
+        process and moves no result between processes. Ignored for an
+        existing scheduler or client.
 
     Yields
     ------
@@ -345,17 +353,18 @@ def open_client(
         ) from None
     if scheduler is None or scheduler == LOCAL:
         n = int(jobs)
-        # the method only for starting these workers: the user's configuration is left as it was
-        with dask.config.set({"distributed.worker.multiprocessing-method": _start_method()}):
-            cluster = LocalCluster(
-                n_workers=n,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=":0",
-                silence_logs=logging.CRITICAL,  # failures are reported with their settings
-            )
+        # failures are reported with their settings, so the cluster's own logs stay silent
+        common = {"dashboard_address": ":0", "silence_logs": logging.CRITICAL}
+        if processes:
+            # the method only for starting these workers: the user's configuration is kept
+            with dask.config.set({"distributed.worker.multiprocessing-method": _start_method()}):
+                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, **common)
+            what = f"{n} workers"
+        else:
+            cluster = LocalCluster(n_workers=1, threads_per_worker=n, processes=False, **common)
+            what = f"1 worker of {n} threads in this process"
         with cluster, Client(cluster) as client:
-            announce(f"Dask LocalCluster of {n} workers; {_dashboard_text(client)}")
+            announce(f"Dask LocalCluster of {what}; {_dashboard_text(client)}")
             yield client
         return
     address = _address(str(scheduler))
@@ -394,8 +403,12 @@ def _backend_name(client) -> str:
     if client is None:
         return IN_PROCESS
     cluster = getattr(client, "cluster", None)
-    n = len(client.scheduler_info().get("workers", {}))
+    workers = client.scheduler_info().get("workers", {})
+    n = len(workers)
     if cluster is not None and type(cluster).__name__ == "LocalCluster":
+        threads = sum(int(w.get("nthreads", 1)) for w in workers.values())
+        if threads > n:
+            return f"LocalCluster ({n} worker{'s' if n > 1 else ''}, {threads} threads)"
         return f"LocalCluster ({n} workers)"
     return f"{client.scheduler.address} ({n} workers)"
 
@@ -472,6 +485,7 @@ def run_tasks(
     description: str = "tasks",
     announce: Callable[[str], None] | None = None,
     connect_timeout: float = 10.0,
+    processes: bool = True,
 ) -> CampaignResult:
     """Run tasks and collect their results; failed tasks are reported, not raised.
 
@@ -499,6 +513,9 @@ def run_tasks(
         Receives the line with the dashboard link (default: stderr).
     connect_timeout : float
         Seconds to wait for a remote scheduler.
+    processes : bool, default True
+        A local cluster of worker processes, or (False) of ``jobs`` threads in
+        this process (see :func:`open_client`).
 
     Returns
     -------
@@ -560,7 +577,9 @@ def run_tasks(
         if todo:
             # before the progress bar's thread starts: a local cluster forks its workers, and a
             # thread that holds a lock at the fork leaves it held in the child
-            client = stack.enter_context(open_client(jobs, scheduler, announce, connect_timeout))
+            client = stack.enter_context(
+                open_client(jobs, scheduler, announce, connect_timeout, processes)
+            )
             out.backend = _backend_name(client)
         advance = stack.enter_context(_progress(progress, description, n))
         advance(done)

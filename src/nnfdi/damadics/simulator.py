@@ -530,15 +530,17 @@ def simulate_many(
     configs : sequence of SimulationConfig
         One per run.
     n_jobs : int, optional
-        Number of threads (default: all cores), or with ``scheduler`` the
-        worker processes of a local Dask cluster.
+        Number of threads (default: all cores), also those of the local Dask
+        cluster's worker with ``scheduler="local"``.
     progress : callable, optional
         Called as ``progress(done, total)`` whenever a run finishes.
     scheduler : None, "local", address or distributed.Client, optional
         Run each simulation as a task of :func:`nnfdi.campaign.run_tasks`
-        instead of in threads: ``"local"`` a ``LocalCluster`` of ``n_jobs``
-        processes, an address (``tcp://host:8786``) or a client an existing
-        cluster. None (default): threads. Same records either way.
+        instead of in a thread pool: ``"local"`` a ``LocalCluster`` of one
+        worker with ``n_jobs`` threads in this process (the kernel releases
+        the GIL, so threads need no process of their own), an address
+        (``tcp://host:8786``) or a client an existing cluster. None
+        (default): a thread pool. Same records either way.
 
     Returns
     -------
@@ -558,11 +560,19 @@ def simulate_many(
     if scheduler is not None:
         from nnfdi.campaign import Task, run_tasks
 
-        tasks = [Task(run_config, {"config": c}, label=c.name or f"run {i}")
-                 for i, c in enumerate(configs)]  # fmt: skip
-        done = run_tasks(tasks, jobs=n_jobs, scheduler=scheduler, progress=progress)
+        if scheduler == "local":
+            simulate(2, noise=False)  # the local worker's threads share this process's kernel
+        # longest first, as in the thread pool: Dask starts tasks in the order they come
+        order = sorted(range(len(configs)), key=lambda i: -configs[i].duration_s)
+        tasks = [Task(run_config, {"config": configs[i]}, label=configs[i].name or f"run {i}")
+                 for i in order]  # fmt: skip
+        done = run_tasks(tasks, jobs=n_jobs, scheduler=scheduler, progress=progress,
+                         processes=False)  # fmt: skip
         done.raise_for_failures("simulations")
-        return done.results
+        results = [None] * len(configs)
+        for i, record in zip(order, done.results, strict=True):
+            results[i] = record
+        return results
     # Compile (or load from cache) once before the threads start.
     simulate(2, noise=False)
     results: list[pd.DataFrame | None] = [None] * len(configs)
