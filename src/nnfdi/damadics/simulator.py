@@ -557,27 +557,25 @@ def simulate_many(
 
     if not configs:
         return []
+    # Longest first, so that one long run does not start last (Dask too starts tasks in the
+    # order they come).
+    order = sorted(range(len(configs)), key=lambda i: -configs[i].duration_s)
+    results: list[pd.DataFrame | None] = [None] * len(configs)
+    if scheduler is None or scheduler == "local":
+        # Compile (or load from cache) once here, before the threads (of the pool, or of the
+        # local cluster's worker in this process) start.
+        simulate(2, noise=False)
     if scheduler is not None:
         from nnfdi.campaign import Task, run_tasks
 
-        if scheduler == "local":
-            simulate(2, noise=False)  # the local worker's threads share this process's kernel
-        # longest first, as in the thread pool: Dask starts tasks in the order they come
-        order = sorted(range(len(configs)), key=lambda i: -configs[i].duration_s)
         tasks = [Task(run_config, {"config": configs[i]}, label=configs[i].name or f"run {i}")
                  for i in order]  # fmt: skip
         done = run_tasks(tasks, jobs=n_jobs, scheduler=scheduler, progress=progress,
                          processes=False)  # fmt: skip
         done.raise_for_failures("simulations")
-        results = [None] * len(configs)
         for i, record in zip(order, done.results, strict=True):
             results[i] = record
-        return results
-    # Compile (or load from cache) once before the threads start.
-    simulate(2, noise=False)
-    results: list[pd.DataFrame | None] = [None] * len(configs)
-    # Longest first, so that one long run does not start last.
-    order = sorted(range(len(configs)), key=lambda i: -configs[i].duration_s)
+        return results  # type: ignore[return-value]
     with ThreadPoolExecutor(max_workers=n_jobs) as pool:
         futures = {pool.submit(run_config, configs[i]): i for i in order}
         done = 0
