@@ -185,14 +185,15 @@ def section_sweep(banks: dict, out: Path, seeds: int, jobs: int) -> None:
     (out / "sweep_summary.json").write_text(json.dumps(summaries, indent=1))
 
 
-def section_speed(bank, samples: int) -> None:
+def section_speed(bank, samples: int, vote_window: float | None = None) -> None:
     print("\n== speed with size estimation (strength-aware bank, one core) ==")
     rec = simulate(float(samples), FaultProfile("f1", 0.4, onset_s=samples / 2), "dgen", seed=7,
                    extended=True)  # fmt: skip
     rec = record_frame(rec.iloc[20:], bank.outputs).reset_index(drop=True)
     print(f"outputs {','.join(bank.outputs)}")
     rows = rec.to_numpy()
-    diagnoser = Diagnoser(bank, window=50.0)
+    diagnoser = Diagnoser(bank, window=50.0, vote_window=vote_window)
+    print("isolation vote over " + ("the window" if vote_window is None else f"{vote_window:g} s"))
     monitor = diagnoser.monitor()
     for row in rows[:200]:
         monitor.update(row)
@@ -223,6 +224,12 @@ def main() -> None:
     parser.add_argument("--outputs", default="X,F", help="X,F or X,F,Ps")
     parser.add_argument("--fault-models", default="strength,fixed", help="banks to train")
     parser.add_argument("--bank", help="speed: time this calibrated bank instead")
+    parser.add_argument(
+        "--vote-window",
+        type=float,
+        default=None,
+        help="speed: the isolation vote [s] (default the window; 0: none)",
+    )
     args = parser.parse_args()
     sections = [s for s in args.sections.split(",") if s]
     unknown = set(sections) - set(SECTIONS)
@@ -245,7 +252,7 @@ def main() -> None:
     if "sweep" in sections:
         section_sweep(banks, out, args.seeds, args.jobs)
     if "speed" in sections:
-        section_speed(banks["strength"], args.samples)
+        section_speed(banks["strength"], args.samples, args.vote_window)
 
 
 if __name__ == "__main__":

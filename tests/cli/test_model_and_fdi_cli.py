@@ -100,6 +100,31 @@ def test_calibrate_signatures_and_diagnose(calibrated, faulty_record, tmp_path):
     assert "estimated strength:" in text.output
 
 
+def test_vote_window_chooses_the_isolation_rule(calibrated, faulty_record, tmp_path):
+    base = ["diagnose", "--bank", str(calibrated), "--data", str(faulty_record)]
+    tables = {}
+    for vote in ("0", "50", None):
+        out = tmp_path / f"vote-{vote}.csv"
+        option = [] if vote is None else ["--vote-window", vote]
+        args = [*base, "--out", str(out), "--json", *option]
+        result = runner.invoke(app, args)
+        assert result.exit_code == 0, result.output
+        tables[vote] = pd.read_csv(out, keep_default_na=False)
+    paper = tables["0"]
+    assert (paper["most_probable"] == paper["probability_leader"]).all()
+    # the default vote is the decision window's (50 s)
+    pd.testing.assert_frame_equal(tables[None], tables["50"])
+    voted = tables[None]
+    assert (voted["probability_leader"] == paper["probability_leader"]).all()
+    overruled = voted["most_probable"] != voted["probability_leader"]
+    assert (voted.loc[overruled, "CF"].astype(float) == 0.0).all()
+    bad = runner.invoke(app, [*base, "--vote-window", "-5"])
+    assert bad.exit_code == 2 and "--vote-window" in bad.output and "Traceback" not in bad.output
+    result = runner.invoke(app, ["monitor", "--bank", str(calibrated), "--input",
+                                 str(faulty_record), "--vote-window", "0"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+
+
 def test_start_leaves_out_the_start_up_transient(calibrated, tmp_path):
     df = simulate(700, profile_for_mode("f18", "abrupt-big", onset_s=400), seed=12)
     path = tmp_path / "from0.csv"

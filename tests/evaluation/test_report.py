@@ -175,6 +175,7 @@ def _context(**changes) -> dict:
         "sweep_strengths": (0.2, 0.45, 1.0),
         "sweep_seeds": 2,
         "ambiguity_ratio": "0.5",
+        "vote_window": "50",
         "fault_models": pd.DataFrame({"measure": ["r_ti prob abrupt-big"], "strength": [0.8]}),
         "with_ps": "noise-on-ps",
         "settings": ["window_s = 300.0", "name = <none>"],

@@ -107,6 +107,12 @@ class PrecomputedBank:
                 self.n += 1
                 return r
 
+            def state_dict(self):
+                return {"n": self.n}
+
+            def load_state_dict(self, state):
+                self.n = int(state["n"])
+
         return _S()
 
 

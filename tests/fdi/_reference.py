@@ -28,3 +28,23 @@ def probabilities(distances):
         return zero / zero.sum()
     inv = 1.0 / d
     return inv / inv.sum()
+
+
+def isolation_vote(leader, detected, candidates, vote_samples):
+    """Brute-force isolation vote: per detected sample, the candidate that led most often
+    over the last ``vote_samples`` samples (ties: the one that led last).
+
+    leader (n,) model index of the largest P_i (-1: none); detected (n,) bool;
+    candidates (n, M) bool. Samples not detected, or without a leader, keep ``leader``.
+    """
+    out = np.array(leader, dtype=np.int64)
+    for n in range(len(leader)):
+        if not detected[n] or leader[n] < 0:
+            continue
+        voters = [j for j in range(max(0, n - vote_samples + 1), n + 1)
+                  if detected[j] and leader[j] >= 0]  # fmt: skip
+        counts = {m: sum(leader[j] == m for j in voters) for m in set(leader[voters])}
+        top = max(c for m, c in counts.items() if candidates[n, m])
+        out[n] = next(leader[j] for j in reversed(voters)
+                      if candidates[n, leader[j]] and counts[leader[j]] == top)  # fmt: skip
+    return out

@@ -16,6 +16,7 @@ from nnfdi.fdi import (
 )
 
 from ._fakes import OFFSETS, PrecomputedBank, calibrated_bank, make_record
+from ._reference import isolation_vote
 
 LABELS = ["fault-free", "f1", "f2", "f3"]
 SIGNATURES = {"f1": [1, 0, 1, 0], "f2": [0, 0, 1, 0], "f3": [0, 0, 0, 1]}
@@ -142,6 +143,88 @@ def test_probabilities_within_candidates_from_tau():
     p = res.probabilities[20:, 1:3]
     np.testing.assert_allclose(p.sum(axis=1), 1.0)
     np.testing.assert_allclose(p, fault_probabilities(res.distances[20:, 1:3]))
+
+
+def _flickering_residuals(n=300, onset=20, seed=21):
+    """F+ on R_0 from ``onset`` (candidates f1, f2); after it, f1 or f2 fits each sample
+    best at random (f1 in about 60 % of them), the other one off by a little."""
+    rng = np.random.default_rng(seed)
+    r = np.zeros((n, 4, 2))
+    r[onset:, 0] = [0.0, 2.0]
+    r[:, 3] = [5.0, 5.0]
+    f1_best = rng.random(n) < 0.6
+    r[:, 1, 0] = np.where(f1_best, 0.1, 0.3)
+    r[:, 2, 0] = np.where(f1_best, 0.3, 0.1)
+    return r
+
+
+@pytest.mark.parametrize("vote_window", [0.0, 4.0, 9.0, 40.0])
+def test_isolation_vote_names_the_candidate_that_led_most_often(vote_window):
+    r = _flickering_residuals()
+    res = Diagnoser(_bank(r), confirmation=PAPER_RULE, scheme="hierarchical", window=0.0,
+                    vote_window=vote_window).run_residuals(r)  # fmt: skip
+    labels = np.array(res.fault_labels + ["fault-free"], dtype=object)
+    index = {lab: m for m, lab in enumerate(res.fault_labels)}
+    leader = np.array([index.get(lab, -1) for lab in res.probability_leader])
+    # with T = 0 the leader is the sample's own least distance
+    after = res.detected
+    assert (leader[after] == np.argmin(res.distances[after][:, 1:3], axis=1) + 1).all()
+    assert {"f1", "f2"} == set(res.probability_leader[after])
+    expected = isolation_vote(leader, res.detected, res.candidates, int(vote_window) + 1)
+    assert list(res.most_probable) == list(labels[expected])
+    overruled = res.most_probable != res.probability_leader
+    assert (res.confidence[overruled] == 0.0).all()
+    kept = after & ~overruled
+    np.testing.assert_array_equal(res.confidence[kept], 1.0 - 0.1 / 0.3)
+    if vote_window == 0.0:
+        assert not overruled.any()
+    if vote_window == 40.0:
+        # a 41-sample vote of a 60/40 race names f1 far more often than the leader does
+        assert (res.probability_leader[40:] == "f1").mean() < 0.7
+        assert (res.most_probable[40:] == "f1").mean() > 0.85
+        assert res.diagnosis.most_probable == "f1"
+    changes = int(np.sum(res.most_probable[1:] != res.most_probable[:-1]))
+    leader_changes = int(np.sum(res.probability_leader[1:] != res.probability_leader[:-1]))
+    assert changes <= leader_changes
+    mon = Diagnoser(_bank(r), confirmation=PAPER_RULE, scheme="hierarchical", window=0.0,
+                    vote_window=vote_window).monitor()  # fmt: skip
+    _decisions_equal(res, [mon.update_residuals(x) for x in r], range(len(r)))
+    assert mon.diagnosis == res.diagnosis
+
+
+def test_a_resumed_monitor_keeps_its_isolation_vote(tmp_path):
+    r = _flickering_residuals(n=200)
+    diagnoser = Diagnoser(_bank(r), confirmation=PAPER_RULE, scheme="hierarchical", window=0.0,
+                          vote_window=30.0)  # fmt: skip
+    uninterrupted = diagnoser.monitor()
+    whole = [uninterrupted.update_residuals(x) for x in r]
+    assert sum(d.most_probable != max(d.probabilities, key=d.probabilities.get)
+               for d in whole if d.detected) > 10  # fmt: skip
+    for cut in (25, 60, 137):
+        first = diagnoser.monitor()
+        before = [first.update_residuals(x) for x in r[:cut]]
+        path = first.save_state(tmp_path / "state.npz")
+        resumed = diagnoser.monitor()
+        resumed.load_state(path)
+        assert before + [resumed.update_residuals(x) for x in r[cut:]] == whole, cut
+
+
+def test_isolation_vote_goes_to_a_current_candidate():
+    # f2 leads from the detection at 20 s on; at 40 s R_0 turns X+ as well, which f2's
+    # signature lacks: the candidates become f1 and f3, and f3 leads
+    r = _flickering_residuals(n=80)
+    r[20:40, 1, 0], r[20:40, 2, 0] = 0.3, 0.1
+    r[40:, 1, 0], r[40:, 2, 0] = 0.3, 0.1
+    sig = {"f1": [1, 0, 1, 0], "f2": [0, 0, 1, 0], "f3": [1, 0, 1, 0]}
+    r[40:, 0] = [2.0, 2.0]  # X+ and F+: candidates f1 and f3
+    r[40:, 3] = [0.2, 0.2]
+    res = Diagnoser(_bank(r, signatures=sig), confirmation=PAPER_RULE, scheme="hierarchical",
+                    window=0.0, vote_window=30.0).run_residuals(r)  # fmt: skip
+    assert (res.most_probable[25:40] == "f2").all()
+    assert not res.candidates[40:, 2].any()
+    # f2 still has most votes in the window, but is no candidate: among f1 and f3, f3
+    assert res.most_probable[40] == res.probability_leader[40] == "f3"
+    assert set(res.most_probable[40:]) <= {"f1", "f3"}
 
 
 def test_end_to_end_group_and_most_probable(fake):
@@ -290,7 +373,11 @@ def test_result_exports_are_json_able(fake):
         "unknown_signature",
     ]
     assert data["quality"]["samples"]["ok"] == 400
-    assert cols[10:] == [f"P_{lab}" for lab in ["fault-free", *OFFSETS]] + ["CF", "most_probable"]
+    assert cols[10:] == [f"P_{lab}" for lab in ["fault-free", *OFFSETS]] + [
+        "CF",
+        "most_probable",
+        "probability_leader",
+    ]
     assert "most_probable='f2'" in repr(res)
 
 

@@ -31,6 +31,7 @@ from nnfdi.cli._options import (
     MappingOpt,
     SeedOpt,
     StartOpt,
+    VoteWindowOpt,
     WindowOpt,
     _check_window,
     _listed,
@@ -160,6 +161,7 @@ def diagnose(
         ),
     ] = None,
     chamber_age: ChamberAgeOpt = 0.0,
+    vote_window: VoteWindowOpt = None,
 ) -> None:
     """Detect and isolate faults in a record; print the diagnosis."""
     import json
@@ -183,7 +185,7 @@ def diagnose(
         warnings.simplefilter("always")
         result = diagnose_record(
             b, record, window=window, scheme=scheme, start_s=start, confirmation=confirmation,
-            initial_chamber_age=chamber_age,
+            initial_chamber_age=chamber_age, vote_window=vote_window,
         )  # fmt: skip
     for w in caught:
         warn(str(w.message))
@@ -283,6 +285,7 @@ def monitor(
         float | None, typer.Option("--off-delay", help="Seconds clear before an alarm returns.")
     ] = None,
     chamber_age: ChamberAgeOpt = 0.0,
+    vote_window: VoteWindowOpt = None,
 ) -> None:
     """Diagnose CSV rows as they arrive; print a line whenever the decision or an alarm changes.
 
@@ -320,6 +323,7 @@ def monitor(
             confirmation=confirmation, on_problem=warn, summary=summary, valve=valve,
             events=events, state=state, checkpoint_every=checkpoint_every,
             alarm_settings=alarm_settings or None, initial_chamber_age=chamber_age,
+            vote_window=vote_window,
         )  # fmt: skip
         for line in lines:
             print(line, flush=True)

@@ -91,6 +91,17 @@ def _check_window(window: float) -> None:
         )
 
 
+VoteWindowOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--vote-window",
+        min=0.0,
+        help="Isolation vote [s]: once detected, the most probable fault is the one that had "
+        "the largest probability most often over this window. 0: the paper's rule, the "
+        "largest probability of each sample. Default: the --window.",
+    ),
+]
+
 ConfirmationOpt = Annotated[
     int,
     typer.Option(

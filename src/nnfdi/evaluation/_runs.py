@@ -676,6 +676,7 @@ def _diagnoser(bank, s: ReproductionSettings, scheme: str) -> Diagnoser:
     return Diagnoser(
         bank,
         window=s.window_s,
+        vote_window=s.vote_window_s,
         scheme=scheme,
         confirmation=s.confirmation,
         outlier_tolerance=s.outlier_tolerance,
@@ -727,6 +728,7 @@ def results_stage(
     name = f"diagnose-{noise_name}"
     diag_settings = (
         s.window_s,
+        s.vote_window_s,
         s.scheme,
         s.confirmation,
         s.outlier_tolerance,
@@ -906,6 +908,7 @@ def sweep_stage(
         s.sweep_seeds,
         s.sweep_faults,
         s.window_s,
+        s.vote_window_s,
         s.discard_s,
         s.random_state,
         s.confirmation,
@@ -927,6 +930,7 @@ def sweep_stage(
             scheduler=scheduler,
             bank_path=bank_path,
             confirmation=s.confirmation,
+            vote_window=s.vote_window_s,
         )
         write_table(df, target)
         cache.mark(name, fp, seconds=time.perf_counter() - t0)

@@ -120,6 +120,10 @@ class ReproductionSettings:
     window_s : float
         Window T of the cumulative residuals for the per-sample decisions and
         the 44 scenarios (paper: T = 50 s).
+    vote_window_s : float or None
+        Isolation vote of the diagnoses [s] (``vote_window`` of
+        :class:`nnfdi.fdi.Diagnoser`): None, the window T; 0, the paper's
+        rule (the largest probability of each sample).
     scheme : str
         Decision scheme of :class:`nnfdi.fdi.Diagnoser` for the main results
         (``"hierarchical"``: probabilities within the group found by the
@@ -203,6 +207,7 @@ class ReproductionSettings:
         )
     )
     window_s: float = 50.0
+    vote_window_s: float | None = None
     scheme: str = "hierarchical"
     compare_scheme: str | None = "combined"
     #: the paper's eq. (6): detection at the first sample beyond a threshold

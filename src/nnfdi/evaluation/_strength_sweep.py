@@ -149,6 +149,7 @@ def strength_sweep(
     scheduler=None,
     bank_path=None,
     confirmation: int = DETECTION_CONFIRMATION,
+    vote_window: float | None = None,
 ) -> pd.DataFrame:
     """Diagnose abrupt faults over a grid of strengths and seeds.
 
@@ -185,6 +186,9 @@ def strength_sweep(
         The folder ``bank`` was read from, for the workers.
     confirmation : int
         Detection confirmation of the diagnoses (``nnfdi.fdi.Diagnoser``).
+    vote_window : float or None
+        Isolation vote of the diagnoses [s] (``nnfdi.fdi.Diagnoser``; None:
+        ``window_s``).
 
     Returns
     -------
@@ -216,7 +220,7 @@ def strength_sweep(
         tasks = [
             Task(_sweep_run, {"bank": str(bank_path), "config": c, "label": label, "strength": s,
                               "seed": seed, "window_s": window_s, "start_s": start_s,
-                              "confirmation": confirmation},
+                              "confirmation": confirmation, "vote_window": vote_window},
                  label=c.name)
             for c, (label, s, seed) in zip(configs, keys, strict=True)
         ]  # fmt: skip
@@ -227,14 +231,14 @@ def strength_sweep(
     rows = []
     for done, ((label, s, seed), record) in enumerate(zip(keys, records, strict=True), start=1):
         rows.append(_diagnosed_row(bank, record, label, s, seed, window_s, start_s,
-                                   confirmation))  # fmt: skip
+                                   confirmation, vote_window))  # fmt: skip
         if progress is not None:
             progress(done, len(keys))
     return pd.DataFrame(rows)
 
 
 def _diagnosed_row(bank, record, label, strength, seed, window_s, start_s,
-                   confirmation=DETECTION_CONFIRMATION) -> dict:  # fmt: skip
+                   confirmation=DETECTION_CONFIRMATION, vote_window=None) -> dict:  # fmt: skip
     """Diagnose one run of :func:`strength_sweep` and tabulate it."""
     from nnfdi.workflows import diagnose_record
 
@@ -242,12 +246,12 @@ def _diagnosed_row(bank, record, label, strength, seed, window_s, start_s,
         warnings.simplefilter("ignore")
         record = with_pressure(record)  # for a bank with Ps'
         result = diagnose_record(bank, record, window=window_s, start_s=start_s,
-                                 confirmation=confirmation)  # fmt: skip
+                                 confirmation=confirmation, vote_window=vote_window)  # fmt: skip
     return _run_row(result, label, strength, seed)
 
 
 def _sweep_run(bank, config, label, strength, seed, window_s, start_s,
-               confirmation=DETECTION_CONFIRMATION) -> dict:  # fmt: skip
+               confirmation=DETECTION_CONFIRMATION, vote_window=None) -> dict:  # fmt: skip
     """Simulate and diagnose one run of :func:`strength_sweep` (a campaign task; ``bank`` is
     the path of its folder, read once per worker process)."""
     from nnfdi.damadics.simulator import run_config
@@ -256,7 +260,7 @@ def _sweep_run(bank, config, label, strength, seed, window_s, start_s,
 
     record = run_config(config)
     return _diagnosed_row(cached_bank(bank), record, label, strength, seed, window_s, start_s,
-                          confirmation)  # fmt: skip
+                          confirmation, vote_window)  # fmt: skip
 
 
 def _run_row(result, label, strength, seed):

@@ -11,8 +11,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from nnfdi.defaults import AMBIGUITY_RATIO
+from nnfdi.defaults import AMBIGUITY_RATIO, DEFAULT_WINDOW_S
 from nnfdi.fdi import read_calibration
+from nnfdi.fdi._diagnoser import own_window
 
 from . import _figures as F
 from . import _tables as T
@@ -714,6 +715,7 @@ def _report_context(result: ReproductionResult, cache: StageCache, extra: dict) 
         "sweep_strengths": s.sweep_strengths,
         "sweep_seeds": s.sweep_seeds,
         "ambiguity_ratio": f"{AMBIGUITY_RATIO:g}",
+        "vote_window": f"{own_window(s.vote_window_s, s.window_s, DEFAULT_WINDOW_S):g}",
         "with_ps": WITH_PS,
         "settings": _flatten(s.to_dict()),
         "max_horizon_s": s.max_horizon_s,

@@ -106,12 +106,15 @@ class Diagnosis:
     remaining : list of str
         Candidates not eliminated by threshold isolation.
     most_probable : str
-        Label with the smallest distance D_i at the last sample, or
-        ``"fault-free"`` when no fault was detected.
+        The isolation vote's winner at the last sample: the candidate of
+        smallest distance D_i in most of the samples of the vote window
+        (``vote_window`` of :class:`Diagnoser`; with 0, the one of the last
+        sample), or ``"fault-free"`` when no fault was detected.
     probability : float or None
         Its probability P_i at the last sample (None when not computed).
     confidence : float or None
-        Confidence factor CF at the last sample.
+        Confidence factor CF at the last sample (0 when the vote keeps a
+        fault that is not the last sample's leader).
     isolated_threshold : str or None
         The single candidate left by threshold isolation.
     isolation_time : float or None
@@ -163,6 +166,16 @@ class Diagnosis:
 
 
 DEFAULT_SINGLE_STAGE_RATIO = 2.0
+
+
+def own_window(value, window, default):
+    """A window [s] of a stage of its own (the strength estimate, the isolation vote):
+    ``value``, else the decision window ``window`` when finite and > 0, else ``default``."""
+    if value is not None:
+        return float(value)
+    if window is not None and 0 < window < math.inf:
+        return float(window)
+    return float(default)
 
 
 class _Plan:
@@ -253,6 +266,10 @@ class _Plan:
         self.iparams[K.P_SCHEME] = scheme
         self.iparams[K.P_SS_GROUP] = ss_group
         self.iparams[K.P_RECOMPUTE] = max(window_samples, 1)
+        self.vote_window = own_window(d.vote_window, self.window, DEFAULT_WINDOW_S)
+        vote = self.vote_window
+        self.vote_samples = int(round(vote / self.dt)) + 1 if vote > 0 else 0
+        self.iparams[K.P_VOTE] = self.vote_samples
         self.fparams = np.zeros(K.N_FPARAMS, dtype=np.float64)
         self.fparams[K.F_DT] = self.dt
         ratio = d.single_stage_ratio
@@ -344,12 +361,7 @@ class _Plan:
             scale = np.ones(self.n_outputs)
         else:
             scale = np.asarray(detector.sigma_, dtype=np.float64)
-        if d.strength_window is not None:
-            window_s = float(d.strength_window)
-        elif self.window is not None and self.window > 0:
-            window_s = self.window
-        else:
-            window_s = DEFAULT_STRENGTH_WINDOW
+        window_s = own_window(d.strength_window, self.window, DEFAULT_STRENGTH_WINDOW)
         self.strength_window = window_s
         self.growth_window = float(d.growth_window)
         section = (getattr(bank, "calibration", None) or {}).get("fdi", {})
@@ -419,7 +431,7 @@ class _Plan:
         )
 
     def new_state(self):
-        return K.new_state(self.n_models, self.n_outputs, self.window_samples)
+        return K.new_state(self.n_models, self.n_outputs, self.window_samples, self.vote_samples)
 
     def allocate(self, n):
         m, k = self.n_models, self.n_outputs
@@ -493,7 +505,10 @@ class _Plan:
                 (m for m in np.flatnonzero(last_cand & K.C_CANDIDATE) if np.isfinite(last_p[m])),
                 key=lambda m: -last_p[m],
             )
-            ambiguous = [m for m in ranked if last_p[m] >= AMBIGUITY_RATIO * probability]
+            # the most probable fault first: after a vote it need not have the largest P
+            ambiguous = [m_most] + [
+                m for m in ranked if m != m_most and last_p[m] >= AMBIGUITY_RATIO * probability
+            ]
         return Diagnosis(
             detected=detected,
             detection_time=time_of(det_idx) if detected else None,
@@ -556,8 +571,11 @@ class DiagnosisResult:
     confidence : ndarray of shape (n_samples,)
         CF(t, T, tau).
     most_probable : ndarray of shape (n_samples,), object
-        Label of the smallest-distance candidate (``"fault-free"`` before
-        any probability is computed).
+        Label of the most probable fault: once detected, the isolation
+        vote's winner (``"fault-free"`` before any probability is computed).
+    probability_leader : ndarray of shape (n_samples,), object
+        Label of the smallest-distance candidate of each sample, before the
+        vote (the paper's most probable fault).
     group : ndarray of shape (n_samples,), object
         Name of the group the candidates form, or ``""``.
     isolated : ndarray of shape (n_samples,), object
@@ -623,6 +641,7 @@ class DiagnosisResult:
         self.rho = out_rho
         self.confidence = out_cf
         self.most_probable = plan.labels_or_ff[out_i[:, K.O_BEST]]
+        self.probability_leader = plan.labels_or_ff[out_i[:, K.O_LEADER]]
         self.group = plan.group_or_empty[out_i[:, K.O_GROUP]]
         self.isolated = plan.isolated_or_empty[out_i[:, K.O_ISOLATED]]
         self.unknown_signature = out_i[:, K.O_UNKNOWN].astype(bool)
@@ -713,7 +732,8 @@ class DiagnosisResult:
             missing, quality (the data-quality state, e.g. ``"ok"`` or
             ``"frozen: X"``), candidates (tuple of labels), group, isolated,
             unknown_signature, one column ``P_<label>`` per model of the bank
-            (NaN when not a candidate), CF, most_probable. With strength-aware
+            (NaN when not a candidate), CF, most_probable (the isolation vote's
+            winner), probability_leader (the largest P). With strength-aware
             models also ``strength_<label>`` per such model (its estimate,
             whether a candidate or not), and ``strength``, ``strength_low``,
             ``strength_high`` and ``growth_per_hour`` (NaN until significant)
@@ -737,6 +757,7 @@ class DiagnosisResult:
                 data[col] = self.probabilities[:, j]
             data["CF"] = self.confidence
             data["most_probable"] = self.most_probable
+            data["probability_leader"] = self.probability_leader
             if self.strengths is not None:
                 data.update(self._strength_columns())
             if self.chamber_age is not None:
@@ -785,6 +806,7 @@ class DiagnosisResult:
                 "scheme": plan.scheme_name,
                 "window": plan.window,
                 "window_samples": int(plan.window_samples),
+                "vote_window": plan.vote_window,
                 "dt": plan.dt,
                 "confirmation": int(plan.iparams[K.P_CONFIRM]),
                 "outlier_tolerance": int(plan.iparams[K.P_TOLERANCE]),
@@ -887,6 +909,14 @@ class Diagnoser:
         most ``nnfdi.defaults.AGE_MAX_STEP`` per period. At or past the bank's
         ``age_handover``, the age-aware NNFM(0) decides from the first
         sample.
+    vote_window : float or None, default None
+        The isolation vote, over this many seconds: once a fault is detected,
+        the most probable fault of a sample is the one that had the largest
+        P_i in most of the samples of the last ``vote_window`` (T_v/dt + 1
+        samples since detection; a tie goes to the one that had it last).
+        Where that is not the sample's own leader, CF is 0. None takes
+        ``window`` when it is finite and > 0, else 50 s; 0 is the paper's
+        rule: the least distance D_i of each sample decides (eq. (13)).
 
     Notes
     -----
@@ -921,6 +951,7 @@ class Diagnoser:
         "single_stage_ratio": ("real>", 0.0),
         "range_tolerance": ("real>=", 0.0),
         "strength_window": ("real>", 0.0),
+        "vote_window": ("real>=", 0.0),
         "growth_window": ("real>", 0.0),
         "refill_samples": ("int", 0),
         "initial_chamber_age": ("real>=", 0.0),
@@ -945,6 +976,7 @@ class Diagnoser:
         frozen_limits=None,
         envelope=True,
         initial_chamber_age=0.0,
+        vote_window=None,
     ):
         self.bank = bank
         self.window = window
@@ -963,6 +995,7 @@ class Diagnoser:
         self.frozen_limits = frozen_limits
         self.envelope = envelope
         self.initial_chamber_age = initial_chamber_age
+        self.vote_window = vote_window
 
     def _validate_params(self):
         if self.scheme not in SCHEMES:
@@ -972,7 +1005,8 @@ class Diagnoser:
         for name, (kind, low) in self._parameter_constraints.items():
             v = getattr(self, name)
             if v is None and name in (
-                "single_stage_ratio", "strength_window", "outlier_tolerance", "refill_samples"
+                "single_stage_ratio", "strength_window", "outlier_tolerance", "refill_samples",
+                "vote_window",
             ):  # fmt: skip
                 continue
             if kind == "int":

@@ -21,7 +21,8 @@ P_MIN_COUNT = 3  # exceeding samples needed for a signature entry
 P_SCHEME = 4  # 0 hierarchical, 1 single-stage, 2 combined
 P_SS_GROUP = 5  # group id reported by the single stage (-1 none)
 P_RECOMPUTE = 6  # exact recomputation of the window sums every this many samples
-N_IPARAMS = 7
+P_VOTE = 7  # samples of the isolation vote; 0 = none (the largest P_i decides each sample)
+N_IPARAMS = 8
 
 # ---- float parameters (fparams) ----
 F_DT = 0  # sampling period (s)
@@ -41,7 +42,8 @@ S_ISO_MODEL = 4  # model isolated by thresholds (-1: none)
 S_ISO_IDX = 5  # sample since which it is isolated
 S_SINCE_RECOMPUTE = 6
 S_VALID = 7  # samples in a row with all residuals finite
-S_BASE = 8  # then run_k (n_out), tau_k (n_out), entry counts (2 n_out)
+S_BASE = 8  # then run_k (n_out), tau_k (n_out), entry counts (2 n_out),
+# then the isolation vote: votes per model (n_models), the votes' ring (P_VOTE samples)
 
 # ---- sums: (4, n_models, n_out) ----
 SUM_H = 0  # hierarchical sum since tau (value), then its compensation
@@ -55,33 +57,36 @@ O_DETECTED = 1  # latched detection
 O_DET_IDX = 2  # detection sample (-1)
 O_TAU = 3  # threshold detection sample tau (-1)
 O_MISSING = 4  # some residual NaN at this sample
-O_BEST = 5  # most probable model (argmin D) or -1
+O_BEST = 5  # most probable model: the isolation vote's winner (argmin D without vote) or -1
 O_ISOLATED = 6  # model isolated by thresholds or -1
 O_ISO_IDX = 7  # sample since which it is isolated or -1
 O_GROUP = 8  # signature group formed by the candidates or -1
 O_UNKNOWN = 9  # observed entries match no signature
 O_STAGE = 10  # 0 none, 1 hierarchical, 2 single stage
 O_OBSERVED = 11  # bit mask of observed signature entries
-N_OUT_I = 12
+O_LEADER = 12  # model of the largest P_i (argmin D) at this sample, before the vote, or -1
+N_OUT_I = 13
 
 # ---- candidate flags (out_cand) ----
 C_CANDIDATE = 1  # considered by the decision at this sample
 C_REMAINING = 2  # candidate not eliminated by threshold isolation
 
 
-def new_state(n_models, n_out, window):
-    """Fresh kernel state for a bank of ``n_models`` models and ``n_out`` outputs.
+def new_state(n_models, n_out, window, vote=0):
+    """Fresh kernel state for a bank of ``n_models`` models and ``n_out`` outputs, with a
+    window of ``window`` samples and an isolation vote over ``vote`` samples.
 
     Returns
     -------
-    istate : ndarray of shape (S_BASE + 4 n_out,), int64
+    istate : ndarray of shape (S_BASE + 4 n_out + n_models + vote,), int64
     elim : ndarray of shape (n_models,), int64
         Exceeding samples of each faulty model since tau.
     sums : ndarray of shape (4, n_models, n_out), float64
     ring : ndarray of shape (max(window, 1), n_models, n_out), float64
         Last ``window`` values of r^2 dt.
     """
-    istate = np.zeros(S_BASE + 4 * n_out, dtype=np.int64)
+    istate = np.zeros(S_BASE + 4 * n_out + n_models + vote, dtype=np.int64)
+    istate[S_BASE + 4 * n_out + n_models :] = -1  # no vote cast yet
     istate[S_TAU] = -1
     istate[S_SS_IDX] = -1
     istate[S_ISO_MODEL] = -1
@@ -188,6 +193,39 @@ def _recompute_sums(ring, sums, n, pos, tau):
             if tau >= 0:
                 sums[SUM_H, m, k] = sh
                 sums[SUM_H_C, m, k] = ch
+
+
+@njit(cache=True)
+def _vote(istate, i_votes, n_models, vote, n, cast, cf, p):
+    """The isolation vote of sample ``n``: returns (winner, CF).
+
+    ``cast`` is the model of the largest P_i at this sample once detected (-1:
+    no vote), ``p`` the sample's P_i (NaN: not a candidate). The winner is the
+    candidate cast most often over the last ``vote`` samples, a tie going to
+    the one cast last. ``cf`` is the CF of the sample's leader; where the
+    winner is another candidate, whose P_i is below the leader's, CF is 0
+    (eq. (15) for the winner, which is negative, clipped at 0).
+    """
+    i_ring = i_votes + n_models
+    slot = i_ring + n % vote
+    old = istate[slot]
+    if old >= 0:
+        istate[i_votes + old] -= 1
+    istate[slot] = cast
+    if cast < 0:
+        return cast, cf
+    istate[i_votes + cast] += 1
+    top = istate[i_votes + cast]
+    for m in range(n_models):
+        if np.isfinite(p[m]) and istate[i_votes + m] > top:
+            top = istate[i_votes + m]
+    if istate[i_votes + cast] == top:
+        return cast, cf
+    for back in range(1, min(vote, n + 1)):
+        m = istate[i_ring + (n - back) % vote]
+        if m >= 0 and np.isfinite(p[m]) and istate[i_votes + m] == top:
+            return m, 0.0
+    return cast, cf  # not reached: the top count was cast in the ring
 
 
 @njit(cache=True)
@@ -419,6 +457,14 @@ def _diagnose_sample(
         if ss_idx >= 0 and (det_idx < 0 or ss_idx < det_idx):
             det_idx = ss_idx
 
+    leader = best
+    if iparams[P_VOTE] > 0:
+        # only the samples since detection vote; before it the leader stands
+        winner, winner_cf = _vote(istate, S_BASE + 4 * n_out, n_models, iparams[P_VOTE], n,
+                                  best if det_idx >= 0 else -1, cf, out_p[row])  # fmt: skip
+        if det_idx >= 0:
+            best, cf = winner, winner_cf
+
     out_cf[row] = cf
     out_i[row, O_ALARM] = 1 if alarm else 0
     out_i[row, O_DETECTED] = 1 if det_idx >= 0 else 0
@@ -432,6 +478,7 @@ def _diagnose_sample(
     out_i[row, O_UNKNOWN] = unknown
     out_i[row, O_STAGE] = stage
     out_i[row, O_OBSERVED] = observed
+    out_i[row, O_LEADER] = leader
     istate[S_N] = n + 1
 
 

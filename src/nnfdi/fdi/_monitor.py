@@ -29,9 +29,10 @@ from .base import FusableGradedStreamer, FusableStreamer
 
 __all__ = ["Monitor", "SampleDecision", "MonitorStateError", "STATE_FORMAT", "STATE_VERSION"]
 
-#: Format tag and version of a saved monitor state.
+#: Format tag and version of a saved monitor state (version 2: the decision state holds the
+#: isolation vote).
 STATE_FORMAT = "nnfdi-monitor-state"
-STATE_VERSION = 1
+STATE_VERSION = 2
 _STRENGTH_FIELDS = ("strength", "low", "high", "grid_index", "growth", "significant")
 
 
@@ -78,9 +79,13 @@ class SampleDecision:
     candidate_probabilities : tuple of float
         P_i of each candidate, in the order of ``candidates``.
     confidence : float
-        CF (NaN when no probabilities are computed).
+        CF (NaN when no probabilities are computed; 0 where the isolation vote
+        keeps a candidate that is not the sample's leader).
     most_probable : str
-        Smallest-distance candidate, ``"fault-free"`` before any probability.
+        Once detected, the isolation vote's winner: the candidate of smallest
+        distance in most of the samples of the vote window (``vote_window``
+        of :class:`Diagnoser`; with 0, the smallest-distance candidate of
+        this sample); ``"fault-free"`` before any probability.
     unknown_signature : bool
         The observed entries are contained in no signature.
     candidate_strengths : tuple of float
