@@ -106,8 +106,8 @@ class Diagnosis:
     remaining : list of str
         Candidates not eliminated by threshold isolation.
     most_probable : str
-        The isolation vote's winner at the last sample: the candidate of
-        smallest distance D_i in most of the samples of the vote window
+        The isolation vote's winner at the last sample: the candidate that
+        had the smallest distance D_i most often over the vote window
         (``vote_window`` of :class:`Diagnoser`; with 0, the one of the last
         sample), or ``"fault-free"`` when no fault was detected.
     probability : float or None
@@ -911,8 +911,8 @@ class Diagnoser:
         sample.
     vote_window : float or None, default None
         The isolation vote, over this many seconds: once a fault is detected,
-        the most probable fault of a sample is the one that had the largest
-        P_i in most of the samples of the last ``vote_window`` (T_v/dt + 1
+        the most probable fault of a sample is the candidate that had the
+        largest P_i most often over the last ``vote_window`` (T_v/dt + 1
         samples since detection; a tie goes to the one that had it last).
         Where that is not the sample's own leader, CF is 0. None takes
         ``window`` when it is finite and > 0, else 50 s; 0 is the paper's

@@ -82,8 +82,8 @@ class SampleDecision:
         CF (NaN when no probabilities are computed; 0 where the isolation vote
         keeps a candidate that is not the sample's leader).
     most_probable : str
-        Once detected, the isolation vote's winner: the candidate of smallest
-        distance in most of the samples of the vote window (``vote_window``
+        Once detected, the isolation vote's winner: the candidate that had
+        the smallest distance most often over the vote window (``vote_window``
         of :class:`Diagnoser`; with 0, the smallest-distance candidate of
         this sample); ``"fault-free"`` before any probability.
     unknown_signature : bool
