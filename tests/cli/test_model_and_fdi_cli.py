@@ -110,6 +110,9 @@ def test_vote_window_chooses_the_isolation_rule(calibrated, faulty_record, tmp_p
         result = runner.invoke(app, args)
         assert result.exit_code == 0, result.output
         tables[vote] = pd.read_csv(out, keep_default_na=False)
+        final = json.loads(result.output)
+        assert final["most_probable"] == tables[vote]["most_probable"].iloc[-1]
+        assert final["probability_leader"] == tables[vote]["probability_leader"].iloc[-1]
     paper = tables["0"]
     assert (paper["most_probable"] == paper["probability_leader"]).all()
     # the default vote is the decision window's (50 s)

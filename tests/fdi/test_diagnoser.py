@@ -190,6 +190,9 @@ def test_isolation_vote_names_the_candidate_that_led_most_often(vote_window):
                     vote_window=vote_window).monitor()  # fmt: skip
     _decisions_equal(res, [mon.update_residuals(x) for x in r], range(len(r)))
     assert mon.diagnosis == res.diagnosis
+    d = res.diagnosis
+    assert d.probability_leader == res.probability_leader[-1]
+    assert d.ambiguous[0] == d.most_probable == res.most_probable[-1]
 
 
 def test_a_resumed_monitor_keeps_its_isolation_vote(tmp_path):

@@ -217,6 +217,12 @@ def diagnose(
                 f"most probable fault: {d['most_probable']}"
                 + (f", P = {prob:.3f}" if prob is not None else "")
                 + (f", CF = {conf:.3f}" if conf is not None else "")
+                + (
+                    f" (kept by the isolation vote: it led most often over the vote window; "
+                    f"{leader} has the largest P at the last sample)"
+                    if (leader := d.get("probability_leader")) not in (None, d["most_probable"])
+                    else ""
+                )
             ),
             highlight=False,
         )

@@ -137,6 +137,11 @@ class Diagnosis:
         with more than one entry, name them all rather than the first.
     ambiguous_probabilities : list of float
         Their probabilities, in the same order.
+    probability_leader : str or None
+        The candidate of largest P_i at the last sample (the paper's most
+        probable fault); another than ``most_probable`` where the isolation
+        vote keeps a fault that has lost the lead. None when no fault was
+        detected.
     """
 
     detected: bool
@@ -159,6 +164,7 @@ class Diagnosis:
     growth_per_hour: float | None = None
     ambiguous: list = field(default_factory=list)
     ambiguous_probabilities: list = field(default_factory=list)
+    probability_leader: str | None = None
 
     def to_dict(self):
         """JSON-able dict of the fields."""
@@ -486,6 +492,8 @@ class _Plan:
         else:
             most = FAULT_FREE
         m_most = self.labels.index(most)
+        lead = int(last_i[K.O_LEADER])
+        leader = self.labels[lead] if detected and lead >= 0 else None
         probability = _none_if_nan(last_p[m_most])
         confidence = _none_if_nan(last_cf) if best == m_most else None
         if not detected:
@@ -526,6 +534,7 @@ class _Plan:
             window=self.window,
             ambiguous=[self.labels[m] for m in ambiguous],
             ambiguous_probabilities=[float(last_p[m]) for m in ambiguous],
+            probability_leader=leader,
             **sizes,
         )
 
