@@ -72,7 +72,7 @@ def _line_style(label, fault, winner):
     if label == fault:
         return _TRUE, f"{label} (true fault)"
     if label == winner:
-        return _WINNER, f"{label} (most probable at the end)"
+        return _WINNER, f"{label} (most probable at the end, by the isolation vote)"
     if label == "fault-free":
         return _FREE, label
     return _OTHER, "other candidates"
@@ -165,7 +165,8 @@ def probability_figure(
         )
     ax[0].set_title(title)
     ax[1].plot(t, samples["CF"].to_numpy(dtype=float), "k", lw=0.8)
-    ax[1].set_ylabel("confidence factor")
+    # CF is 0 where the vote keeps a fault that is not the sample's leader
+    ax[1].set_ylabel("confidence factor\n(0 where the vote overrules)")
     ax[1].set_ylim(-0.02, 1.02)
     ax[1].set_xlabel("time (s)")
     fig.tight_layout()
