@@ -11,7 +11,7 @@ import pytest
 
 from _banks import small_bank
 from nnfdi.evaluation import sweep as sweep_module
-from nnfdi.evaluation.sweep import SWEEP_COLUMNS, run_seed, run_sweep, sweep_run
+from nnfdi.evaluation.sweep import SWEEP_COLUMNS, run_seed, run_sweep, sweep_run, sweep_tasks
 
 GRID = dict(faults="f1,f7", strengths=[0.4, 0.9], onsets=[200.0], seeds=2, noise=[True, False],
             after_s=250.0)  # fmt: skip
@@ -78,6 +78,18 @@ def test_the_summary_has_intervals_over_seeds(first):
                                              "size-noise-off.png"]  # fmt: skip
     assert all(p.stat().st_size > 1000 for p in res.figures)
     assert not (out / "failures.json").exists() and not res.failures
+
+
+def test_the_vote_window_reaches_every_run(bank_path, first):
+    grid = (bank_path, ["f1"], [0.9], [200.0], [0], [True])
+    assert sweep_tasks(*grid)[0].kwargs["vote_window"] is None
+    paper = sweep_tasks(*grid, after_s=250.0, vote_window=0)[0]
+    assert paper.kwargs["vote_window"] == 0.0
+    row = sweep_run(**paper.kwargs)
+    _, res = first
+    same = res.table[(res.table["fault"] == "f1") & (res.table["strength"] == 0.9)
+                     & (res.table["seed"] == 0) & res.table["noise"]].iloc[0]  # fmt: skip
+    assert row["run_seed"] == same["run_seed"] and row["detected"] == same["detected"]
 
 
 def test_a_rerun_is_served_from_the_cache(first, bank_path):

@@ -28,6 +28,7 @@ from nnfdi.cli._options import (
     SchedulerOpt,
     SeedOpt,
     StartOpt,
+    VoteWindowOpt,
     WindowOpt,
     _campaign,
     _check_window,
@@ -62,6 +63,7 @@ def sweep(
         float, typer.Option("--after", help="Length of each run after its onset (s).")
     ] = 600.0,
     window: WindowOpt = DEFAULT_WINDOW_S,
+    vote_window: VoteWindowOpt = None,
     start: StartOpt = DEFAULT_START_S,
     jobs: JobsOpt = 1,
     scheduler: SchedulerOpt = "local",
@@ -91,7 +93,7 @@ def sweep(
         res = run_sweep(
             bank, faults, strengths, onsets, seeds, noise, out_dir, jobs=1, scheduler=client,
             cache=False if no_cache else cache, after_s=after, window_s=window, start_s=start,
-            retries=retries, random_state=seed, progress=update,
+            retries=retries, random_state=seed, progress=update, vote_window=vote_window,
         )  # fmt: skip
     note(escape(res.campaign.report()))
     figures = ", ".join(p.name for p in res.figures)

@@ -136,6 +136,7 @@ def sweep_run(
     start_s: float = 20.0,
     scheme: str = "hierarchical",
     random_state: int = 0,
+    vote_window: float | None = None,
 ) -> dict:
     """Simulate and diagnose one run of a sweep: the task of :func:`run_sweep`.
 
@@ -163,6 +164,9 @@ def sweep_run(
         Decision scheme of :class:`nnfdi.fdi.Diagnoser`.
     random_state : int
         Base seed of the sweep.
+    vote_window : float or None
+        Isolation vote of the decision [s] (:class:`nnfdi.fdi.Diagnoser`;
+        None: ``window_s``; 0: the paper's rule).
 
     Returns
     -------
@@ -187,7 +191,8 @@ def sweep_run(
     record = record[record["t"] >= start_s].reset_index(drop=True)
     spec = RunSpec(name, "sweep", label, "constant", profile, duration_s, float(start_s),
                    onset_s, duration_s, number_seed)  # fmt: skip
-    settings = ReproductionSettings(window_s=float(window_s), scheme=scheme, compare_scheme=None,
+    settings = ReproductionSettings(window_s=float(window_s), vote_window_s=vote_window,
+                                    scheme=scheme, compare_scheme=None,
                                     discard_s=float(start_s))  # fmt: skip
     noise_name = "noise-on" if noise else "noise-off"
     with warnings.catch_warnings():
@@ -216,6 +221,7 @@ def sweep_tasks(
     start_s: float = 20.0,
     scheme: str = "hierarchical",
     random_state: int = 0,
+    vote_window: float | None = None,
 ):
     """The tasks of a sweep (:class:`nnfdi.campaign.Task` of :func:`sweep_run`), in grid order.
 
@@ -235,6 +241,7 @@ def sweep_tasks(
                             "duration_s": float(onset) + float(after_s),
                             "window_s": float(window_s), "start_s": float(start_s),
                             "scheme": scheme, "random_state": int(random_state),
+                            "vote_window": None if vote_window is None else float(vote_window),
                         }  # fmt: skip
                         text = f"{label}@{float(s):g}+{float(onset):g}#{int(seed)}"
                         text += "" if on else " noise-off"
@@ -487,6 +494,7 @@ def run_sweep(
     retries: int = 1,
     random_state: int = 0,
     confidence: float = 0.95,
+    vote_window: float | None = None,
     figures: bool = True,
     progress: bool | Callable[[int, int], None] | None = None,
     announce: Callable[[str], None] | None = None,
@@ -526,6 +534,9 @@ def run_sweep(
         start-up transient left out [s].
     scheme : str
         Decision scheme (:class:`nnfdi.fdi.Diagnoser`).
+    vote_window : float or None
+        Isolation vote of the decision [s] (None: ``window_s``; 0: the
+        paper's rule, the largest probability of each sample).
     retries : int
         Further attempts of a failed run.
     random_state : int
@@ -587,7 +598,7 @@ def run_sweep(
     cache = None if cache is False else (out / "cache" if cache is None else cache)
     tasks = sweep_tasks(bank_path.resolve(), labels, grid["strengths"], grid["onsets"],
                         grid["seeds"], grid["noise"], after_s, window_s, start_s, scheme,
-                        random_state)  # fmt: skip
+                        random_state, vote_window)  # fmt: skip
     campaign = run_tasks(tasks, jobs=jobs, scheduler=scheduler, retries=retries, cache=cache,
                          progress=progress, description="sweep", announce=announce)  # fmt: skip
     rows = [r for r in campaign.results if r is not None]
