@@ -212,17 +212,17 @@ def diagnose(
         out.print(escape(f"isolated by thresholds: {iso or 'no'}{since}"), highlight=False)
         prob = d["probability"]
         conf = d["confidence"]
+        leader = d["probability_leader"]
+        kept = ""
+        if leader not in (None, d["most_probable"]):
+            kept = (f" (kept by the isolation vote: it led most often over the vote window; "
+                    f"{leader} has the largest P at the last sample)")  # fmt: skip
         out.print(
             escape(
                 f"most probable fault: {d['most_probable']}"
                 + (f", P = {prob:.3f}" if prob is not None else "")
                 + (f", CF = {conf:.3f}" if conf is not None else "")
-                + (
-                    f" (kept by the isolation vote: it led most often over the vote window; "
-                    f"{leader} has the largest P at the last sample)"
-                    if (leader := d.get("probability_leader")) not in (None, d["most_probable"])
-                    else ""
-                )
+                + kept
             ),
             highlight=False,
         )

@@ -265,6 +265,7 @@ def _diagnose_sample(
     i_run = S_BASE
     i_tauk = S_BASE + n_out
     i_count = S_BASE + 2 * n_out
+    i_votes = S_BASE + 4 * n_out
 
     missing = False
     for m in range(n_models):
@@ -460,7 +461,7 @@ def _diagnose_sample(
     leader = best
     if iparams[P_VOTE] > 0:
         # only the samples since detection vote; before it the leader stands
-        winner, winner_cf = _vote(istate, S_BASE + 4 * n_out, n_models, iparams[P_VOTE], n,
+        winner, winner_cf = _vote(istate, i_votes, n_models, iparams[P_VOTE], n,
                                   best if det_idx >= 0 else -1, cf, out_p[row])  # fmt: skip
         if det_idx >= 0:
             best, cf = winner, winner_cf
