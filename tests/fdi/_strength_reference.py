@@ -1,10 +1,11 @@
 """Slow reference of the strength estimator, straight from its definition.
 
-Written apart from the kernel of ``nnfdi.fdi._strength``: every window sum is
-summed afresh, the parabola is solved as a linear system, the interval ends
-and the residuals use ``np.interp`` and the growth is an explicit centred
-least-squares fit per sample, over the defined estimates of the growth window
-since the last sample where ``growth_on`` is False.
+Written apart from the kernel of ``nnfdi.fdi._strength``: each segment's window
+sum of the interpolated residuals is summed afresh as a polynomial in the position
+w on the segment, its minimum is taken where its derivative vanishes and the
+interval ends are its ``np.roots`` at the level; the residuals use ``np.interp`` and
+the growth is an explicit centred least-squares fit per sample, over the defined
+estimates of the growth window since the last sample where ``growth_on`` is False.
 """
 
 from __future__ import annotations
@@ -13,47 +14,60 @@ import numpy as np
 from scipy.stats import chi2
 
 VAR_FLOOR_RELATIVE = 1e-9
+TIE_RELATIVE = 1e-12
 
 
-def _parabola(grid, s, g):
-    """Vertex, minimum value and leading coefficient of the parabola through g-1, g, g+1."""
-    u = grid[g - 1 : g + 2] - grid[g]
-    a, b, c = np.linalg.solve(np.vander(u, 3), s[g - 1 : g + 2])
-    if not a > 0:
-        return None
-    v = np.clip(-b / (2 * a), u[0], u[2])
-    return grid[g] + v, a * v * v + b * v + c, a
+def _segment_polynomials(v):
+    """S_j(w) = sum over the window of |v_j + w (v_(j+1) - v_j)|^2, highest power first,
+    for each segment j, from the scaled residuals ``v`` (rows, G, k)."""
+    polys = []
+    for j in range(v.shape[1] - 1):
+        d = v[:, j + 1] - v[:, j]
+        polys.append(np.array([np.sum(d * d), 2 * np.sum(v[:, j] * d), np.sum(v[:, j] ** 2)]))
+    return polys
 
 
-def estimate(grid, s, n_valid, n_out, q):
-    """theta_hat, low, high, g* from the window sums ``s`` (G,) of one model."""
+def _crossing(poly, level, lo, hi):
+    """The root of poly(w) = level in [lo, hi] (the end of the level set there)."""
+    roots = np.roots(poly - np.array([0.0, 0.0, level]))
+    real = roots[np.abs(roots.imag) < 1e-9].real
+    inside = real[(real >= lo - 1e-9) & (real <= hi + 1e-9)]
+    return float(np.clip(inside[0], lo, hi)) if inside.size else (lo + hi) / 2
+
+
+def estimate(grid, v, n_out, q):
+    """theta_hat, low, high, g* from the scaled residuals ``v`` (rows, G, k) of one
+    model's window: the least squares of the residuals interpolated between grid columns."""
+    s = np.sum(v**2, axis=(0, 2))
     g = int(np.argmin(s))
-    theta, s_min, curvature = grid[g], s[g], None
-    if 0 < g < len(grid) - 1:
-        fit = _parabola(grid, s, g)
-        if fit is not None:
-            theta, p_min, curvature = fit
-            s_min = min(max(p_min, 0.0), s[g])
-    delta = q * max(s_min / max(n_valid * n_out - 1, 1), 1.0)
-    level = s_min + delta
-    if curvature is not None and s[g - 1] > level:
-        low = max(theta - np.sqrt(delta / curvature), grid[g - 1])
-    else:
-        j = g
-        while j > 0 and s[j - 1] <= level:
-            j -= 1
-        low = grid[0] if j == 0 else np.interp(level, [s[j], s[j - 1]], [grid[j], grid[j - 1]])
-    if curvature is not None and s[g + 1] > level:
-        high = min(theta + np.sqrt(delta / curvature), grid[g + 1])
-    else:
-        j = g
-        while j < len(grid) - 1 and s[j + 1] <= level:
-            j += 1
-        last = len(grid) - 1
-        high = (
-            grid[last] if j == last else np.interp(level, [s[j], s[j + 1]], [grid[j], grid[j + 1]])
-        )
-    return theta, min(low, theta), max(high, theta), g
+    if len(grid) == 1:
+        return grid[0], grid[0], grid[0], g
+    polys = _segment_polynomials(v)
+    best = None
+    for j, poly in enumerate(polys):
+        if poly[0] > 0:
+            w = float(np.clip(-poly[1] / (2 * poly[0]), 0.0, 1.0))
+        else:
+            w = 1.0 if np.polyval(poly, 1.0) < poly[2] else 0.0
+        value = max(float(np.polyval(poly, w)), 0.0)
+        if best is None or value < best[0] - TIE_RELATIVE * (s[j] + s[j + 1]):
+            best = (value, j, w)
+    s_min, j, w = best
+    theta = grid[j] + w * (grid[j + 1] - grid[j])
+    level = s_min + q * max(s_min / max(len(v) * n_out - 1, 1), 1.0)
+
+    def end(right):
+        k, at = j, w
+        while True:
+            if np.polyval(polys[k], 1.0 if right else 0.0) <= level:
+                if k == (len(grid) - 2 if right else 0):
+                    return grid[-1] if right else grid[0]
+                k, at = (k + 1, 0.0) if right else (k - 1, 1.0)
+                continue
+            x = _crossing(polys[k], level, at, 1.0) if right else _crossing(polys[k], level, 0.0, at)
+            return grid[k] + x * (grid[k + 1] - grid[k])
+
+    return theta, min(end(False), theta), max(end(True), theta), g
 
 
 def growth(times_h, values, span, z, var_floor):
@@ -97,8 +111,14 @@ def strength_reference(
         fit_start[t] = start
     q = chi2.ppf(confidence, 1)
     with np.errstate(over="ignore", invalid="ignore"):
-        e = np.sum((r / np.asarray(scale)) ** 2, axis=-1)  # (n, m, G)
-    valid = np.isfinite(r).all(axis=(2, 3)) & np.isfinite(e).all(axis=-1)
+        scaled = r / np.asarray(scale)  # (n, m, G, k)
+        e = np.sum(scaled**2, axis=-1)  # (n, m, G)
+        products = np.sum(scaled[:, :, :-1] * scaled[:, :, 1:], axis=-1)
+    valid = (
+        np.isfinite(r).all(axis=(2, 3))
+        & np.isfinite(e).all(axis=-1)
+        & np.isfinite(products).all(axis=-1)
+    )
     out = {
         "strength": np.full((n, n_models), np.nan),
         "strength_low": np.full((n, n_models), np.nan),
@@ -118,8 +138,7 @@ def strength_reference(
             lo = 0 if window_samples == 0 else max(0, t - window_samples + 1)
             rows = [u for u in range(lo, t + 1) if valid[u, m]]
             if rows:
-                s = e[rows, m, :].sum(axis=0)
-                theta, low, high, g = estimate(grid, s, len(rows), n_out, q)
+                theta, low, high, g = estimate(grid, scaled[rows, m], n_out, q)
                 out["strength"][t, m] = theta
                 out["strength_low"][t, m] = low
                 out["strength_high"][t, m] = high

@@ -383,10 +383,42 @@ def test_grid_of_one_or_two_points():
     assert (track.strength_low[:, 1] == 0.25).all() and (track.strength_high[:, 1] == 0.25).all()
     _assert_bitwise_equal(track.residuals[:, 1], r[:, 1, 0])
     assert (track.growth_per_hour[3:, 1] == 0.0).all() and not track.growth_significant.any()
+    # two points: one segment, on which residuals linear in the strength are interpolated
+    # exactly, so the estimate is the least-squares strength between them
     grid2 = np.array([0.2, 0.9])
     r, sigma, _ = _linear_record(0.3, 50, n_grid=grid2, seed=8)
     track = StrengthEstimator(grid2, sigma, 5, [False, True]).run(r)
-    assert (track.strength[:, 1] == 0.2).all()
+    assert np.abs(track.strength[4:, 1] - 0.3).max() < 0.1
+    ref = strength_reference(r, grid2, sigma, 5, [False, True])
+    np.testing.assert_allclose(track.strength, ref["strength"], rtol=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_estimate_minimises_the_sum_of_the_interpolated_residuals(seed):
+    # residuals that are far from linear in the strength between grid points (a sharp
+    # minimum, as a fault that pins the valve at a strength-dependent bound gives): the
+    # estimate is where the window sum of the residuals the decision uses is least, not the
+    # vertex of a parabola through the sums at three grid points
+    rng = np.random.default_rng(seed)
+    grid = np.linspace(0.1, 1.0, 10)
+    true = rng.uniform(0.15, 0.95)
+    n, window = 80, 40
+    r = np.zeros((n, 2, len(grid), 2))
+    r[:, 0, 0] = rng.normal(0.0, 1.0, (n, 2))
+    r[:, 1, :, 0] = np.sign(grid - true) * np.sqrt(np.abs(grid - true)) * 30.0
+    r[:, 1] += rng.normal(0.0, 1.0, (n, 1, 2))
+    track = StrengthEstimator(grid, [1.0, 1.0], window, [False, True]).run(r)
+    rows = r[-window:, 1]
+
+    def window_sum(theta):
+        return sum(
+            np.interp(theta, grid, rows[u, :, k]) ** 2 for u in range(window) for k in range(2)
+        )
+
+    scan = np.linspace(grid[0], grid[-1], 2001)
+    best = min(window_sum(theta) for theta in scan)
+    assert window_sum(track.strength[-1, 1]) <= best + 1e-9 * best
+    assert abs(track.strength[-1, 1] - true) < 0.02
 
 
 def test_shapes_and_streaming_memory():

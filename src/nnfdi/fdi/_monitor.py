@@ -32,7 +32,7 @@ __all__ = ["Monitor", "SampleDecision", "MonitorStateError", "STATE_FORMAT", "ST
 #: Format tag and version of a saved monitor state (version 2: the decision state holds the
 #: isolation vote).
 STATE_FORMAT = "nnfdi-monitor-state"
-STATE_VERSION = 2
+STATE_VERSION = 3
 _STRENGTH_FIELDS = ("strength", "low", "high", "grid_index", "growth", "significant")
 
 

@@ -45,6 +45,9 @@ N_FPARAMS = 4
 
 #: Relative floor of the growth fit's residual standard deviation (times grid[-1]).
 VAR_FLOOR_RELATIVE = 1e-9
+#: Two segments' least squares within this fraction of their window sums are a tie (the
+#: first one is kept), so that round-off never decides between equal minima.
+TIE_RELATIVE = 1e-12
 
 # ---- integer state (istate) ----
 S_N = 0  # samples processed
@@ -89,9 +92,11 @@ def new_state(n_models, n_grid, window, growth):
     -------
     istate : ndarray of shape (S_BASE + 2 n_models,), int64
         Fresh growth state counts as cleared (``S_GROWTH_CLEAR`` = 1).
-    sums : ndarray of shape (2, n_models, n_grid), float64
-    ring : ndarray of shape (max(window, 1), n_models, n_grid), float64
-        e(u, m, g) of the last ``window`` samples (0 for an invalid sample).
+    sums : ndarray of shape (2, n_models, 2 n_grid), float64
+        Window sums of the terms of a sample: S(g) in columns 0 .. G-1, the
+        neighbour products X(j) in columns G .. 2G-2 (column 2G-1 stays 0).
+    ring : ndarray of shape (max(window, 1), n_models, 2 n_grid), float64
+        The terms of the last ``window`` samples (0 for an invalid sample).
     valid : ndarray of shape (max(window, 1), n_models), int64
         Sample u counted in model m's window sums.
     gsums : ndarray of shape (N_GSUMS, n_models), float64
@@ -99,38 +104,39 @@ def new_state(n_models, n_grid, window, growth):
         theta_hat of the last ``growth`` samples (NaN: undefined).
     gdef : ndarray of shape (growth, n_models), int64
         theta_hat defined.
-    scratch : ndarray of shape (2, n_grid), float64
-        e of the current sample, then S of the current model.
+    scratch : ndarray of shape (2, 2 n_grid), float64
+        The terms of the current sample, then the window sums of the current model.
     """
     rows = max(window, 1)
+    terms = 2 * n_grid
     istate = np.zeros(S_BASE + 2 * n_models, dtype=np.int64)
     istate[S_GROWTH_CLEAR] = 1
     return (
         istate,
-        np.zeros((2, n_models, n_grid)),
-        np.zeros((rows, n_models, n_grid)),
+        np.zeros((2, n_models, terms)),
+        np.zeros((rows, n_models, terms)),
         np.zeros((rows, n_models), dtype=np.int64),
         np.zeros((N_GSUMS, n_models)),
         np.full((growth, n_models), np.nan),
         np.zeros((growth, n_models), dtype=np.int64),
-        np.zeros((2, n_grid)),
+        np.zeros((2, terms)),
     )
 
 
 @njit(cache=True)
 def _recompute_window(ring, sums, graded):
     """Exact window sums from the ring buffer (guard against drift of running sums)."""
-    window, n_models, n_grid = ring.shape
+    window, n_models, n_terms = ring.shape
     for m in range(n_models):
         if graded[m]:
-            for g in range(n_grid):
+            for g in range(n_terms):
                 sums[SUM_S, m, g] = 0.0
                 sums[SUM_C, m, g] = 0.0
     # invalid and not yet filled rows hold 0: they add nothing
     for j in range(window):
         for m in range(n_models):
             if graded[m]:
-                for g in range(n_grid):
+                for g in range(n_terms):
                     _compensated_add(sums, SUM_S, SUM_C, m, g, ring[j, m, g])
 
 
@@ -192,6 +198,102 @@ def _clear_growth(gring, gdef, gsums, istate):
 
 
 @njit(cache=True)
+def _segment_minimum(a, b, c):
+    """``(w, value)`` minimising ``a + 2 (b - a) w + (a - 2b + c) w^2`` over w in [0, 1].
+
+    The window sum of the residuals interpolated between two grid columns, with
+    ``a`` and ``c`` their sums of squares and ``b`` the sum of their products:
+    a sum of squares of affine functions of w, so convex.
+    """
+    curvature = a - 2.0 * b + c
+    slope = b - a
+    if curvature > 0.0 and curvature < np.inf:
+        w = -slope / curvature
+        if w < 0.0:
+            w = 0.0
+        elif w > 1.0:
+            w = 1.0
+    elif c < a:
+        w = 1.0
+    else:
+        w = 0.0
+    value = a + w * (2.0 * slope + curvature * w)
+    if value < 0.0:
+        value = 0.0
+    return w, value
+
+
+@njit(cache=True)
+def _interval_end(s, grid, n_grid, seg, w, level, right):
+    """One end of the strengths around theta_hat (segment ``seg``, position ``w``) where the
+    window sum of the interpolated residuals stays at or below ``level``.
+
+    ``s`` holds S(g) in its first ``n_grid`` entries and the neighbour products X(j)
+    after them. The sum is convex on each segment, so from theta_hat the level is
+    crossed at most once per side; a grid end inside the level is the interval's end.
+    """
+    j = seg
+    at = w
+    while True:
+        a = s[j]
+        b = s[n_grid + j]
+        c = s[j + 1]
+        if (c if right else a) <= level:
+            if right:
+                if j == n_grid - 2:
+                    return grid[n_grid - 1]
+                j += 1
+                at = 0.0
+            else:
+                if j == 0:
+                    return grid[0]
+                j -= 1
+                at = 1.0
+            continue
+        # roots of (a - 2b + c) x^2 + 2 (b - a) x + (a - level), without cancellation
+        curvature = a - 2.0 * b + c
+        beta = b - a
+        c0 = a - level
+        disc = beta * beta - curvature * c0
+        if disc < 0.0:
+            disc = 0.0
+        root = np.sqrt(disc)
+        if beta >= 0.0:
+            qq = -(beta + root)
+            small = qq / curvature if curvature > 0.0 else at
+            large = c0 / qq if qq != 0.0 else at
+        else:
+            qq = root - beta
+            small = c0 / qq
+            large = qq / curvature if curvature > 0.0 else at
+        x = large if right else small
+        if not np.isfinite(x):
+            x = at
+        if right:
+            if x < at:
+                x = at
+            elif x > 1.0:
+                x = 1.0
+        else:
+            if x > at:
+                x = at
+            elif x < 0.0:
+                x = 0.0
+        return _on_segment(grid, j, x)
+
+
+@njit(cache=True)
+def _on_segment(grid, j, x):
+    """The strength at position x in [0, 1] of segment j, exactly a grid strength at its ends
+    (round-off never takes it past the grid)."""
+    if x <= 0.0:
+        return grid[j]
+    if x >= 1.0:
+        return grid[j + 1]
+    return grid[j] + x * (grid[j + 1] - grid[j])
+
+
+@njit(cache=True)
 def _strength_sample(
     r,
     grid,
@@ -221,6 +323,7 @@ def _strength_sample(
     NaN / 0.
     """
     n_models, n_grid, n_out = r.shape
+    n_terms = 2 * n_grid
     n = istate[S_N]
     window = iparams[P_WINDOW]
     growth = iparams[P_GROWTH]
@@ -273,28 +376,34 @@ def _strength_sample(
             out_i[O_SIGNIFICANT, row, m] = 0
             continue
 
-        # ---- e(t, m, g); a non-finite residual (or an overflow) drops the sample ----
+        # ---- the terms of the sample: e(t, m, g) = sum_k v_g^2 and the neighbour
+        # products x(t, m, j) = sum_k v_j v_(j+1), v = r / scale; a non-finite residual
+        # (or an overflow) drops the sample ----
         ok = True
         for g in range(n_grid):
             acc = 0.0
+            cross = 0.0
             for k in range(n_out):
                 v = r[m, g, k] / scale[k]
                 acc += v * v
+                if g + 1 < n_grid:
+                    cross += v * (r[m, g + 1, k] / scale[k])
             e[g] = acc
-            if not np.isfinite(acc):
+            e[n_grid + g] = cross
+            if not (np.isfinite(acc) and np.isfinite(cross)):
                 ok = False
 
-        # ---- running window sums S(m, g) and n_valid(m) ----
+        # ---- running window sums S(m, g), X(m, j) and n_valid(m) ----
         if leaving >= 0 and valid[pos, m] != 0:
-            for g in range(n_grid):
+            for g in range(n_terms):
                 _compensated_add(sums, SUM_S, SUM_C, m, g, -ring[pos, m, g])
             istate[i_valid + m] -= 1
         if ok:
-            for g in range(n_grid):
+            for g in range(n_terms):
                 _compensated_add(sums, SUM_S, SUM_C, m, g, e[g])
             istate[i_valid + m] += 1
         if window > 0:
-            for g in range(n_grid):
+            for g in range(n_terms):
                 ring[pos, m, g] = e[g] if ok else 0.0
             valid[pos, m] = 1 if ok else 0
         n_valid = istate[i_valid + m]
@@ -303,51 +412,43 @@ def _strength_sample(
         low = np.nan
         high = np.nan
         best = -1
+        seg = -1
+        w = 0.0
         if n_valid > 0:
-            # ---- g* = first argmin of S ----
             best = 0
             s_min = np.inf
-            for g in range(n_grid):
+            for g in range(n_terms):
                 v = sums[SUM_S, m, g] + sums[SUM_C, m, g]
-                if v < 0.0:
+                if g < n_grid and v < 0.0:
                     v = 0.0
                 s[g] = v
-                if v < s_min:
-                    s_min = v
+            # ---- g* = first argmin of S ----
+            for g in range(n_grid):
+                if s[g] < s_min:
+                    s_min = s[g]
                     best = g
-            if not s_min < np.inf:
-                s_min = s[0]
-                best = 0
-            x1 = grid[best]
-            theta = x1
-            # ---- vertex of the parabola through g* and its neighbours ----
-            refined = False
-            curv = 0.0
-            if 0 < best < n_grid - 1:
-                x0 = grid[best - 1]
-                x2 = grid[best + 1]
-                d1 = (s[best] - s[best - 1]) / (x1 - x0)
-                d2 = (s[best + 1] - s[best]) / (x2 - x1)
-                # Newton form P = y0 + d1 (x - x0) + a (x - x0)(x - x1)
-                a = (d2 - d1) / (x2 - x0)
-                if a > 0.0 and a < np.inf:
-                    v = 0.5 * (x0 + x1) - d1 / (2.0 * a)
-                    if v < x0:
-                        v = x0
-                    elif v > x2:
-                        v = x2
-                    if np.isfinite(v):
-                        theta = v
-                        refined = True
-                        curv = a
-                        # P(theta) expanded about x1, where theta - x1 is small
-                        slope1 = d1 + a * (x1 - x0)
-                        p = s[best] + (theta - x1) * (slope1 + a * (theta - x1))
-                        if p < 0.0:
-                            p = 0.0
-                        if p < s_min:
-                            s_min = p
-            # ---- interval: S <= S_min + q max(s2, 1) around theta_hat ----
+            theta = grid[best]
+            # ---- theta_hat: least squares of the interpolated residuals. Between
+            # grid[j] and grid[j+1] the residual is (1 - w) r_j + w r_(j+1), whose window
+            # sum is exactly A + 2 (B - A) w + (A - 2B + C) w^2 (A = S(j), B = X(j),
+            # C = S(j+1)); its minimum over every segment is the estimate ----
+            if n_grid > 1:
+                s_min = np.inf
+                for j in range(n_grid - 1):
+                    wj, vj = _segment_minimum(s[j], s[n_grid + j], s[j + 1])
+                    # a later segment must be lower by more than round-off: a window of one
+                    # residual reaches 0 at each of its zero crossings, and the first one wins
+                    if vj < s_min - TIE_RELATIVE * (s[j] + s[j + 1]):
+                        s_min = vj
+                        seg = j
+                        w = wj
+                if not s_min < np.inf:
+                    seg = -1
+                    w = 0.0
+                    s_min = s[best]
+                else:
+                    theta = _on_segment(grid, seg, w)
+            # ---- interval: the strengths where that sum is <= S_min + q max(s2, 1) ----
             dof = n_valid * n_out - 1
             if dof < 1:
                 dof = 1
@@ -355,35 +456,15 @@ def _strength_sample(
             if s2 < 1.0:
                 s2 = 1.0
             level = s_min + q * s2
-            # a side whose neighbour of g* is outside ends on the parabola, which is
-            # exact for S quadratic in theta; linear interpolation of S between grid
-            # points would put that end next to g* instead of around theta_hat
-            half = np.sqrt(q * s2 / curv) if refined else 0.0
-            if refined and s[best - 1] > level:
-                low = theta - half
-                if low < grid[best - 1]:
-                    low = grid[best - 1]
-            else:
-                j = best
-                while j > 0 and s[j - 1] <= level:
-                    j -= 1
-                if j == 0:
+            if seg < 0:
+                low = theta
+                high = theta
+                if n_grid == 1:
                     low = grid[0]
-                else:
-                    # S crosses the level between grid[j - 1] (outside) and grid[j] (inside)
-                    low = grid[j] - (grid[j] - grid[j - 1]) * (level - s[j]) / (s[j - 1] - s[j])
-            if refined and s[best + 1] > level:
-                high = theta + half
-                if high > grid[best + 1]:
-                    high = grid[best + 1]
+                    high = grid[0]
             else:
-                j = best
-                while j < n_grid - 1 and s[j + 1] <= level:
-                    j += 1
-                if j == n_grid - 1:
-                    high = grid[n_grid - 1]
-                else:
-                    high = grid[j] + (grid[j + 1] - grid[j]) * (level - s[j]) / (s[j + 1] - s[j])
+                low = _interval_end(s, grid, n_grid, seg, w, level, False)
+                high = _interval_end(s, grid, n_grid, seg, w, level, True)
             if low > theta:
                 low = theta
             if high < theta:
@@ -391,14 +472,12 @@ def _strength_sample(
 
         # ---- residuals at the estimate ----
         if ok:
-            if theta == grid[best]:
+            if seg < 0:
                 for k in range(n_out):
                     out_res[row, m, k] = r[m, best, k]
             else:
-                lo = best - 1 if theta < grid[best] else best
-                w = (theta - grid[lo]) / (grid[lo + 1] - grid[lo])
                 for k in range(n_out):
-                    out_res[row, m, k] = (1.0 - w) * r[m, lo, k] + w * r[m, lo + 1, k]
+                    out_res[row, m, k] = (1.0 - w) * r[m, seg, k] + w * r[m, seg + 1, k]
         else:
             for k in range(n_out):
                 out_res[row, m, k] = np.nan
@@ -554,8 +633,9 @@ _GRADED, _IPARAMS, _ISTATE, _VALID, _GDEF, _OUT_I = (_P[n] for n in INT_FIELDS)
 def _strength_sample_packed(r, fbuf, ibuf, offsets, growth_on):
     """Main body of `StrengthStream.update`: `_strength_sample` on packed buffers."""
     n_models, n_grid, n_out = r.shape
+    n_terms = 2 * n_grid
     o = offsets
-    rows = (o[_RING + 1] - o[_RING]) // (n_models * n_grid)
+    rows = (o[_RING + 1] - o[_RING]) // (n_models * n_terms)
     growth = (o[_GRING + 1] - o[_GRING]) // n_models
     _strength_sample(
         r,
@@ -565,13 +645,13 @@ def _strength_sample_packed(r, fbuf, ibuf, offsets, growth_on):
         ibuf[o[_IPARAMS] : o[_IPARAMS + 1]],
         fbuf[o[_FPARAMS] : o[_FPARAMS + 1]],
         ibuf[o[_ISTATE] : o[_ISTATE + 1]],
-        fbuf[o[_SUMS] : o[_SUMS + 1]].reshape((2, n_models, n_grid)),
-        fbuf[o[_RING] : o[_RING + 1]].reshape((rows, n_models, n_grid)),
+        fbuf[o[_SUMS] : o[_SUMS + 1]].reshape((2, n_models, n_terms)),
+        fbuf[o[_RING] : o[_RING + 1]].reshape((rows, n_models, n_terms)),
         ibuf[o[_VALID] : o[_VALID + 1]].reshape((rows, n_models)),
         fbuf[o[_GSUMS] : o[_GSUMS + 1]].reshape((N_GSUMS, n_models)),
         fbuf[o[_GRING] : o[_GRING + 1]].reshape((growth, n_models)),
         ibuf[o[_GDEF] : o[_GDEF + 1]].reshape((growth, n_models)),
-        fbuf[o[_SCRATCH] : o[_SCRATCH + 1]].reshape((2, n_grid)),
+        fbuf[o[_SCRATCH] : o[_SCRATCH + 1]].reshape((2, n_terms)),
         fbuf[o[_OUT_RES] : o[_OUT_RES + 1]].reshape((1, n_models, n_out)),
         fbuf[o[_OUT_F] : o[_OUT_F + 1]].reshape((N_OUT_F, 1, n_models)),
         ibuf[o[_OUT_I] : o[_OUT_I + 1]].reshape((N_OUT_I, 1, n_models)),
