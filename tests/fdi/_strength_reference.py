@@ -64,7 +64,8 @@ def estimate(grid, v, n_out, q):
                     return grid[-1] if right else grid[0]
                 k, at = (k + 1, 0.0) if right else (k - 1, 1.0)
                 continue
-            x = _crossing(polys[k], level, at, 1.0) if right else _crossing(polys[k], level, 0.0, at)
+            lo, hi = (at, 1.0) if right else (0.0, at)
+            x = _crossing(polys[k], level, lo, hi)
             return grid[k] + x * (grid[k + 1] - grid[k])
 
     return theta, min(end(False), theta), max(end(True), theta), g

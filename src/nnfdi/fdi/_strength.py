@@ -775,28 +775,26 @@ class StrengthEstimator:
     (a sample with a non-finite residual of model m, in any column, is not
     valid for m):
 
-    - S(g) = sum_u e(u, m, g), kept as running sums over a ring buffer of e
+    - S(g) = sum_u e(u, m, g) and X(j) = sum_u sum_k v(u, j, k) v(u, j+1, k)
+      (v = r / scale), kept as running sums over a ring buffer of the terms
       (O(m G) per sample); g* = first argmin of S.
-    - theta_hat is the vertex of the parabola through S at g* and its two
-      neighbours (any spacing), clipped to [grid[g* - 1], grid[g* + 1]];
-      grid[g*] at an end of the grid or for a degenerate parabola.
-    - The residuals at theta_hat interpolate linearly between the two grid
-      columns bracketing it; NaN when the sample is missing for m.
-    - S_min is the minimum of S at theta_hat: the parabola's value at its
-      vertex when refined, else S(g*).
+    - The residuals at a strength between grid[j] and grid[j+1] interpolate
+      the two grid columns linearly, (1 - w) r_j + w r_(j+1); their window sum
+      is then exactly S_j(w) = S(j) + 2 (X(j) - S(j)) w + (S(j) - 2 X(j) +
+      S(j+1)) w^2, a convex quadratic on the segment. theta_hat minimises it
+      over every segment (the first segment wins a tie within round-off),
+      and S_min is that minimum: the least-squares strength of the very
+      residuals the decision then uses, however sharply a model's residuals
+      change between grid strengths. With one grid strength, theta_hat is it.
+    - The residuals at theta_hat are those interpolated residuals at the
+      current sample; NaN when the sample is missing for m.
     - Interval: with s2 = S_min / max(n_valid k - 1, 1), the per-term
-      variance at the best fit, the set where S <= S_min + q max(s2, 1)
-      (q = :attr:`quantile`; at least the nominal noise level, since
-      ``scale`` is the noise sigma): the contiguous run of grid points around
-      g* under that level, each end interpolating S linearly to the level
-      between the last grid point inside and the first outside (an end of the
-      grid stays the grid end). When theta_hat is refined and a neighbour of
-      g* is already above the level, that end is where the parabola crosses
-      the level instead, theta_hat -+ sqrt(q max(s2, 1) / a) (a its leading
-      coefficient): S is close to quadratic in theta, and linear
-      interpolation between grid points would put the end next to g*
-      rather than around theta_hat once the window is informative. The
-      interval always contains theta_hat.
+      variance at the best fit, the strengths around theta_hat where the
+      window sum of the interpolated residuals stays at or below
+      S_min + q max(s2, 1) (q = :attr:`quantile`; at least the nominal noise
+      level, since ``scale`` is the noise sigma): on each side, the level's
+      crossing of S_j on the first segment whose far end is above it, or the
+      end of the grid. The interval always contains theta_hat.
     - Growth: ordinary least squares of theta_hat against time in hours over
       the last ``growth_samples`` samples where theta_hat is defined, once
       there are at least max(growth_samples // 2, 2) of them (else NaN). The
@@ -996,7 +994,7 @@ class StrengthEstimator:
 class StrengthStream:
     """Streaming strength estimator; create with :meth:`StrengthEstimator.stream`.
 
-    Its state is fixed-size ring buffers of ``window_samples`` x m x G and
+    Its state is fixed-size ring buffers of ``window_samples`` x m x 2G and
     ``growth_samples`` x m values; nothing grows with the record.
 
     Parameters
