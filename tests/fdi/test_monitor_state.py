@@ -8,6 +8,7 @@ import pytest
 from _banks import small_bank
 from nnfdi.damadics import FaultProfile, simulate
 from nnfdi.fdi import Diagnoser, MonitorStateError
+from nnfdi.fdi._monitor import STATE_VERSION
 
 
 @pytest.fixture(scope="module", params=["strength", "fixed"])
@@ -106,3 +107,18 @@ def test_foreign_damaged_and_other_bank_states_are_refused(bank, record, tmp_pat
     with pytest.raises(MonitorStateError, match="another bank or configuration"):
         other.load_state(path)
     assert other.n_samples == 0  # left fresh
+
+
+def test_a_state_of_an_earlier_format_version_is_refused(bank, record, tmp_path):
+    # version 2 states hold the strength estimator's sums without the neighbour products
+    monitor = Diagnoser(bank).monitor()
+    _run(monitor, list(record.itertuples(index=False))[:30])
+    path = monitor.save_state(tmp_path / "state.npz")
+    with np.load(path) as saved:
+        arrays = dict(saved)
+    header = json.loads(bytes(arrays["header"]).decode())
+    header["version"] = STATE_VERSION - 1
+    arrays["header"] = np.frombuffer(json.dumps(header).encode(), np.uint8)
+    np.savez(path, **arrays)
+    with pytest.raises(MonitorStateError, match=f"monitor state version {STATE_VERSION - 1}"):
+        Diagnoser(bank).monitor().load_state(path)
