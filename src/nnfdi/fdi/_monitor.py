@@ -30,7 +30,7 @@ from .base import FusableGradedStreamer, FusableStreamer
 __all__ = ["Monitor", "SampleDecision", "MonitorStateError", "STATE_FORMAT", "STATE_VERSION"]
 
 #: Format tag and version of a saved monitor state (version 2: the decision state holds the
-#: isolation vote).
+#: isolation vote; version 3: the strength state holds the sums of neighbour products).
 STATE_FORMAT = "nnfdi-monitor-state"
 STATE_VERSION = 3
 _STRENGTH_FIELDS = ("strength", "low", "high", "grid_index", "growth", "significant")
