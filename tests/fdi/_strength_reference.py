@@ -32,7 +32,8 @@ def _crossing(poly, level, lo, hi):
     roots = np.roots(poly - np.array([0.0, 0.0, level]))
     real = roots[np.abs(roots.imag) < 1e-9].real
     inside = real[(real >= lo - 1e-9) & (real <= hi + 1e-9)]
-    return float(np.clip(inside[0], lo, hi)) if inside.size else (lo + hi) / 2
+    assert inside.size, f"no crossing of {level} in [{lo}, {hi}]"
+    return float(np.clip(inside[0], lo, hi))
 
 
 def estimate(grid, v, n_out, q):

@@ -442,9 +442,7 @@ def _strength_sample(
                         s_min = vj
                         seg = j
                         w = wj
-                if not s_min < np.inf:
-                    seg = -1
-                    w = 0.0
+                if seg < 0:  # no finite segment sum
                     s_min = s[best]
                 else:
                     theta = _on_segment(grid, seg, w)
@@ -459,9 +457,6 @@ def _strength_sample(
             if seg < 0:
                 low = theta
                 high = theta
-                if n_grid == 1:
-                    low = grid[0]
-                    high = grid[0]
             else:
                 low = _interval_end(s, grid, n_grid, seg, w, level, False)
                 high = _interval_end(s, grid, n_grid, seg, w, level, True)
