@@ -48,6 +48,7 @@ __all__ = [
     "REFERENCE_PRESSURE_TAPS",
     "REFERENCE_RECORDS",
     "SEPARATE_OUTPUTS",
+    "STRENGTH_SPLIT",
     "THRESHOLD_KAPPA",
 ]
 
@@ -74,6 +75,10 @@ REFERENCE_N_RESTARTS = 3
 REFERENCE_COMBINE_RESTARTS = "mean"
 REFERENCE_RECORDS = 2
 REFERENCE_PRESSURE_TAPS = 60
+#: A strength-aware model whose validation error on one side of a strength is this many times
+#: its error on the other side is fitted again as two models, one per side: a single least
+#: squares fit gives the quiet range up to the loud one (f4's stick-slip above 0.5).
+STRENGTH_SPLIT = 10.0
 
 # ---- the training records of each model
 #: Length of each simulated record [s].

@@ -59,6 +59,8 @@ def _train_one(records_for, fault_number, narx_params, fractions):
         "test_mse": _nan_to_none(model.mse(test)) if test else None,
         "random_state": narx_params["random_state"],
     }
+    if model.strength_breaks_:
+        data_settings["strength_breaks"] = list(model.strength_breaks_)
     return fault_number, model.to_dict(), data_settings
 
 
@@ -332,6 +334,7 @@ def train_bank(
     overrides=None,
     strength_input=False,
     strength_grid=None,
+    strength_split=D.STRENGTH_SPLIT,
     reference_ageing=False,
     ageing_records=None,
     age_handover=D.AGE_HANDOVER,
@@ -385,6 +388,11 @@ def train_bank(
     strength_grid : sequence of float or None
         Strengths at which the bank evaluates the strength-aware models
         (needed with ``strength_input``).
+    strength_split : float > 1 or None, default 10.0
+        The faulty models' ``NARXModel(strength_split=...)``: where a
+        strength-aware model's validation error differs this much between the
+        two sides of a strength, it is fitted again as two pieces. The
+        age-aware NNFM(0), whose strength input is the age, is never split.
     reference_ageing : bool, default False
         An age-aware NNFM(0), the bank's ``ageing_model``, trained on records
         with a ``strength`` column holding the age of the plant's chamber
@@ -471,7 +479,7 @@ def train_bank(
 
 def _plan(records_for, fault_numbers, strengths, hidden_layer_sizes, outputs, feedback_outputs,
           input_lags, output_lags, separate_outputs, flow_from_position, pressure_taps,
-          n_restarts, combine_restarts, overrides, strength_input, strength_grid,
+          n_restarts, combine_restarts, overrides, strength_input, strength_grid, strength_split,
           reference_ageing, ageing_records, age_handover, fault_ageing_records, fractions,
           lm_params, residual_mode, settings, random_state) -> BankPlan:  # fmt: skip
     """:func:`plan_bank` of all of :func:`train_bank`'s settings."""
@@ -504,6 +512,7 @@ def _plan(records_for, fault_numbers, strengths, hidden_layer_sizes, outputs, fe
         "pressure_taps": _check_taps(pressure_taps),
         "n_restarts": n_restarts,
         "combine_restarts": combine_restarts,
+        "strength_split": None if strength_split is None else float(strength_split),
         **lm,
     }
     NARXModel(**base)._validate_params()
@@ -540,6 +549,8 @@ def _plan(records_for, fault_numbers, strengths, hidden_layer_sizes, outputs, fe
                 **overrides.get(f, {}),
                 "strength_input": bool(strength_input and f != 0)
                 or bool(reference_ageing and f == 0 and not handing_over),
+                # NNFM(0)'s strength input, when it has one, is the chamber age
+                **({"strength_split": None} if f == 0 else {}),
                 "random_state": derive_seed(random_state, f),
             },
             tuple(fractions),

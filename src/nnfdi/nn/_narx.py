@@ -43,6 +43,11 @@ __all__ = ["COMBINE_RESTARTS", "NARXModel"]
 #: What ``NARXModel`` makes of the restarts of a network (keep the best, or average).
 COMBINE_RESTARTS = ("best", "mean")
 
+#: Each piece of a split strength-aware model spans at least this many tenths of the range.
+_MIN_PIECE_TENTHS = 3
+#: ``derive_seed`` key of piece 0 of a split model (piece k: this + k), apart from the outputs'.
+_PIECE_SEED_KEY = 1000
+
 
 class NARXModel(ParamsMixin):
     """NARX neural model of the actuator: ``[CV, P1, P2, T1, X, F] -> [X, F](t)``.
@@ -111,6 +116,15 @@ class NARXModel(ParamsMixin):
         every network also takes the chamber age (the records'
         ``chamber_age`` column, in [0, 1]) after the strength. ``at_age``
         gives the strength-aware model of a plant of one age.
+    strength_split : float > 1 or None, default 10.0
+        With ``strength_input``: after the fit, the validation MSE (the
+        training MSE without validation records) is taken per tenth of the
+        strength range. Where the mean of those on one side of a break is
+        ``strength_split`` times the mean on the other (each side at least
+        three tenths wide; the break with the largest ratio), the model is
+        fitted again as two pieces, one on the rows of each side: a single
+        least-squares fit otherwise spends its networks on the loud side.
+        None: never split.
     epochs, goal, max_fail, min_grad, mu, mu_dec, mu_inc, mu_max
         Levenberg-Marquardt parameters (see ``MLPRegressorLM``).
     random_state : int >= 0 or None, default 0
@@ -152,6 +166,19 @@ class NARXModel(ParamsMixin):
         lowest, with ``"mean"`` the merged network carries that restart's
         training record, stop reason and epochs. None for models assembled from networks
         (pruning) or loaded from files written before restarts existed.
+    strength_breaks_ : tuple of float
+        The strengths where a strength-aware model changes from one piece to
+        the next (``strength_split``); ``()`` for a model of one piece.
+    pieces_ : list of NARXModel
+        With ``strength_breaks_``, the strength-aware model of each piece
+        (piece ``k`` covers the strengths above break ``k - 1`` up to break
+        ``k``, the first from 0, the last up to 1); ``networks_``,
+        ``records_``, ``stop_reasons_``, ``n_epochs_`` and ``restart_mse_``
+        are then the first piece's. Empty for a model of one piece.
+    strength_mse_ : ndarray of shape (10,) or None
+        The MSE per tenth of the strength range that decided the split (NaN
+        for a tenth without rows) of a strength-aware model fitted with
+        ``strength_split``; None otherwise.
 
     Notes
     -----
@@ -179,6 +206,7 @@ class NARXModel(ParamsMixin):
         "combine_restarts",
         "strength_input",
         "age_input",
+        "strength_split",
         *LM_DEFAULTS,
         "random_state",
     )
@@ -197,6 +225,7 @@ class NARXModel(ParamsMixin):
         combine_restarts=D.COMBINE_RESTARTS,
         strength_input=False,
         age_input=False,
+        strength_split=D.STRENGTH_SPLIT,
         epochs=1000,
         goal=0.0,
         max_fail=6,
@@ -218,6 +247,7 @@ class NARXModel(ParamsMixin):
         self.n_restarts = n_restarts
         self.combine_restarts = combine_restarts
         self.strength_input = strength_input
+        self.strength_split = strength_split
         self.age_input = age_input
         self.epochs = epochs
         self.goal = goal
@@ -254,6 +284,11 @@ class NARXModel(ParamsMixin):
             raise ValueError(f"parameter 'age_input' must be a bool, got {self.age_input!r}")
         if self.age_input and not self.strength_input:
             raise ValueError("age_input=True needs strength_input=True")
+        split = self.strength_split
+        if split is not None and not (_is_number(split) and np.isfinite(split) and split > 1):
+            raise ValueError(
+                f"parameter 'strength_split' must be a number > 1 or None, got {split!r}"
+            )
         _check_taps(self.pressure_taps)
         if not (_is_int(self.n_restarts) and self.n_restarts >= 1):
             raise ValueError(f"parameter 'n_restarts' must be an int >= 1, got {self.n_restarts!r}")
@@ -324,20 +359,85 @@ class NARXModel(ParamsMixin):
             Pv, Tv, _ = _regressors_of(val_records, il, ol, coef, graded, outputs, nb, aged)
             if Pv.shape[0] == 0:
                 Pv = Tv = None
+        self._fit_rows(Phi, T, Pv, Tv, il, ol, coef, self.random_state)
+        if graded and self.strength_split is not None:
+            scored = (Phi, T) if Pv is None else (Pv, Tv)
+            self.strength_mse_ = self._strength_mse(*scored)
+            split = _strength_break(self.strength_mse_, float(self.strength_split))
+            if split is not None:
+                self._fit_pieces(Phi, T, Pv, Tv, il, ol, coef, (split,))
+        return self
+
+    def _fit_rows(self, Phi, T, Pv, Tv, il, ol, coef, random_state):
+        """Train the networks on regressor rows (``Pv``, ``Tv``: validation rows or None)."""
         if self.separate_outputs:
             position = bool(self.flow_from_position)
             fitted = []
-            for k in range(len(outputs)):
+            for k in range(T.shape[1]):
                 Xk = _network_inputs(Phi, T, k, position)
                 Xvk = None if Pv is None else _network_inputs(Pv, Tv, k, position)
                 yvk = None if Tv is None else Tv[:, k]
-                seed = derive_seed(self.random_state, k)
+                seed = derive_seed(random_state, k)
                 fitted.append(self._fit_network(seed, Xk, T[:, k], Xvk, yvk))
         else:
-            fitted = [self._fit_network(self.random_state, Phi, T, Pv, Tv)]
+            fitted = [self._fit_network(random_state, Phi, T, Pv, Tv)]
         self._set_networks([net for net, _ in fitted], il, ol, coef)
         self.restart_mse_ = [scores for _, scores in fitted]
         return self
+
+    def _strength_mse(self, Phi, T):
+        """Mean squared error per tenth of the strength range (NaN where no row falls)."""
+        err = np.sum((T - self.predict_regressors(Phi, position=T[:, 0])) ** 2, axis=1)
+        tenth = _strength_tenth(Phi[:, self.n_regressors_])
+        out = np.full(10, np.nan)
+        for k in range(10):
+            sel = (tenth == k) & np.isfinite(err)
+            if sel.any():
+                out[k] = float(err[sel].mean())
+        return out
+
+    def _fit_pieces(self, Phi, T, Pv, Tv, il, ol, coef, breaks):
+        """Fit one strength-aware model per piece of the range, each on its own rows."""
+        edges = np.asarray(breaks, dtype=np.float64)
+        side = np.searchsorted(edges, Phi[:, self.n_regressors_], side="left")
+        side_v = None if Pv is None else np.searchsorted(edges, Pv[:, self.n_regressors_], "left")
+        params = {**self.get_params(), "strength_split": None}
+        pieces = []
+        for k in range(edges.size + 1):
+            rows = side == k
+            if not rows.any():
+                raise ValueError(f"no training rows in piece {k} of the strengths {breaks}")
+            vrows = None if side_v is None else side_v == k
+            has_val = vrows is not None and vrows.any()
+            piece = NARXModel(**params)
+            piece._fit_rows(
+                Phi[rows],
+                T[rows],
+                Pv[vrows] if has_val else None,
+                Tv[vrows] if has_val else None,
+                il,
+                ol,
+                coef,
+                derive_seed(self.random_state, _PIECE_SEED_KEY + k),
+            )
+            pieces.append(piece)
+        mse = self.strength_mse_
+        self._set_pieces(pieces, breaks)
+        self.strength_mse_ = mse
+        return self
+
+    def _set_pieces(self, pieces, breaks):
+        first = pieces[0]
+        self._set_networks(
+            first.networks_, first.input_lags_, first.output_lags_, first.pressure_predictor_
+        )
+        self.restart_mse_ = first.restart_mse_
+        self.pieces_ = list(pieces)
+        self.strength_breaks_ = tuple(float(b) for b in breaks)
+        return self
+
+    def _piece_of(self, strength):
+        return int(np.searchsorted(self.strength_breaks_, float(strength), side="left"))
 
     def _set_networks(self, nets, il, ol, pressure_predictor=None):
         taps = 0 if pressure_predictor is None else pressure_predictor.shape[1] - 1
@@ -353,6 +453,9 @@ class NARXModel(ParamsMixin):
         self.stop_reasons_ = [n.stop_reason_ for n in nets]
         self.n_epochs_ = [n.n_epochs_ for n in nets]
         self.restart_mse_ = None
+        self.strength_breaks_ = ()
+        self.pieces_ = []
+        self.strength_mse_ = None
         self._evaluator = None
         return self
 
@@ -368,8 +471,10 @@ class NARXModel(ParamsMixin):
 
     @property
     def n_weights_(self) -> int:
-        """Total number of weights and biases of the networks."""
+        """Total number of weights and biases of the networks (of every piece)."""
         self._check_fitted()
+        if self.pieces_:
+            return sum(p.n_weights_ for p in self.pieces_)
         return sum(n.n_weights_ for n in self.networks_)
 
     def regressors(self, records):
@@ -423,6 +528,16 @@ class NARXModel(ParamsMixin):
         ndarray of shape (n_rows, len(outputs_))
         """
         self._check_fitted()
+        if self.pieces_:
+            Phi = np.asarray(Phi, dtype=np.float64)
+            side = np.searchsorted(self.strength_breaks_, Phi[:, self.n_regressors_], "left")
+            out = np.empty((Phi.shape[0], len(self.outputs_)))
+            for k, piece in enumerate(self.pieces_):
+                rows = side == k
+                if rows.any():
+                    x = None if position is None else np.asarray(position)[rows]
+                    out[rows] = piece.predict_regressors(Phi[rows], position=x)
+            return out
         if len(self.networks_) == 1:
             return self.networks_[0].predict(Phi)
         x_hat = self.networks_[0].predict(Phi)
@@ -505,6 +620,8 @@ class NARXModel(ParamsMixin):
         s = float(strength)
         if not 0.0 <= s <= 1.0:
             raise ValueError(f"strength must be in [0, 1], got {strength!r}")
+        if self.pieces_:
+            return self.pieces_[self._piece_of(s)].at_strength(s)
         return self._fold(self.n_regressors_, s, strength_input=False)
 
     def _fold(self, column, value, **changed):
@@ -539,6 +656,9 @@ class NARXModel(ParamsMixin):
         a = float(age)
         if not 0.0 <= a <= 1.0:
             raise ValueError(f"age must be in [0, 1], got {age!r}")
+        if self.pieces_:
+            model = NARXModel(**{**self.get_params(), "age_input": False})
+            return model._set_pieces([p.at_age(a) for p in self.pieces_], self.strength_breaks_)
         # the age comes after the strength
         return self._fold(self.n_regressors_ + 1, a, age_input=False)
 
@@ -589,13 +709,21 @@ class NARXModel(ParamsMixin):
         params["combine_restarts"] = str(params["combine_restarts"])
         params["strength_input"] = bool(params["strength_input"])
         params["age_input"] = bool(params["age_input"])
+        split = params["strength_split"]
+        params["strength_split"] = None if split is None else float(split)
         for k in LM_DEFAULTS:
             v = params[k]
             params[k] = int(v) if _is_int(v) else float(v)
         rs = params["random_state"]
         params["random_state"] = None if rs is None else int(rs)
         nets_meta, arrays = [], {}
-        for k, net in enumerate(self.networks_):
+        pieces_meta = []
+        for k, piece in enumerate(self.pieces_):
+            d = piece.to_dict()
+            pieces_meta.append(d["meta"])
+            for name, arr in d["arrays"].items():
+                arrays[f"piece{k}/{name}"] = arr
+        for k, net in enumerate([] if self.pieces_ else self.networks_):
             d = net.to_dict()
             nets_meta.append(d["meta"])
             for name, arr in d["arrays"].items():
@@ -612,6 +740,11 @@ class NARXModel(ParamsMixin):
         }
         if self.restart_mse_ is not None:
             meta["restart_mse"] = [[_json_float(v) for v in s] for s in self.restart_mse_]
+        if self.pieces_:
+            meta["strength_breaks"] = list(self.strength_breaks_)
+            meta["pieces"] = pieces_meta
+        if self.strength_mse_ is not None:
+            meta["strength_mse"] = [_json_float(v) for v in self.strength_mse_]
         return {"meta": meta, "arrays": arrays}
 
     @classmethod
@@ -629,6 +762,8 @@ class NARXModel(ParamsMixin):
         fb = params.get("feedback_outputs")
         params["feedback_outputs"] = None if fb is None else tuple(fb)
         outputs, nb = check_outputs(params["outputs"], params["feedback_outputs"])
+        if "pieces" in meta:
+            return cls._from_pieces(meta, arrays, params)
         model = cls(**params)
         nets = []
         for k, nm in enumerate(meta["networks"]):
@@ -675,7 +810,85 @@ class NARXModel(ParamsMixin):
             if not ok:
                 raise ValueError("restart_mse must list the restarts' MSEs of each network")
             model.restart_mse_ = [[_float_or_nan(v) for v in s] for s in restart_mse]
+        model.strength_mse_ = _strength_mse_of(meta)
         return model
+
+    @classmethod
+    def _from_pieces(cls, meta, arrays, params) -> NARXModel:
+        """A split strength-aware model from its pieces (``to_dict`` of a model with
+        ``strength_breaks_``)."""
+        breaks, metas = meta.get("strength_breaks"), meta["pieces"]
+        ok = isinstance(breaks, list) and breaks and all(_is_number(b) for b in breaks)
+        ok = ok and all(a < b for a, b in zip([0.0, *breaks], [*breaks, 1.0], strict=True))
+        if not ok:
+            raise ValueError(
+                f"strength_breaks must increase strictly within (0, 1), got {breaks!r}"
+            )
+        if not isinstance(metas, list) or len(metas) != len(breaks) + 1:
+            raise ValueError(
+                f"a model split at {len(breaks)} strengths has {len(breaks) + 1} pieces"
+            )
+        pieces = []
+        for k, piece_meta in enumerate(metas):
+            pre = f"piece{k}/"
+            sub = {n[len(pre) :]: a for n, a in arrays.items() if n.startswith(pre)}
+            piece = cls.from_dict({"meta": piece_meta, "arrays": sub})
+            pieces.append(piece)
+        first = pieces[0]
+        for piece in pieces:
+            same = piece.strength_input and not piece.pieces_
+            same = same and bool(piece.age_input) == bool(params.get("age_input", False))
+            same = same and piece.structure_ == first.structure_
+            same = same and (piece.input_lags_, piece.output_lags_, piece.outputs_) == (
+                first.input_lags_, first.output_lags_, first.outputs_)  # fmt: skip
+            same = same and piece.pressure_taps_ == first.pressure_taps_
+            if not same:
+                raise ValueError(
+                    "the pieces of a split model must be strength-aware models of one structure"
+                )
+        if not params.get("strength_input", False):
+            raise ValueError("only a strength-aware model is split by strength")
+        model = cls(**params)._set_pieces(pieces, breaks)
+        model.strength_mse_ = _strength_mse_of(meta)
+        return model
+
+
+def _strength_tenth(strength):
+    """Tenth of the strength range of each strength: k for (k/10, (k+1)/10], 0 for 0."""
+    s = np.asarray(strength, dtype=np.float64)
+    return np.clip(np.ceil(s * 10 - 1e-9) - 1, 0, 9).astype(np.int64)
+
+
+def _strength_break(tenth_mse, ratio):
+    """The break of a split (a multiple of 0.1), or None.
+
+    The break of the largest ratio between the mean MSE of the tenths on its two sides (each
+    side at least ``_MIN_PIECE_TENTHS`` wide, and with rows), if that ratio (or its inverse)
+    reaches ``ratio``.
+    """
+    best, best_score = None, float(ratio)
+    for j in range(_MIN_PIECE_TENTHS, 11 - _MIN_PIECE_TENTHS):
+        left, right = tenth_mse[:j], tenth_mse[j:]
+        if np.isnan(left).all() or np.isnan(right).all():
+            continue
+        lo, hi = float(np.nanmean(left)), float(np.nanmean(right))
+        if not (lo > 0 and hi > 0):
+            continue
+        score = max(hi / lo, lo / hi)
+        if score >= best_score and (best is None or score > best_score):
+            best, best_score = j / 10, score
+    return best
+
+
+def _strength_mse_of(meta):
+    values = meta.get("strength_mse")
+    if values is None:
+        return None
+    if not (isinstance(values, list) and len(values) == 10):
+        raise ValueError("strength_mse must list the MSE of the 10 tenths of the strength range")
+    if not all(v is None or _is_number(v) for v in values):
+        raise ValueError("strength_mse must hold numbers")
+    return np.array([_float_or_nan(v) for v in values])
 
 
 def _json_float(v):

@@ -129,6 +129,10 @@ class ModelSettings:
         strength-aware faulty models: each faulty model has an age-aware twin
         (``ModelBank.fault_ageing_models``), trained on records of plants
         held at many chamber ages, which takes over with the age-aware NNFM(0).
+    strength_split : float > 1 or None
+        A strength-aware faulty model whose validation error on one side of a
+        strength is this many times the other side's is fitted again as two
+        pieces (``NARXModel(strength_split=...)``); None: never.
     """
 
     hidden_layer_sizes: tuple[int, ...] = D.HIDDEN_LAYER_SIZES
@@ -151,6 +155,7 @@ class ModelSettings:
     reference_ageing: bool = D.REFERENCE_AGEING
     age_handover: float = D.AGE_HANDOVER
     fault_ageing: bool = D.FAULT_AGEING
+    strength_split: float | None = D.STRENGTH_SPLIT
 
     def __post_init__(self):
         from nnfdi.nn import COMBINE_RESTARTS
@@ -172,6 +177,11 @@ class ModelSettings:
         object.__setattr__(self, "age_handover", float(handover))
         if not isinstance(self.fault_ageing, bool):
             raise ValueError(f"fault_ageing must be a bool, got {self.fault_ageing!r}")
+        split = self.strength_split
+        if split is not None and (
+            isinstance(split, bool) or not isinstance(split, numbers.Real) or not split > 1
+        ):
+            raise ValueError(f"strength_split must be a real > 1 or None, got {split!r}")
         if self.fault_models not in FAULT_MODELS:
             raise ValueError(
                 f"fault_models must be one of {FAULT_MODELS}, got {self.fault_models!r}"

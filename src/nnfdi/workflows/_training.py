@@ -338,6 +338,7 @@ def _bank_arguments(records_for, numbers, model, used, data_settings, random_sta
         overrides={0: model.reference_params() if noisy else {}},
         strength_input=graded,
         strength_grid=STRENGTH_GRID if graded else None,
+        strength_split=model.strength_split,
         reference_ageing=bool(model.reference_ageing and simulated),
         fractions=model.fractions,
         lm_params={"epochs": model.epochs, "max_fail": model.max_fail},
@@ -500,6 +501,9 @@ def bank_summary(bank) -> pd.DataFrame:
                 "pressure_taps": narx.pressure_taps_,
                 "restarts": int(narx.n_restarts),
                 "combine_restarts": narx.combine_restarts,
+                "strength_breaks": ",".join(
+                    f"{b:g}" for b in getattr(narx, "strength_breaks_", ())
+                ),
                 "epochs": max(narx.n_epochs_),
                 "stop_reason": ",".join(narx.stop_reasons_),
                 "train_mse": data.get("train_mse"),
