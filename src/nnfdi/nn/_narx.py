@@ -45,6 +45,9 @@ COMBINE_RESTARTS = ("best", "mean")
 
 #: Each piece of a split strength-aware model spans at least this many tenths of the range.
 _MIN_PIECE_TENTHS = 3
+#: Rows a tenth of the strength range needs for its MSE to count in the split: the residuals
+#: of a faulty behaviour are heavy-tailed, and a few dozen rows give a ratio of ten by chance.
+_MIN_TENTH_ROWS = 100
 #: ``derive_seed`` key of piece 0 of a split model (piece k: this + k), apart from the outputs'.
 _PIECE_SEED_KEY = 1000
 
@@ -124,7 +127,7 @@ class NARXModel(ParamsMixin):
         three tenths wide; the break with the largest ratio), the model is
         fitted again as two pieces, one on the rows of each side: a single
         least-squares fit otherwise spends its networks on the loud side.
-        None: never split.
+        A tenth with fewer than 100 rows does not count. None: never split.
     epochs, goal, max_fail, min_grad, mu, mu_dec, mu_inc, mu_max
         Levenberg-Marquardt parameters (see ``MLPRegressorLM``).
     random_state : int >= 0 or None, default 0
@@ -177,8 +180,8 @@ class NARXModel(ParamsMixin):
         are then the first piece's. Empty for a model of one piece.
     strength_mse_ : ndarray of shape (10,) or None
         The MSE per tenth of the strength range that decided the split (NaN
-        for a tenth without rows) of a strength-aware model fitted with
-        ``strength_split``; None otherwise.
+        for a tenth of fewer than 100 rows) of a strength-aware model fitted
+        with ``strength_split``; None otherwise.
 
     Notes
     -----
@@ -386,13 +389,14 @@ class NARXModel(ParamsMixin):
         return self
 
     def _strength_mse(self, Phi, T):
-        """Mean squared error per tenth of the strength range (NaN where no row falls)."""
+        """Mean squared error per tenth of the strength range (NaN with fewer than
+        ``_MIN_TENTH_ROWS`` rows)."""
         err = np.sum((T - self.predict_regressors(Phi, position=T[:, 0])) ** 2, axis=1)
         tenth = _strength_tenth(Phi[:, self.n_regressors_])
         out = np.full(10, np.nan)
         for k in range(10):
             sel = (tenth == k) & np.isfinite(err)
-            if sel.any():
+            if sel.sum() >= _MIN_TENTH_ROWS:
                 out[k] = float(err[sel].mean())
         return out
 

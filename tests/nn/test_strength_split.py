@@ -1,0 +1,135 @@
+"""A strength-aware model split in two pieces where one side of the strengths is far louder."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from nnfdi.nn import BankModel, ModelBank, NARXModel
+from nnfdi.nn._narx import _strength_break
+
+from ._data import TOY, toy_record
+
+STRENGTHS = tuple(round(0.1 * k, 1) for k in range(1, 11))
+#: The position noise above a strength of 0.5 (a stick-slip-like range); 0.0005 below.
+LOUD, QUIET = 0.05, 0.0005
+
+
+def _graded(seed, loud_from=0.5, n=300):
+    """One toy record per strength, its X and F noisier above ``loud_from``."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k, s in enumerate(STRENGTHS):
+        rec = toy_record(n, seed=seed * 100 + k, fault=s)
+        sd = LOUD if s > loud_from else QUIET
+        rec["X"] += sd * rng.standard_normal(n)
+        rec["F"] += sd * rng.standard_normal(n)
+        rec["strength"] = s
+        out.append(rec)
+    return out
+
+
+def _model(**params):
+    return NARXModel(**{**TOY, "hidden_layer_sizes": (6,), "strength_input": True,
+                        "epochs": 80, "random_state": 4, **params})  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def split():
+    return _model().fit(_graded(1), _graded(2))
+
+
+def _mse(model, records):
+    y = np.concatenate([r[["X", "F"]].to_numpy() for r in records])
+    est = np.concatenate([model.predict(r) for r in records])
+    return float(np.nanmean((y - est) ** 2))
+
+
+def test_a_loud_range_of_strengths_splits_the_model_at_its_edge(split):
+    assert split.strength_breaks_ == (0.5,)
+    assert len(split.pieces_) == 2
+    mse = split.strength_mse_
+    assert mse.shape == (10,) and np.nanmean(mse[5:]) > 10 * np.nanmean(mse[:5])
+    # each strength is estimated by its own piece
+    rec = toy_record(200, seed=77, fault=0.3)
+    for s, k in ((0.1, 0), (0.5, 0), (0.51, 1), (1.0, 1)):
+        np.testing.assert_array_equal(
+            split.at_strength(s).predict(rec), split.pieces_[k].at_strength(s).predict(rec)
+        )
+    # the quiet strengths are fitted far better than by one model over the whole range
+    whole = _model(strength_split=None).fit(_graded(1), _graded(2))
+    assert whole.strength_breaks_ == () and whole.pieces_ == [] and whole.strength_mse_ is None
+    quiet = [r for r in _graded(3) if r["strength"].iloc[0] <= 0.5]
+    assert _mse(split, quiet) < 0.5 * _mse(whole, quiet)
+
+
+def test_the_same_loudness_everywhere_keeps_one_piece():
+    model = _model().fit(_graded(1, loud_from=1.0), _graded(2, loud_from=1.0))
+    assert model.strength_breaks_ == () and model.pieces_ == []
+    assert np.isfinite(model.strength_mse_).all()
+
+
+def test_too_few_rows_a_tenth_keep_one_piece():
+    model = _model().fit(_graded(1, n=90), _graded(2, n=90))
+    assert model.strength_breaks_ == () and np.isnan(model.strength_mse_).all()
+
+
+def test_a_split_model_routes_varying_strengths_and_round_trips(split):
+    rec = toy_record(300, seed=78, fault=0.5)
+    rec["strength"] = np.where(np.arange(300) < 150, 0.3, 0.8)
+    est = split.predict(rec)
+    low = split.at_strength(0.3).predict(rec)
+    high = split.at_strength(0.8).predict(rec)
+    np.testing.assert_allclose(est[5:150], low[5:150], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(est[150:], high[150:], rtol=0, atol=1e-12)
+    again = NARXModel.from_dict(split.to_dict())
+    assert again.strength_breaks_ == (0.5,) and len(again.pieces_) == 2
+    np.testing.assert_array_equal(again.predict(rec), est)
+    np.testing.assert_array_equal(again.strength_mse_, split.strength_mse_)
+    assert again.n_weights_ == split.n_weights_ == sum(p.n_weights_ for p in split.pieces_)
+
+
+def test_a_bank_evaluates_each_grid_strength_with_its_piece(split, tmp_path):
+    free = NARXModel(**{**TOY, "hidden_layer_sizes": (6,), "epochs": 40}).fit(
+        [toy_record(300, seed=5)]
+    )
+    grid = [0.2, 0.5, 0.7, 1.0]
+    bank = ModelBank([BankModel(0, free), BankModel(4, split)], strength_grid=grid)
+    rec = toy_record(200, seed=79, fault=0.7)
+    est = bank.grid_estimates(rec)
+    for g, s in enumerate(grid):
+        np.testing.assert_allclose(
+            est[:, 1, g, :], split.at_strength(s).predict(rec), rtol=0, atol=1e-12
+        )
+    bank.save(tmp_path / "bank")
+    again = ModelBank.load(tmp_path / "bank")
+    np.testing.assert_array_equal(again.grid_estimates(rec), est)
+
+
+def test_the_break_is_the_largest_ratio_with_three_tenths_a_side():
+    assert _strength_break(np.array([1.0] * 5 + [20.0] * 5), 10.0) == 0.5
+    # a loud last fifth: the break stays three tenths from the end, where the ratio is 9.67
+    assert _strength_break(np.array([1.0] * 8 + [14.0] * 2), 10.0) is None
+    assert _strength_break(np.array([1.0] * 8 + [14.0] * 2), 5.0) == 0.7
+    # the quiet side may be either; a tenth without rows does not count
+    mse = np.array([30.0, np.nan, 30.0, 30.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+    assert _strength_break(mse, 10.0) == 0.4
+    assert _strength_break(np.ones(10), 10.0) is None
+
+
+def test_a_damaged_split_model_file_is_refused(split):
+    data = split.to_dict()
+    meta = dict(data["meta"])
+    meta["pieces"] = meta["pieces"][:1]
+    with pytest.raises(ValueError, match="has 2 pieces"):
+        NARXModel.from_dict({"meta": meta, "arrays": data["arrays"]})
+    meta = dict(data["meta"], strength_breaks=[1.2])
+    with pytest.raises(ValueError, match="strength_breaks must increase"):
+        NARXModel.from_dict({"meta": meta, "arrays": data["arrays"]})
+    with pytest.raises(ValueError, match="strength_split"):
+        _model(strength_split=0.5).fit(_graded(1))
+
+
+def test_pieces_need_a_strength_column():
+    rec = pd.concat(_graded(1)[:2], ignore_index=True).drop(columns="strength")
+    with pytest.raises(ValueError, match="strength"):
+        _model().fit([rec])
