@@ -21,6 +21,9 @@ def _graded(seed, loud_from=0.5, n=300):
     for k, s in enumerate(STRENGTHS):
         rec = toy_record(n, seed=seed * 100 + k, fault=s)
         sd = LOUD if s > loud_from else QUIET
+        if s <= 0.5:
+            # a constant input, which the networks of the lower piece then leave out
+            rec["T1"] = 0.4
         rec["X"] += sd * rng.standard_normal(n)
         rec["F"] += sd * rng.standard_normal(n)
         rec["strength"] = s
@@ -47,6 +50,8 @@ def _mse(model, records):
 def test_a_loud_range_of_strengths_splits_the_model_at_its_edge(split):
     assert split.strength_breaks_ == (0.5,)
     assert len(split.pieces_) == 2
+    low, high = (p.structure_[0][0] for p in split.pieces_)
+    assert low < high  # the two pieces' networks read different columns
     mse = split.strength_mse_
     assert mse.shape == (10,) and np.nanmean(mse[5:]) > 10 * np.nanmean(mse[:5])
     # each strength is estimated by its own piece

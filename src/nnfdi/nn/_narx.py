@@ -842,13 +842,15 @@ class NARXModel(ParamsMixin):
         for piece in pieces:
             same = piece.strength_input and not piece.pieces_
             same = same and bool(piece.age_input) == bool(params.get("age_input", False))
-            same = same and piece.structure_ == first.structure_
+            # the networks of two pieces may drop different constant columns: their layer
+            # sizes can differ, their regressors cannot
             same = same and (piece.input_lags_, piece.output_lags_, piece.outputs_) == (
                 first.input_lags_, first.output_lags_, first.outputs_)  # fmt: skip
             same = same and piece.pressure_taps_ == first.pressure_taps_
             if not same:
                 raise ValueError(
-                    "the pieces of a split model must be strength-aware models of one structure"
+                    "the pieces of a split model must be strength-aware models of the same "
+                    "regressors and outputs"
                 )
         if not params.get("strength_input", False):
             raise ValueError("only a strength-aware model is split by strength")
