@@ -110,9 +110,15 @@ def test_a_bank_evaluates_each_grid_strength_with_its_piece(split, tmp_path):
     np.testing.assert_array_equal(again.grid_estimates(rec), est)
 
 
-def test_the_break_is_the_largest_ratio_with_three_tenths_a_side():
+def test_the_break_is_the_change_point_of_the_log_mse_three_tenths_a_side():
     assert _strength_break(np.array([1.0] * 5 + [20.0] * 5), 10.0) == 0.5
-    # a loud last fifth: the break stays three tenths from the end, where the ratio is 9.67
+    # NNFM(4) of a noise-free bank, in sensor sigmas squared: the tenth up to 0.5 is twice as
+    # loud as the four below it but 140 times quieter than the next; the ratio of arithmetic
+    # means would be largest at 0.4 (98 against 96) and give 0.5 to the stick-slip piece
+    f4 = [198.2, 138.2, 112.5, 138.6, 314.5, 43560.6, 19215.9, 11176.3, 7698.0, 4430.1]
+    assert _strength_break(np.array(f4), 10.0) == 0.5
+    # a loud last fifth: the break stays three tenths from the end, where the geometric means
+    # differ 5.8 times
     assert _strength_break(np.array([1.0] * 8 + [14.0] * 2), 10.0) is None
     assert _strength_break(np.array([1.0] * 8 + [14.0] * 2), 5.0) == 0.7
     # the quiet side may be either; a tenth without rows does not count

@@ -122,12 +122,13 @@ class NARXModel(ParamsMixin):
     strength_split : float > 1 or None, default 10.0
         With ``strength_input``: after the fit, the validation MSE (the
         training MSE without validation records) is taken per tenth of the
-        strength range. Where the mean of those on one side of a break is
-        ``strength_split`` times the mean on the other (each side at least
-        three tenths wide; the break with the largest ratio), the model is
-        fitted again as two pieces, one on the rows of each side: a single
-        least-squares fit otherwise spends its networks on the loud side.
-        A tenth with fewer than 100 rows does not count. None: never split.
+        strength range. Where their geometric mean on one side of a break is
+        ``strength_split`` times that on the other (the break is the change
+        point of the log MSE, each side at least three tenths wide), the
+        model is fitted again as two pieces, one on the rows of each side: a
+        single least-squares fit otherwise spends its networks on the loud
+        side. A tenth with fewer than 100 rows, or an MSE of 0, does not
+        count. None: never split.
     epochs, goal, max_fail, min_grad, mu, mu_dec, mu_inc, mu_max
         Levenberg-Marquardt parameters (see ``MLPRegressorLM``).
     random_state : int >= 0 or None, default 0
@@ -868,22 +869,26 @@ def _strength_tenth(strength):
 def _strength_break(tenth_mse, ratio):
     """The break of a split (a multiple of 0.1), or None.
 
-    The break of the largest ratio between the mean MSE of the tenths on its two sides (each
-    side at least ``_MIN_PIECE_TENTHS`` wide, and with rows), if that ratio (or its inverse)
-    reaches ``ratio``.
+    The change point of the log MSE over the tenths: the break (each side at least
+    ``_MIN_PIECE_TENTHS`` wide and with rows) that leaves the least squared deviation of the
+    log MSE from its mean on each side. It splits if the geometric means of the two sides
+    differ by ``ratio`` or more. In logs, a tenth next to the break that is a few times
+    louder than its side stays there, where it would tip the arithmetic means.
     """
-    best, best_score = None, float(ratio)
+    with np.errstate(divide="ignore"):
+        log_mse = np.log(np.asarray(tenth_mse, dtype=np.float64))
+    best, best_spread = None, np.inf
     for j in range(_MIN_PIECE_TENTHS, 11 - _MIN_PIECE_TENTHS):
-        left, right = tenth_mse[:j], tenth_mse[j:]
-        if np.isnan(left).all() or np.isnan(right).all():
+        left, right = log_mse[:j], log_mse[j:]
+        left, right = left[np.isfinite(left)], right[np.isfinite(right)]
+        if not (left.size and right.size):
             continue
-        lo, hi = float(np.nanmean(left)), float(np.nanmean(right))
-        if not (lo > 0 and hi > 0):
-            continue
-        score = max(hi / lo, lo / hi)
-        if score >= best_score and (best is None or score > best_score):
-            best, best_score = j / 10, score
-    return best
+        spread = float(np.sum((left - left.mean()) ** 2) + np.sum((right - right.mean()) ** 2))
+        if spread < best_spread:
+            best, best_spread = (j, abs(float(right.mean() - left.mean()))), spread
+    if best is None or best[1] < np.log(float(ratio)):
+        return None
+    return best[0] / 10
 
 
 def _strength_mse_of(meta):
