@@ -6,6 +6,7 @@ import pytest
 
 from nnfdi.nn import BankModel, ModelBank, NARXModel
 from nnfdi.nn._narx import _strength_break
+from nnfdi.workflows import bank_summary
 
 from ._data import TOY, toy_record
 
@@ -108,6 +109,7 @@ def test_a_bank_evaluates_each_grid_strength_with_its_piece(split, tmp_path):
     bank.save(tmp_path / "bank")
     again = ModelBank.load(tmp_path / "bank")
     np.testing.assert_array_equal(again.grid_estimates(rec), est)
+    assert list(bank_summary(again)["strength_breaks"]) == ["", "0.5"]
 
 
 def test_the_break_is_the_change_point_of_the_log_mse_three_tenths_a_side():

@@ -214,13 +214,26 @@ class BankPlan:
             ageing = NARXModel.from_dict(by_number[AGEING][1])
             settings = {**settings, "ageing_model": by_number[AGEING][2]}
         handover = self.age_handover if AGEING in by_number else 0.0
-        fault_ageing = {}
+        fault_ageing, unsplit = {}, {}
         for key, (_, mdict, ds) in by_number.items():
             fault = _fault_ageing_number(key)
-            if fault is not None:
-                fault_ageing[fault] = NARXModel.from_dict(mdict)
-                settings = {**settings, "fault_ageing_models": {
-                    **settings.get("fault_ageing_models", {}), str(fault): ds}}  # fmt: skip
+            if fault is None:
+                continue
+            twin = NARXModel.from_dict(mdict)
+            own = models[self.fault_numbers.index(fault)].model
+            if twin.strength_breaks_ != own.strength_breaks_:
+                # the bank writes a twin over its faulty model's networks, grid strength by
+                # grid strength, so the two must change piece at the same strengths; where
+                # their own errors split them differently, the faulty model decides at every
+                # age, as the faulty models of a bank without twins do
+                unsplit[str(fault)] = {"model": list(own.strength_breaks_),
+                                       "twin": list(twin.strength_breaks_)}  # fmt: skip
+                continue
+            fault_ageing[fault] = twin
+            settings = {**settings, "fault_ageing_models": {
+                **settings.get("fault_ageing_models", {}), str(fault): ds}}  # fmt: skip
+        if unsplit:
+            settings = {**settings, "fault_ageing_left_out": unsplit}
         return ModelBank(models, residual_mode=self.residual_mode, settings=settings,
                          strength_grid=self.strength_grid, ageing_model=ageing,
                          age_handover=handover, fault_ageing_models=fault_ageing)  # fmt: skip
@@ -414,7 +427,10 @@ def train_bank(
         ``strength`` and ``chamber_age`` columns. Each faulty model then has
         an age-aware twin (``NARXModel(age_input=True)``, the same settings
         and seed) in the bank's ``fault_ageing_models``, which takes over
-        with the age-aware NNFM(0).
+        with the age-aware NNFM(0). A twin whose own errors split it at other
+        strengths than its faulty model (``strength_split``) is left out
+        (``settings["fault_ageing_left_out"]`` names it): the faulty model
+        then decides at every age.
     fractions : sequence of float, default (0.7, 0.15, 0.15)
         Contiguous train / validation / test split of each record.
     lm_params : dict or None

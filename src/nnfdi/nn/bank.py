@@ -241,12 +241,21 @@ class ModelBank:
                     f"fault_ageing_models: the model of {fault_label(f)} must be a NARXModel "
                     "with age_input=True"
                 )
-            young = models[nums.index(f)].model.at_strength(0.0)
-            if not _same_layout(young, model.at_age(0.0).at_strength(0.0)):
+            own = models[nums.index(f)].model
+            if tuple(model.strength_breaks_) != tuple(own.strength_breaks_):
                 raise ValueError(
-                    f"fault_ageing_models: the model of {fault_label(f)} must have the "
-                    "structure of the bank's model of that fault"
+                    f"fault_ageing_models: the model of {fault_label(f)} changes piece at the "
+                    f"strengths {list(model.strength_breaks_)}, the bank's model of that fault "
+                    f"at {list(own.strength_breaks_)}; they must be the same"
                 )
+            # a strength in every piece: at 0, at each break (the end of its piece) and at 1
+            young_at = model.at_age(0.0)
+            for strength in (0.0, *own.strength_breaks_, 1.0):
+                if not _same_layout(own.at_strength(strength), young_at.at_strength(strength)):
+                    raise ValueError(
+                        f"fault_ageing_models: the model of {fault_label(f)} must have the "
+                        "structure of the bank's model of that fault"
+                    )
             out[f] = model
         return out
 

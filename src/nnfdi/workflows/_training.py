@@ -460,8 +460,10 @@ def bank_summary(bank) -> pd.DataFrame:
     structure of each network (and
     whether the flow network takes X(t)), pressure taps, restarts and how
     they are combined (``"mean"``: the networks are that many of this
-    structure, averaged), epochs, stop reason, MSEs. A ComposedBank gives
-    :func:`composition_summary` (its sub-banks have their own)."""
+    structure, averaged), the strengths where a split model changes piece
+    (``strength_breaks``, ``"0.5"``; empty for one piece), epochs, stop reason,
+    MSEs. A ComposedBank gives :func:`composition_summary` (its sub-banks have
+    their own)."""
     from nnfdi.nn import ComposedBank
 
     if isinstance(bank, ComposedBank):
