@@ -19,6 +19,7 @@ from nnfdi.fdi import Diagnoser, ThresholdDetector, write_calibration
 from nnfdi.fdi._ageing import ChamberAgeTracker
 from nnfdi.fdi._calibration import _aged_thresholds
 from nnfdi.nn import ModelBank, NARXModel
+from nnfdi.nn._bank_training import AGEING, BankPlan, fault_ageing_key
 from nnfdi.nn._regressors import record_arrays
 from nnfdi.workflows import ModelSettings, bank_summary, train_damadics_bank
 
@@ -184,6 +185,31 @@ def test_the_bank_checks_its_age_aware_faulty_models(bank):
     )
     with pytest.raises(ValueError, match="structure of the bank's model"):
         ModelBank(bank.models, fault_ageing_models={3: other.fault_ageing_models[3]}, **base)
+    # a twin in two pieces where its faulty model is one (NARXModel(strength_split=...))
+    split = NARXModel(**twin.get_params())._set_pieces([twin, twin], (0.5,))
+    with pytest.raises(ValueError, match=r"changes piece at the strengths \[0.5\]"):
+        ModelBank(bank.models, fault_ageing_models={3: split}, **base)
+
+
+def test_a_twin_split_elsewhere_than_its_faulty_model_is_left_out(bank):
+    twin = bank.fault_ageing_models[3]
+    split = NARXModel(**twin.get_params())._set_pieces([twin, twin], (0.5,))
+    young = {m.fault_number: m.model for m in bank.models}
+    results = [
+        (0, young[0].to_dict(), {}),
+        (AGEING, bank.ageing_model.to_dict(), {}),
+        (3, young[3].to_dict(), {}),
+        (13, young[13].to_dict(), {}),
+        (fault_ageing_key(3), split.to_dict(), {}),
+        (fault_ageing_key(13), bank.fault_ageing_models[13].to_dict(), {}),
+    ]
+    plan = BankPlan(records_for=None, fault_numbers=[0, 3, 13], strengths=[None] * 3,
+                    models=[(r[0], {}, ()) for r in results], settings={},
+                    residual_mode="series-parallel", strength_grid=bank.strength_grid,
+                    ageing_records=None, age_handover=HANDOVER)  # fmt: skip
+    again = plan.assemble(results)
+    assert sorted(again.fault_ageing_models) == [13]
+    assert again.settings["fault_ageing_left_out"] == {"3": {"model": [], "twin": [0.5]}}
 
 
 def test_a_faulty_period_moves_the_estimate_to_the_best_faulty_fit(bank):
