@@ -432,6 +432,8 @@ class NARXModel(ParamsMixin):
         return self
 
     def _set_pieces(self, pieces, breaks):
+        """Make this model the pieces ``pieces`` split at ``breaks`` (its networks and
+        training attributes those of the first)."""
         first = pieces[0]
         self._set_networks(
             first.networks_, first.input_lags_, first.output_lags_, first.pressure_predictor_
@@ -442,6 +444,7 @@ class NARXModel(ParamsMixin):
         return self
 
     def _piece_of(self, strength):
+        """Index of the piece a strength falls in (a break belongs to the piece below it)."""
         return int(np.searchsorted(self.strength_breaks_, float(strength), side="left"))
 
     def _set_networks(self, nets, il, ol, pressure_predictor=None):
