@@ -191,6 +191,28 @@ def test_the_bank_checks_its_age_aware_faulty_models(bank):
         ModelBank(bank.models, fault_ageing_models={3: split}, **base)
 
 
+def test_a_split_model_and_its_split_twin_go_to_the_age_piece_by_piece(bank):
+    # f3 and its twin split at 0.5, each piece a copy of the model (the pieces' own fits do not
+    # matter here, only how the bank lays them out and takes them to an age)
+    young, twin = bank.models[bank.index_of(3)].model, bank.fault_ageing_models[3]
+    split_young = NARXModel(**young.get_params())._set_pieces([young, young], (0.5,))
+    split_twin = NARXModel(**twin.get_params())._set_pieces([twin, twin], (0.5,))
+    models = [replace(m, model=split_young) if m.fault_number == 3 else m for m in bank.models]
+    split = ModelBank(models, strength_grid=bank.strength_grid, ageing_model=bank.ageing_model,
+                      age_handover=HANDOVER, calibration=bank.calibration,
+                      fault_ageing_models={**bank.fault_ageing_models, 3: split_twin})  # fmt: skip
+    record = _faulty_record(900)
+    for age in (HANDOVER / 2, 0.4):
+        fc = split._evaluator.fc.copy()
+        positions, values = split.age_parameters(age)
+        fc[positions] = values
+        np.testing.assert_allclose(fc, split.at_age(age)._evaluator.fc, rtol=1e-12, atol=1e-14)
+    # with pieces that are copies, the bank computes what the unsplit bank does
+    np.testing.assert_allclose(split.at_age(0.4).grid_residuals(record),
+                               bank.at_age(0.4).grid_residuals(record), rtol=1e-12, atol=1e-14,
+                               equal_nan=True)  # fmt: skip
+
+
 def test_a_twin_split_elsewhere_than_its_faulty_model_is_left_out(bank):
     twin = bank.fault_ageing_models[3]
     split = NARXModel(**twin.get_params())._set_pieces([twin, twin], (0.5,))

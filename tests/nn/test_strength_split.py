@@ -106,6 +106,15 @@ def test_a_bank_evaluates_each_grid_strength_with_its_piece(split, tmp_path):
         np.testing.assert_allclose(
             est[:, 1, g, :], split.at_strength(s).predict(rec), rtol=0, atol=1e-12
         )
+    # one stream sample by sample gives the same residuals
+    st = bank.streamer()
+    U, Y = rec[["CV", "P1", "P2", "T1"]].to_numpy(), rec[["X", "F"]].to_numpy()
+    streamed = np.array([st.update(u, v) for u, v in zip(U, Y, strict=True)])
+    np.testing.assert_allclose(streamed, bank.grid_residuals(rec), rtol=0, atol=1e-12,
+                               equal_nan=True)  # fmt: skip
+    # every piece at every grid strength, so that the kernel's leaders all have as many
+    # followers; the bank reads each strength's own piece
+    assert len(bank._virtual) == 1 + 2 * len(grid)
     bank.save(tmp_path / "bank")
     again = ModelBank.load(tmp_path / "bank")
     np.testing.assert_array_equal(again.grid_estimates(rec), est)

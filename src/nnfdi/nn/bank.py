@@ -207,17 +207,24 @@ class ModelBank:
             for f, model in self.fault_ageing_models.items():
                 i = nums.index(f)
                 models[i] = replace(models[i], model=model.at_age(0.0))
-        virtual, columns = [], []
+        virtual, columns, firsts = [], [], []
+        n_grid = 1 if self.strength_grid is None else self.strength_grid.size
         for bm, graded in zip(models, self.graded, strict=True):
-            if graded:
-                members = [bm.model.at_strength(g) for g in self.strength_grid]
-            else:
-                members = [bm.model]
             first = len(virtual)
-            virtual.extend(members)
-            n_grid = 1 if self.strength_grid is None else self.strength_grid.size
-            columns.append([first + min(g, len(members) - 1) for g in range(n_grid)])
+            firsts.append(first)
+            if graded:
+                # every piece of a split model at every grid strength, of which the bank reads
+                # each strength's own piece: all leaders then have as many followers, which
+                # the kernel copies their first-layer sums to in blocks
+                for piece in _pieces(bm.model):
+                    virtual.extend(piece.at_strength(g) for g in self.strength_grid)
+                piece_of = [bm.model._piece_of(g) for g in self.strength_grid]
+                columns.append([first + k * n_grid + g for g, k in enumerate(piece_of)])
+            else:
+                virtual.append(bm.model)
+                columns.append([first] * n_grid)
         self._columns = np.array(columns, dtype=np.int64)
+        self._first_virtual = firsts
         self._virtual = virtual
         self._evaluator = NARXEvaluator(virtual)
         self._age_fold = None
@@ -507,11 +514,13 @@ class ModelBank:
         """The networks the bank evaluates, of a plant of ``age`` (the handover aside)."""
         virtual = list(self._virtual)
         virtual[int(self._columns[self.index_of(0), 0])] = self.ageing_model.at_strength(age)
+        n_grid = self.strength_grid.size
         for f, model in self.fault_ageing_models.items():
-            at_age = model.at_age(age)
-            first = int(self._columns[self.index_of(f), 0])
-            for g, strength in enumerate(self.strength_grid):
-                virtual[first + g] = at_age.at_strength(float(strength))
+            first = self._first_virtual[self.index_of(f)]
+            # a twin changes piece where its faulty model does (_check_fault_ageing)
+            for k, piece in enumerate(_pieces(model.at_age(age))):
+                for g, strength in enumerate(self.strength_grid):
+                    virtual[first + k * n_grid + g] = piece.at_strength(float(strength))
         return virtual
 
     def _all_age_positions(self):
@@ -622,6 +631,11 @@ def _same_layout(first, second) -> bool:
     """Whether two fault-free models flatten to buffers of the same layout."""
     a, b = NARXEvaluator([first]), NARXEvaluator([second])
     return a.fc.shape == b.fc.shape and np.array_equal(a.ic, b.ic)
+
+
+def _pieces(model):
+    """The strength-aware models of a model's pieces: its own, or itself if it has one."""
+    return list(getattr(model, "pieces_", None) or [model])
 
 
 def _check_grid(grid):
