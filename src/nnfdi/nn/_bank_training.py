@@ -59,8 +59,6 @@ def _train_one(records_for, fault_number, narx_params, fractions):
         "test_mse": _nan_to_none(model.mse(test)) if test else None,
         "random_state": narx_params["random_state"],
     }
-    if model.strength_breaks_:
-        data_settings["strength_breaks"] = list(model.strength_breaks_)
     return fault_number, model.to_dict(), data_settings
 
 

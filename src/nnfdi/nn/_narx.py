@@ -403,12 +403,11 @@ class NARXModel(ParamsMixin):
 
     def _fit_pieces(self, Phi, T, Pv, Tv, il, ol, coef, breaks):
         """Fit one strength-aware model per piece of the range, each on its own rows."""
-        edges = np.asarray(breaks, dtype=np.float64)
-        side = np.searchsorted(edges, Phi[:, self.n_regressors_], side="left")
-        side_v = None if Pv is None else np.searchsorted(edges, Pv[:, self.n_regressors_], "left")
+        side = _piece_index(breaks, Phi[:, self.n_regressors_])
+        side_v = None if Pv is None else _piece_index(breaks, Pv[:, self.n_regressors_])
         params = {**self.get_params(), "strength_split": None}
         pieces = []
-        for k in range(edges.size + 1):
+        for k in range(len(breaks) + 1):
             rows = side == k
             if not rows.any():
                 raise ValueError(f"no training rows in piece {k} of the strengths {breaks}")
@@ -444,8 +443,8 @@ class NARXModel(ParamsMixin):
         return self
 
     def _piece_of(self, strength):
-        """Index of the piece a strength falls in (a break belongs to the piece below it)."""
-        return int(np.searchsorted(self.strength_breaks_, float(strength), side="left"))
+        """Index of the piece a strength falls in."""
+        return int(_piece_index(self.strength_breaks_, float(strength)))
 
     def _set_networks(self, nets, il, ol, pressure_predictor=None):
         taps = 0 if pressure_predictor is None else pressure_predictor.shape[1] - 1
@@ -538,7 +537,7 @@ class NARXModel(ParamsMixin):
         self._check_fitted()
         if self.pieces_:
             Phi = np.asarray(Phi, dtype=np.float64)
-            side = np.searchsorted(self.strength_breaks_, Phi[:, self.n_regressors_], "left")
+            side = _piece_index(self.strength_breaks_, Phi[:, self.n_regressors_])
             out = np.empty((Phi.shape[0], len(self.outputs_)))
             for k, piece in enumerate(self.pieces_):
                 rows = side == k
@@ -861,6 +860,12 @@ class NARXModel(ParamsMixin):
         model = cls(**params)._set_pieces(pieces, breaks)
         model.strength_mse_ = _strength_mse_of(meta)
         return model
+
+
+def _piece_index(breaks, strength):
+    """Piece of each strength of a model split at ``breaks``: a break belongs to the piece
+    below it."""
+    return np.searchsorted(np.asarray(breaks, dtype=np.float64), strength, side="left")
 
 
 def _strength_tenth(strength):

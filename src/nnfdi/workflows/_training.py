@@ -503,9 +503,7 @@ def bank_summary(bank) -> pd.DataFrame:
                 "pressure_taps": narx.pressure_taps_,
                 "restarts": int(narx.n_restarts),
                 "combine_restarts": narx.combine_restarts,
-                "strength_breaks": ",".join(
-                    f"{b:g}" for b in getattr(narx, "strength_breaks_", ())
-                ),
+                "strength_breaks": ",".join(f"{b:g}" for b in narx.strength_breaks_),
                 "epochs": max(narx.n_epochs_),
                 "stop_reason": ",".join(narx.stop_reasons_),
                 "train_mse": data.get("train_mse"),
