@@ -31,7 +31,9 @@ def _bank(outputs):
         ModelSettings(
             hidden_layer_sizes=(6, 3),
             pressure_taps=20,
-            n_restarts=1,
+            # the best of two: these records' validation blocks are a few dozen rows per
+            # strength, and one network can stop early by chance (seed 2's NNFM(14) Ps' did)
+            n_restarts=2,
             outputs=outputs,
             reference_restarts=1,
             reference_pressure_taps=0,

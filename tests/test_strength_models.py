@@ -70,6 +70,31 @@ def test_graded_records_cover_every_strength_and_a_ramp(records):
         graded_fault_records(1, SHORT, strengths=(0.0, 0.5))
 
 
+def test_the_training_ramp_reaches_full_strength_within_the_training_block():
+    from nnfdi.nn._regressors import split_records
+
+    share = D.FRACTIONS[0]
+    ramp = graded_fault_records(1, SHORT, strengths=(0.2, 0.5, 0.8), ramp_share=share)[3]
+    train, val, test = split_records([ramp])
+    assert train[0]["strength"].max() == 1.0
+    np.testing.assert_array_equal(val[0]["strength"].to_numpy(), 1.0)
+    np.testing.assert_array_equal(test[0]["strength"].to_numpy(), 1.0)
+    rising = train[0]["strength"].to_numpy()
+    assert rising[0] < 0.1 and np.all(np.diff(rising[rising < 1.0]) > 0)
+    with pytest.raises(ValueError, match=r"ramp_share must be in \(0, 1\]"):
+        graded_fault_records(1, SHORT, strengths=(0.2,), ramp_share=0.0)
+
+
+def test_a_bank_trains_on_the_ramp_of_its_own_split():
+    from nnfdi.workflows._training import _damadics_arguments
+
+    args = _damadics_arguments("f1", SMALL, SHORT, None, None, 3, None)
+    assert args["records_for"].keywords["ramp_share"] == SMALL.fractions[0] == D.FRACTIONS[0]
+    wide = dataclasses.replace(SMALL, fractions=(0.8, 0.1, 0.1))
+    args = _damadics_arguments("f1", wide, SHORT, None, None, 3, None)
+    assert args["records_for"].keywords["ramp_share"] == 0.8
+
+
 @pytest.mark.parametrize("column", [0, 2, 3])
 def test_fix_input_is_exact(column):
     rng = np.random.default_rng(column)

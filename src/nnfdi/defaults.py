@@ -36,6 +36,7 @@ __all__ = [
     "DETECTION_CONFIRMATION",
     "EXCITATIONS",
     "FLOW_FROM_POSITION",
+    "FRACTIONS",
     "HIDDEN_LAYER_SIZES",
     "INPUT_LAGS",
     "N_RESTARTS",
@@ -81,6 +82,10 @@ REFERENCE_PRESSURE_TAPS = 60
 STRENGTH_SPLIT = 10.0
 
 # ---- the training records of each model
+#: Shares of each record for training, validation and test: contiguous blocks, in this order.
+#: The ramp of a strength-aware model's records rises within the training block (see
+#: ``nnfdi.damadics.records.graded_fault_records``).
+FRACTIONS = (0.7, 0.15, 0.15)
 #: Length of each simulated record [s].
 RECORD_DURATION_S = 12000.0
 #: Excitations of the records, one record each.

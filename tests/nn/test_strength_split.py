@@ -4,8 +4,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from nnfdi.nn import BankModel, ModelBank, NARXModel
-from nnfdi.nn._narx import _strength_break
+from nnfdi.nn import BankModel, ModelBank, NARXModel, _narx
+from nnfdi.nn._narx import _quiet_side_gain, _strength_break
 from nnfdi.workflows import bank_summary
 
 from ._data import TOY, toy_record
@@ -77,6 +77,36 @@ def test_the_same_loudness_everywhere_keeps_one_piece():
 def test_too_few_rows_a_tenth_keep_one_piece():
     model = _model().fit(_graded(1, n=90), _graded(2, n=90))
     assert model.strength_breaks_ == () and np.isnan(model.strength_mse_).all()
+
+
+def test_a_split_that_does_not_pay_on_its_quiet_side_is_undone(monkeypatch):
+    # the toy's split more than halves its quiet side's error (the test above); asked for more,
+    # the model goes back to its one piece: the fit of a model that never splits, bit for bit
+    monkeypatch.setattr(_narx, "_MIN_SPLIT_GAIN", 1e9)
+    undone = _model().fit(_graded(1), _graded(2))
+    whole = _model(strength_split=None).fit(_graded(1), _graded(2))
+    assert undone.strength_breaks_ == () and undone.pieces_ == []
+    assert np.nanmean(undone.strength_mse_[5:]) > 10 * np.nanmean(undone.strength_mse_[:5])
+    rec = toy_record(200, seed=79, fault=0.3)
+    for s in (0.2, 0.8):
+        np.testing.assert_array_equal(
+            undone.at_strength(s).predict(rec), whole.at_strength(s).predict(rec)
+        )
+    assert undone.n_epochs_ == whole.n_epochs_
+    again = NARXModel.from_dict(undone.to_dict())
+    assert again.strength_breaks_ == ()
+
+
+def test_the_gain_of_a_split_is_taken_on_its_quieter_side():
+    loud, quiet = [100.0] * 5, [1.0] * 5
+    # the quiet side on the right (a valve that no longer moves) or on the left
+    assert _quiet_side_gain(loud + quiet, [50.0] * 5 + [0.8] * 5, 0.5) == pytest.approx(1.25)
+    assert _quiet_side_gain(quiet + loud, [0.25] * 5 + [100.0] * 5, 0.5) == pytest.approx(4.0)
+    # the geometric mean, over the tenths with an MSE before and after
+    before = [2.0, 8.0, np.nan, 1.0, 1000.0, 1000.0, 1000.0]
+    after = [1.0, 1.0, 5.0, np.nan, 1000.0, 1000.0, 1000.0]
+    assert _quiet_side_gain(before + [1000.0] * 3, after + [1.0] * 3, 0.4) == pytest.approx(4.0)
+    assert _quiet_side_gain(quiet + loud, [np.nan] * 5 + loud, 0.5) == 0.0
 
 
 def test_a_split_model_routes_varying_strengths_and_round_trips(split):

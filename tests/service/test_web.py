@@ -212,6 +212,7 @@ def test_bad_requests_get_a_clear_error(client, url, status, message):
 def test_event_log_filters(client, stepped):
     plant, _ = stepped
     every = client.get("/api/events").json()
+    assert every["count"] < every["limit"]  # the whole log, for the filters to be checked on
     assert every["kinds"] == list(EVENT_KINDS) and every["valves"] == plant.valves
     times = [e["t"] for e in every["events"]]
     assert times == sorted(times, reverse=True)  # newest first
@@ -224,13 +225,15 @@ def test_event_log_filters(client, stepped):
     assert kind["count"] == 2 and all(e["kind"] == "raised" for e in kind["events"])
     t_fault = next(e["t"] for e in kind["events"] if e["alarm"] == "fault")
     t_f7 = next(e["t"] for e in kind["events"] if e["alarm"] == "f7")
-    assert t_fault < t_f7
+    assert t_fault <= t_f7  # isolation may come with the detection, never before it
+    # a time window keeps exactly the events of the full log inside it, bounds included
     window = client.get("/api/events", params={"since": t_fault, "until": t_fault}).json()
-    assert [e["alarm"] for e in window["events"] if e["kind"] == "raised"] == ["fault"]
+    assert window["events"] == [e for e in every["events"] if e["t"] == t_fault]
+    assert "fault" in [e["alarm"] for e in window["events"] if e["kind"] == "raised"]
     later = client.get("/api/events", params={"since": t_fault + 0.5}).json()["events"]
-    assert all(e["t"] >= t_fault + 0.5 for e in later) and (FAULTY, "fault") not in {
-        (e["valve"], e["alarm"]) for e in later if e["kind"] == "raised"
-    }
+    assert later == [e for e in every["events"] if e["t"] >= t_fault + 0.5]
+    raised_later = {(e["valve"], e["alarm"]) for e in later if e["kind"] == "raised"}
+    assert (FAULTY, "fault") not in raised_later
     one = client.get("/api/events", params={"limit": 1}).json()
     assert one["count"] == 1 and one["events"][0] == every["events"][0]
 

@@ -330,6 +330,7 @@ def graded_fault_records(
     ramp: bool = True,
     purpose: str = "train",
     aged: bool = False,
+    ramp_share: float = 1.0,
 ) -> list[pd.DataFrame]:
     """Records for a strength-aware model of fault ``fault_number``.
 
@@ -350,6 +351,14 @@ def graded_fault_records(
         The constant strengths, in the DGen direction.
     ramp : bool, default True
         Add the ramp segment.
+    ramp_share : float in (0, 1], default 1.0
+        Share of the ramp segment over which the strength rises from 0 to 1;
+        it then holds at 1. The training of a bank passes the training share
+        of its split (``nnfdi.defaults.FRACTIONS``): the split takes each
+        record's blocks in turn, and a ramp over the whole segment leaves its
+        top strengths to the validation and test blocks alone, where a fault
+        that changes regime there (f16's supply below 120 kPa from 0.8) ends
+        the training by early stopping before it has learnt the rest.
     purpose : {"train", "calibrate", "test"}
         Selects disjoint seeds.
     aged : bool, default False
@@ -372,6 +381,8 @@ def graded_fault_records(
     levels = [float(s) for s in strengths]
     if not levels or any(not 0.0 < s <= 1.0 for s in levels):
         raise ValueError(f"strengths must be a non-empty sequence in (0, 1], got {strengths!r}")
+    if not 0.0 < float(ramp_share) <= 1.0:
+        raise ValueError(f"ramp_share must be in (0, 1], got {ramp_share!r}")
     n_segments = len(levels) + int(bool(ramp))
     segment_s = float(np.floor(settings.duration_s / n_segments))  # whole sampling periods
     if segment_s < settings.discard_s + MIN_SEGMENT_S:
@@ -383,7 +394,8 @@ def graded_fault_records(
         )
     profiles = [FaultProfile(info.label, s, onset_s=0.0) for s in levels]
     if ramp:
-        profiles.append(FaultProfile(info.label, 1.0, onset_s=0.0, ramp_s=segment_s))
+        ramp_s = float(ramp_share) * segment_s
+        profiles.append(FaultProfile(info.label, 1.0, onset_s=0.0, ramp_s=ramp_s))
     ages = None
     if aged:
         from nnfdi.damadics.simulator import gas_ratio_at_age

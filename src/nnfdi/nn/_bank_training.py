@@ -350,7 +350,7 @@ def train_bank(
     ageing_records=None,
     age_handover=D.AGE_HANDOVER,
     fault_ageing_records=None,
-    fractions=(0.7, 0.15, 0.15),
+    fractions=D.FRACTIONS,
     lm_params=None,
     residual_mode="series-parallel",
     settings=None,
@@ -429,7 +429,7 @@ def train_bank(
         strengths than its faulty model (``strength_split``) is left out
         (``settings["fault_ageing_left_out"]`` names it): the faulty model
         then decides at every age.
-    fractions : sequence of float, default (0.7, 0.15, 0.15)
+    fractions : sequence of float, default ``nnfdi.defaults.FRACTIONS``
         Contiguous train / validation / test split of each record.
     lm_params : dict or None
         Levenberg-Marquardt parameters (keys of ``nnfdi.nn.LM_DEFAULTS``).

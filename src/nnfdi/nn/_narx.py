@@ -48,6 +48,10 @@ _MIN_PIECE_TENTHS = 3
 #: Rows a tenth of the strength range needs for its MSE to count in the split: the residuals
 #: of a faulty behaviour are heavy-tailed, and a few dozen rows give a ratio of ten by chance.
 _MIN_TENTH_ROWS = 100
+#: A split is kept when it divides the geometric-mean MSE of the quiet side's tenths by at least
+#: this: a side already fitted to its noise (f16 above 0.7, where the valve no longer moves)
+#: gains nothing, and its piece would take the strengths next to the break from the other.
+_MIN_SPLIT_GAIN = 2.0
 #: ``derive_seed`` key of piece 0 of a split model (piece k: this + k), apart from the outputs'.
 _PIECE_SEED_KEY = 1000
 
@@ -127,8 +131,10 @@ class NARXModel(ParamsMixin):
         point of the log MSE, each side at least three tenths wide), the
         model is fitted again as two pieces, one on the rows of each side: a
         single least-squares fit otherwise spends its networks on the loud
-        side. A tenth with fewer than 100 rows, or an MSE of 0, does not
-        count. None: never split.
+        side. The pieces are kept if they at least halve the geometric-mean
+        MSE of the quiet side's tenths on the same rows; a quiet side already
+        at its noise gains nothing from its own piece. A tenth with fewer than
+        100 rows, or an MSE of 0, does not count. None: never split.
     epochs, goal, max_fail, min_grad, mu, mu_dec, mu_inc, mu_max
         Levenberg-Marquardt parameters (see ``MLPRegressorLM``).
     random_state : int >= 0 or None, default 0
@@ -369,7 +375,21 @@ class NARXModel(ParamsMixin):
             self.strength_mse_ = self._strength_mse(*scored)
             split = _strength_break(self.strength_mse_, float(self.strength_split))
             if split is not None:
-                self._fit_pieces(Phi, T, Pv, Tv, il, ol, coef, (split,))
+                self._try_pieces(Phi, T, Pv, Tv, il, ol, coef, split, scored)
+        return self
+
+    def _try_pieces(self, Phi, T, Pv, Tv, il, ol, coef, split, scored):
+        """Fit the two pieces of ``split``; keep them if they fit the quiet side better by
+        ``_MIN_SPLIT_GAIN`` on the scored rows, else go back to the model of one piece."""
+        single = (self.networks_, self.restart_mse_, self.pressure_predictor_)
+        before = self.strength_mse_
+        self._fit_pieces(Phi, T, Pv, Tv, il, ol, coef, (split,))
+        if _quiet_side_gain(before, self._strength_mse(*scored), split) >= _MIN_SPLIT_GAIN:
+            return self
+        nets, restart_mse, pressure_predictor = single
+        self._set_networks(nets, il, ol, pressure_predictor)
+        self.restart_mse_ = restart_mse
+        self.strength_mse_ = before
         return self
 
     def _fit_rows(self, Phi, T, Pv, Tv, il, ol, coef, random_state):
@@ -897,6 +917,25 @@ def _strength_break(tenth_mse, ratio):
     if best is None or best[1] < np.log(float(ratio)):
         return None
     return best[0] / 10
+
+
+def _quiet_side_gain(before, after, split):
+    """How many times a split lowers the geometric-mean MSE of the tenths on its quieter side
+    (the side with the lower MSE ``before``)."""
+    j = int(round(float(split) * 10))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_before = np.log(np.asarray(before, dtype=np.float64))
+        log_after = np.log(np.asarray(after, dtype=np.float64))
+    sides = (slice(0, j), slice(j, 10))
+    means = []
+    for side in sides:
+        finite = log_before[side][np.isfinite(log_before[side])]
+        means.append(float(finite.mean()) if finite.size else np.inf)
+    quiet = sides[int(np.argmin(means))]
+    ok = np.isfinite(log_before[quiet]) & np.isfinite(log_after[quiet])
+    if not ok.any():
+        return 0.0
+    return float(np.exp(np.mean(log_before[quiet][ok]) - np.mean(log_after[quiet][ok])))
 
 
 def _strength_mse_of(meta):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from nnfdi import defaults as D
 from nnfdi.schema import (
     CHAMBER_AGE_COLUMN,
     INPUT_COLUMNS,
@@ -339,14 +340,14 @@ def build_regressors(
     return np.vstack(P), np.vstack(T), np.vstack(idx).astype(np.int64)
 
 
-def split_records(records, fractions=(0.7, 0.15, 0.15)):
+def split_records(records, fractions=D.FRACTIONS):
     """Contiguous train / validation / test blocks of each record.
 
     Parameters
     ----------
     records : DataFrame or list of DataFrame
         Time-ordered records.
-    fractions : sequence of 2 or 3 floats, default (0.7, 0.15, 0.15)
+    fractions : sequence of 2 or 3 floats, default ``nnfdi.defaults.FRACTIONS``
         Fractions of each record for training, validation and (the rest) test.
         They must be >= 0 and sum to at most 1; the test block is what remains.
 

@@ -149,7 +149,7 @@ class ModelSettings:
     residual_mode: str = "series-parallel"
     epochs: int = 1000
     max_fail: int = 6
-    fractions: tuple[float, float, float] = (0.7, 0.15, 0.15)
+    fractions: tuple[float, float, float] = D.FRACTIONS
     fault_models: str = "strength"
     outputs: tuple[str, ...] = OUTPUT_COLUMNS
     reference_ageing: bool = D.REFERENCE_AGEING

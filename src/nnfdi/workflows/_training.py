@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from nnfdi import defaults as D
 from nnfdi.damadics.faults import FAULTS, STRENGTH_GRID, FaultProfile, fault_info, fault_number
 from nnfdi.damadics.inputs import read_table
 from nnfdi.damadics.records import (
@@ -139,9 +140,12 @@ def _ageing_records(settings: RecordSettings) -> list:
     return ageing_records(settings.for_ageing())
 
 
-def _fault_ageing_records(fault_number: int, settings: RecordSettings) -> list:
+def _fault_ageing_records(
+    fault_number: int, settings: RecordSettings, ramp_share: float = D.FRACTIONS[0]
+) -> list:
     """An age-aware faulty model's records (a top-level function, so it pickles)."""
-    return graded_fault_records(fault_number, settings, STRENGTH_GRID, aged=True)
+    return graded_fault_records(fault_number, settings, STRENGTH_GRID, aged=True,
+                                ramp_share=ramp_share)  # fmt: skip
 
 
 def _simulated_records(
@@ -154,12 +158,16 @@ def _simulated_records(
 
 
 def _simulated_graded_records(
-    fault_number: int, settings: RecordSettings, ageing: bool = False
+    fault_number: int,
+    settings: RecordSettings,
+    ageing: bool = False,
+    ramp_share: float = D.FRACTIONS[0],
 ) -> list:
-    """``records_for`` of strength-aware models: every strength of the grid and a ramp."""
+    """``records_for`` of strength-aware models: every strength of the grid and a ramp (rising
+    within the training block of each record, ``ramp_share``)."""
     if fault_number == 0:
         return _reference_records(settings, ageing)
-    return graded_fault_records(fault_number, settings, STRENGTH_GRID)
+    return graded_fault_records(fault_number, settings, STRENGTH_GRID, ramp_share=ramp_share)
 
 
 # --------------------------------------------------------------------------- training
@@ -283,8 +291,9 @@ def _damadics_arguments(faults, model, records, strengths, data, random_state, m
         ageing = bool(model.reference_ageing and model.age_handover == 0)
         if graded:
             records_for = functools.partial(
-                _simulated_graded_records, settings=records, ageing=ageing
-            )
+                _simulated_graded_records, settings=records, ageing=ageing,
+                ramp_share=model.fractions[0],
+            )  # fmt: skip
         else:
             records_for = functools.partial(
                 _simulated_records, settings=records, strengths=strengths, ageing=ageing
@@ -304,7 +313,7 @@ def _damadics_arguments(faults, model, records, strengths, data, random_state, m
         arguments["age_handover"] = model.age_handover
         if model.fault_ageing and graded:
             arguments["fault_ageing_records"] = functools.partial(
-                _fault_ageing_records, settings=records
+                _fault_ageing_records, settings=records, ramp_share=model.fractions[0]
             )
     return arguments
 
@@ -321,6 +330,8 @@ def _bank_arguments(records_for, numbers, model, used, data_settings, random_sta
     simulated = data_settings.get("source") == "simulator"
     if graded:
         data_settings["strengths"] = list(STRENGTH_GRID)
+        if simulated:
+            data_settings["ramp_share"] = float(model.fractions[0])
     return dict(
         records_for=records_for,
         fault_numbers=numbers,
