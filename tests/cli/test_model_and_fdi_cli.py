@@ -66,6 +66,17 @@ def test_bank_info_json(bank_dir):
     assert info["calibrated"] in (False, True)
 
 
+def test_bank_info_text_puts_what_every_model_shares_under_the_table(bank_dir):
+    result = runner.invoke(app, ["bank-info", str(bank_dir)], terminal_width=200)
+    assert result.exit_code == 0, result.output
+    header = next(line for line in result.output.splitlines() if "model" in line and "┃" in line)
+    assert "fault" in header and "epochs" in header and "val_mse" in header
+    # the three models share outputs and structure: said once, not in a column of their own
+    assert "outputs" not in header and "structure" not in header
+    shared = next(line for line in result.output.splitlines() if "every model:" in line)
+    assert "outputs X,F" in shared and "structure (10, 8, 2)" in shared
+
+
 def test_residuals_table(bank_dir, faulty_record, tmp_path):
     out = tmp_path / "res.parquet"
     result = runner.invoke(app, ["residuals", "--bank", str(bank_dir), "--data",

@@ -300,7 +300,7 @@ def train(
     _save_bank(bank, out_path)
     if fault_effects is None:
         note(f"wrote a bank of {len(bank)} models to {escape(str(out_path))}")
-        _print_frame(bank_summary(bank), "model bank")
+        _print_frame(bank_summary(bank), "model bank", shared_caption="every model")
         return
     note(
         f"wrote a composed bank of {len(bank)} models to {escape(str(out_path))}: "
@@ -340,8 +340,8 @@ def bank_info(
         print(json.dumps({"residual_mode": b.residual_mode, "calibrated": calibrated,
                           "models": rows}, indent=2))  # fmt: skip
         return
-    _print_frame(df, f"{bank} ({b.residual_mode}, "
-                 f"{'calibrated' if 'fdi' in b.calibration else 'not calibrated'})")  # fmt: skip
+    calibrated = "calibrated" if "fdi" in b.calibration else "not calibrated"
+    _print_frame(df, f"{bank} ({b.residual_mode}, {calibrated})", shared_caption="every model")
 
 
 def _composed_info(bank) -> dict:
@@ -385,14 +385,13 @@ def _print_composed(bank, name: str) -> None:
     calibrated = "calibrated" if "fdi" in bank.calibration else "not calibrated"
     plant = bank.settings.get("plant", {})
     effects = bank.settings.get("fault_effects", {})
-    _print_frame(bank_summary(bank), f"{name}: composed bank ({bank.residual_mode}, {calibrated})")
-    _print_frame(
-        bank_summary(bank.plant_bank), f"plant bank, trained on {plant.get('source', '?')}"
-    )
-    _print_frame(
-        bank_summary(bank.effect_bank),
-        f"fault-effect bank, from {effects.get('source', '?')}",
-    )
+    every = "every model"
+    _print_frame(bank_summary(bank), f"{name}: composed bank ({bank.residual_mode}, {calibrated})",
+                 shared_caption=every)  # fmt: skip
+    plant_title = f"plant bank, trained on {plant.get('source', '?')}"
+    _print_frame(bank_summary(bank.plant_bank), plant_title, shared_caption=every)
+    effects_title = f"fault-effect bank, from {effects.get('source', '?')}"
+    _print_frame(bank_summary(bank.effect_bank), effects_title, shared_caption=every)
     lo, hi = bank.effect_input_range
     clipped = [
         f"{n} [{a:.4g}, {b:.4g}]"
