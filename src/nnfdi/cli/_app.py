@@ -200,28 +200,28 @@ def load_bank(path: Path):
 
 def _print_frame(df, title: str | None = None, shared_caption: str | None = None) -> None:
     """Print ``df`` as a table. With ``shared_caption`` (say ``"every model"``), the columns
-    whose value is the same on every row of two or more move to a caption line under it, so
-    that the columns that tell the rows apart fit a terminal."""
+    whose value is the same on every row of two or more move to one line under it, so that the
+    columns that tell the rows apart fit a terminal."""
     cells = [[_fmt(v) for v in row] for row in df.itertuples(index=False)]
     columns = [str(c) for c in df.columns]
     keep = list(range(len(columns)))
     caption = None
     if shared_caption is not None and len(cells) > 1:
         shared = [j for j in keep if len({row[j] for row in cells}) == 1]
-        if shared:
+        if shared and len(shared) < len(columns):  # rows all alike: the table as it is
             keep = [j for j in keep if j not in shared]
             caption = f"{shared_caption}: " + ", ".join(
                 f"{columns[j]} {cells[0][j]}" if cells[0][j] else f"{columns[j]} (none)"
                 for j in shared
             )
     table = Table(
-        *[escape(columns[j]) for j in keep],
-        title=None if title is None else escape(title),
-        caption=None if caption is None else escape(caption),
+        *[escape(columns[j]) for j in keep], title=None if title is None else escape(title)
     )
     for row in cells:
         table.add_row(*(escape(row[j]) for j in keep))
     out.print(table)
+    if caption is not None:  # a line of its own: a caption would wrap to the table's width
+        out.print(escape(caption))
 
 
 def _fmt(v) -> str:
