@@ -271,6 +271,42 @@ def test_shelve_and_unshelve_on_the_valve_page(page, live):
     assert actions == ["shelved", "unshelved"]
 
 
+def test_a_reason_being_typed_keeps_its_focus_across_live_updates(page, live):
+    # the rows are updated at every cycle (20 a second here); typing must not be interrupted
+    page.goto(live.url + "/valve/V002")
+    row = page.locator("[data-testid=alarm-row][data-alarm=f7]")
+    row.locator("[data-testid=shelve-button]").click()
+    reason = page.locator("[data-testid=shelve-form][data-alarm=f7] [data-testid=shelve-reason]")
+    reason.click()
+    page.keyboard.type("transmitter ")
+    cycle = live.plant.cycle
+    deadline = time.monotonic() + 10.0
+    while live.plant.cycle < cycle + 20 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert live.plant.cycle >= cycle + 20
+    page.wait_for_timeout(300)  # the page's updates of those cycles
+    page.keyboard.type("check")
+    assert reason.input_value() == "transmitter check"
+    focused = "document.activeElement && document.activeElement.dataset.testid"
+    assert page.evaluate(focused) == "shelve-reason"
+    page.locator("[data-testid=shelve-form][data-alarm=f7] button", has_text="Cancel").click()
+
+
+def test_marker_labels_close_in_time_do_not_overlap(page, live):
+    # V002's f7 is injected at 300 s and detected 2 s later: two markers a pixel or so apart
+    page.goto(live.url + "/valve/V002")
+    labels = "[...document.querySelectorAll('[data-chart=X] text')]"
+    page.wait_for_function(labels + ".some(t => t.textContent === 'detected')")
+    boxes = page.evaluate(
+        labels
+        + """.filter(t => t.textContent === 'detected' || t.textContent === 'f7 injected')
+            .map(t => t.getBBox()).map(b => [b.x, b.y, b.x + b.width, b.y + b.height])"""
+    )
+    assert len(boxes) == 2
+    (ax0, ay0, ax1, ay1), (bx0, by0, bx1, by1) = boxes
+    assert ax1 <= bx0 or bx1 <= ax0 or ay1 <= by0 or by1 <= ay0  # apart in x or in y
+
+
 def test_valve_page_draws_signals_residuals_probabilities_and_size(page, live):
     page.goto(live.url + "/valve/V004")
     page.wait_for_function("Number(document.body.dataset.drawn) > 800")

@@ -428,13 +428,19 @@
       });
     });
     root.appendChild(plot);
-    // vertical markers (detection)
-    (spec.vlines || []).forEach(function (vl) {
-      if (!finite(vl.t) || vl.t < t0 || vl.t > t1) return;
+    // vertical markers (detection); a label that would run into an earlier one goes a line
+    // lower (a fault injected at 300 s and detected at 302 s)
+    var labelEnds = [];
+    (spec.vlines || []).filter(function (vl) {
+      return finite(vl.t) && vl.t >= t0 && vl.t <= t1;
+    }).sort(function (a, b) { return a.t - b.t; }).forEach(function (vl) {
       var x = X(vl.t);
       root.appendChild(svg("line", { x1: x, x2: x, y1: m.t, y2: m.t + ph, stroke: vl.color,
         "stroke-width": 1.2, "stroke-dasharray": "2 3" }));
-      var txt = svg("text", { x: x + 4, y: m.t + 11, fill: vl.color });
+      var line = 0;
+      while (line < labelEnds.length && labelEnds[line] > x) line++;
+      labelEnds[line] = x + 8 + 6.5 * vl.label.length; // about 6.5 px a character at 11 px
+      var txt = svg("text", { x: x + 4, y: m.t + 11 + 14 * line, fill: vl.color });
       txt.textContent = vl.label;
       txt.setAttribute("style", "fill:" + vl.color);
       root.appendChild(txt);
@@ -575,6 +581,13 @@
       var tbody = $("[data-testid=alarm-table] tbody");
       var seen = {};
       var unack = 0;
+      // a row is moved only when it is out of place: moving a node blurs what it holds, and
+      // the rows are updated at every cycle while an operator may be typing a reason in one
+      var cursor = tbody.firstChild;
+      function place(node) {
+        if (node === cursor) cursor = node.nextSibling;
+        else tbody.insertBefore(node, cursor);
+      }
       list.forEach(function (a) {
         var tr = alarmRows[a.alarm] || (alarmRows[a.alarm] = makeAlarmRow(a.alarm));
         seen[a.alarm] = true;
@@ -592,8 +605,8 @@
         $("[data-testid=ack-button]", tr).hidden = !ackable;
         $("[data-testid=shelve-button]", tr).hidden = a.state === "SHELVED" || a.state === "OUT_OF_SERVICE";
         $("[data-testid=unshelve-button]", tr).hidden = a.state !== "SHELVED";
-        tbody.appendChild(tr);
-        tbody.appendChild(tr._formRow);
+        place(tr);
+        place(tr._formRow);
       });
       Object.keys(alarmRows).forEach(function (k) {
         if (!seen[k]) { alarmRows[k]._formRow.remove(); alarmRows[k].remove(); delete alarmRows[k]; }
