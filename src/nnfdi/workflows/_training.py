@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from nnfdi import defaults as D
 from nnfdi.damadics.faults import FAULTS, STRENGTH_GRID, FaultProfile, fault_info, fault_number
 from nnfdi.damadics.inputs import read_table
 from nnfdi.damadics.records import (
@@ -141,7 +140,7 @@ def _ageing_records(settings: RecordSettings) -> list:
 
 
 def _fault_ageing_records(
-    fault_number: int, settings: RecordSettings, ramp_share: float = D.FRACTIONS[0]
+    fault_number: int, settings: RecordSettings, *, ramp_share: float
 ) -> list:
     """An age-aware faulty model's records (a top-level function, so it pickles)."""
     return graded_fault_records(fault_number, settings, STRENGTH_GRID, aged=True,
@@ -161,7 +160,8 @@ def _simulated_graded_records(
     fault_number: int,
     settings: RecordSettings,
     ageing: bool = False,
-    ramp_share: float = D.FRACTIONS[0],
+    *,
+    ramp_share: float,
 ) -> list:
     """``records_for`` of strength-aware models: every strength of the grid and a ramp (rising
     within the training block of each record, ``ramp_share``)."""
