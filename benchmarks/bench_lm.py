@@ -169,7 +169,7 @@ def bench_training(repeats, n=10_000, max_nfev=1000):
 
 
 def make_bank(n_models=20, seed=0):
-    """A bank of ``n_models`` (6, 3, 2) NARX models (perturbed copies of one fit)."""
+    """A bank of ``n_models`` one-network (6, 3) NARX models (perturbed copies of one fit)."""
     import pandas as pd
 
     rng = np.random.default_rng(seed)
@@ -185,8 +185,17 @@ def make_bank(n_models=20, seed=0):
         x[k] = 0.7 * x[k - 1] + 0.3 * cv[k]
         f[k] = 0.5 * f[k - 1] + 0.5 * x[k] * np.sqrt(p1[k] - p2[k])
     rec = pd.DataFrame({"t": t, "CV": cv, "P1": p1, "P2": p2, "T1": t1, "X": x, "F": f})
-    base = NARXModel((6, 3), epochs=5, random_state=0).fit(rec)
-    assert base.structure_[0] == (6, 6, 3, 2)
+    # One joint network with plain lags, so that the figures stay comparable across changes
+    # of the library's default regressors (separate outputs, pressure taps).
+    base = NARXModel(
+        (6, 3),
+        separate_outputs=False,
+        flow_from_position=False,
+        pressure_taps=0,
+        epochs=5,
+        random_state=0,
+    ).fit(rec)
+    assert base.structure_[0][1:] == (6, 3, 2), base.structure_
     d = base.to_dict()
     models = []
     for i in range(n_models):

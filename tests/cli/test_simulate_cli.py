@@ -69,6 +69,11 @@ def test_simulate_with_a_user_input_file(tmp_path):
         (["--fault", "f5", "--mode", "abrupt-big"], "not allowed"),
         (["--inputs", "missing.csv"], "not found"),
         (["--out", "x.txt"], "must end in"),
+        (["--fault", "f1", "--strength", "-0.5"], "only the faults whose element may be"),
+        (["--fault", "f12", "--strength", "-1.5"], "must be in [-1, 1]"),
+        (["--fault", "f12", "--strength", "-0.5", "--direction", "1"], "direction +1 was given"),
+        (["--fault", "f1", "--strength", "0.5", "--direction", "-1"], "not allowed"),
+        (["--direction", "1"], "need --fault"),
     ],
 )
 def test_simulate_bad_input_fails_without_output(tmp_path, args, message):
@@ -79,6 +84,29 @@ def test_simulate_bad_input_fails_without_output(tmp_path, args, message):
     assert message in result.output
     assert not out.exists()
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    ("args", "element"),
+    [
+        # a signed fault's negative strength is its element, as `nnfdi scenarios` prints it
+        (["--fault", "f12", "--strength", "-0.25"], -0.25),
+        # a strength in [0, 1] goes in DGen's direction, -1 for f12 ...
+        (["--fault", "f12", "--strength", "0.25"], -0.25),
+        # ... unless --direction says otherwise
+        (["--fault", "f12", "--strength", "0.25", "--direction", "1"], 0.25),
+        (["--fault", "f13", "--strength", "-0.4", "--mode", "abrupt-small"], -0.4),
+        (["--fault", "f13", "--strength", "0.4"], 0.4),
+    ],
+)
+def test_simulate_signed_strength_and_direction(tmp_path, args, element):
+    path = tmp_path / "run.csv"
+    common = ["--onset", "10", "--duration", "20", "--out", str(path)]
+    result = runner.invoke(app, ["simulate", *args, *common])
+    assert result.exit_code == 0, result.output
+    fault = args[1]
+    assert pd.read_csv(path)[fault].iloc[-1] == pytest.approx(element)
+    assert f"{fault} strength {element:g} from 10 s" in " ".join(result.output.split())
 
 
 def test_simulate_bad_input_file_columns_and_nan(tmp_path):

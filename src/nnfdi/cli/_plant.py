@@ -30,7 +30,20 @@ def simulate(
         ),
     ] = None,
     strength: Annotated[
-        float | None, typer.Option("--strength", help="Maximal fault strength in [0, 1].")
+        float | None,
+        typer.Option(
+            "--strength",
+            help="Maximal fault strength in [0, 1], in the fault's direction; for f4, f12, f13, "
+            "f14, f17 and f19 a negative value is the element itself (f12 -0.25, as `nnfdi "
+            "scenarios` prints it).",
+        ),
+    ] = None,
+    direction: Annotated[
+        int | None,
+        typer.Option(
+            "--direction",
+            help="The fault's direction, +1 or -1. [default: DGen's, -1 for f12, f14 and f19]",
+        ),
     ] = None,
     onset: Annotated[
         float | None,
@@ -95,6 +108,7 @@ def simulate(
         end_s=end,
         duration_s=duration,
         scenario=scenario,
+        direction=direction,
         inputs=_parse_inputs(inputs),
         noise=noise,
         seed=seed,

@@ -33,6 +33,7 @@ __all__ = [
     "fault_number",
     "fault_vector",
     "profile_for_mode",
+    "signed_strength",
 ]
 
 MODES = ("abrupt-small", "abrupt-medium", "abrupt-big", "incipient")
@@ -207,9 +208,13 @@ class FaultProfile:
                 raise FaultSpecError(f"{info.label}: {name} is NaN")
             object.__setattr__(self, name, value)
         if not 0.0 <= self.strength <= 1.0:
-            raise FaultSpecError(
-                f"{info.label}: strength must be in [0, 1], got {self.strength:g}"
+            hint = (
                 " (use direction=-1 for a negative element of a signed fault)"
+                if self.strength < 0 and info.signed
+                else ""
+            )
+            raise FaultSpecError(
+                f"{info.label}: strength must be in [0, 1], got {self.strength:g}{hint}"
             )
         if self.ramp_s < 0 or math.isinf(self.ramp_s):
             raise FaultSpecError(f"{info.label}: ramp_s must be finite and >= 0, got {self.ramp_s}")
@@ -251,6 +256,7 @@ def profile_for_mode(
     ramp_s: float | None = None,
     end_s: float = math.inf,
     strength: float | None = None,
+    direction: int | None = None,
 ) -> FaultProfile:
     """Build the DGen profile of a benchmark mode.
 
@@ -267,6 +273,8 @@ def profile_for_mode(
         fault's DGen time for the incipient mode).
     strength : float, optional
         Overrides the mode's strength (0.25 / 0.5 / 0.75 / 1.0).
+    direction : int, optional
+        +1 or -1 (:class:`FaultProfile`'s); default DGen's.
 
     Returns
     -------
@@ -286,7 +294,61 @@ def profile_for_mode(
         onset_s=onset_s,
         ramp_s=ramp_s,
         end_s=end_s,
+        direction=direction,
     )
+
+
+def signed_strength(fault: str | int, strength: float, direction: int | None = None):
+    """The strength and direction that a signed value of ``nnfdi simulate --strength`` means.
+
+    A value in [0, 1] is a strength in ``direction`` (default DGen's: -1 for f12,
+    f14 and f19). A negative value, for a fault whose element may be negative
+    (f4, f12, f13, f14, f17, f19), is the element itself: its size in direction -1,
+    as ``nnfdi scenarios`` prints f12's -0.25.
+
+    Parameters
+    ----------
+    fault : str or int
+        Fault label or number.
+    strength : float
+        The value given, in [-1, 1].
+    direction : int, optional
+        +1 or -1 if given; it must agree with a negative ``strength``.
+
+    Returns
+    -------
+    strength : float
+        In [0, 1].
+    direction : int or None
+        As :class:`FaultProfile` takes it (None: DGen's).
+
+    Examples
+    --------
+    >>> signed_strength("f12", -0.25)
+    (0.25, -1)
+    >>> signed_strength("f12", 0.25)
+    (0.25, None)
+    """
+    info = fault_info(fault)
+    value = float(strength)
+    if math.isnan(value):
+        raise FaultSpecError(f"{info.label}: the strength is NaN")
+    if value >= 0:
+        return value, direction
+    if not info.signed:
+        signed = ", ".join(f.label for f in FAULTS.values() if f.signed)
+        raise FaultSpecError(
+            f"{info.label}: strength must be in [0, 1], got {value:g} (only the faults whose "
+            f"element may be negative take a negative strength: {signed})"
+        )
+    if value < -1.0:
+        raise FaultSpecError(f"{info.label}: strength must be in [-1, 1], got {value:g}")
+    if direction == 1:
+        raise FaultSpecError(
+            f"{info.label}: a negative strength ({value:g}) is direction -1, but direction "
+            "+1 was given"
+        )
+    return -value, -1
 
 
 def check_profiles(profiles: Iterable[FaultProfile]) -> list[FaultProfile]:

@@ -597,6 +597,7 @@ def plan_simulation(
     end_s: float | None = None,
     duration_s: float | None = None,
     scenario: str | int | None = None,
+    direction: int | None = None,
     inputs: InputSignals | str | Path | pd.DataFrame | None = None,
     noise: bool = True,
     seed: int = 0,
@@ -615,6 +616,8 @@ def plan_simulation(
     strength : float, optional
         Maximal strength in [0, 1]; with ``mode`` it overrides the mode's
         strength, alone it gives a user profile (abrupt unless ``ramp_s``).
+        A negative value, for a fault whose element may be negative, is the
+        element itself (:func:`~nnfdi.damadics.faults.signed_strength`).
     onset_s, ramp_s, end_s : float
         FGen From, development time and To [s] (``end_s`` None: never).
     duration_s : float, optional
@@ -622,6 +625,8 @@ def plan_simulation(
         abrupt and fault-free runs and onset + ramp + 600 s for ramps.
     scenario : str or int, optional
         A benchmark scenario (id or number); exclusive with the fault options.
+    direction : int, optional
+        +1 or -1, the fault's direction; default DGen's (-1 for f12, f14, f19).
     inputs, noise, seed, extended
         As in :func:`simulate`.
 
@@ -629,20 +634,22 @@ def plan_simulation(
     -------
     SimulationConfig
     """
-    from nnfdi.damadics.faults import fault_info, profile_for_mode
+    from nnfdi.damadics.faults import fault_info, profile_for_mode, signed_strength
     from nnfdi.damadics.scenarios import get_scenario
 
     end = math.inf if end_s is None else float(end_s)
     if scenario is not None:
-        if fault is not None or mode is not None or strength is not None:
-            raise FaultSpecError("give either a scenario or --fault/--mode/--strength, not both")
+        if fault is not None or mode is not None or strength is not None or direction is not None:
+            raise FaultSpecError(
+                "give either a scenario or --fault/--mode/--strength/--direction, not both"
+            )
         sc = get_scenario(scenario)
         profiles: list[FaultProfile] = [sc.profile]
         default_duration = sc.duration_s
         name = sc.id
     elif fault is None:
-        if mode is not None or strength is not None:
-            raise FaultSpecError("--mode and --strength need --fault")
+        if mode is not None or strength is not None or direction is not None:
+            raise FaultSpecError("--mode, --strength and --direction need --fault")
         profiles = []
         default_duration = 1500.0
         name = "fault-free"
@@ -650,10 +657,13 @@ def plan_simulation(
         info = fault_info(fault)
         if mode is None and strength is None:
             mode = "abrupt-big" if "abrupt-big" in info.modes else "incipient"
+        size = None
+        if strength is not None:
+            size, direction = signed_strength(info.label, strength, direction)
         if mode is not None:
-            profile = profile_for_mode(info.label, mode, onset_s, ramp_s, end, strength)
+            profile = profile_for_mode(info.label, mode, onset_s, ramp_s, end, size, direction)
         else:
-            profile = FaultProfile(info.label, strength, onset_s, ramp_s or 0.0, end)
+            profile = FaultProfile(info.label, size, onset_s, ramp_s or 0.0, end, direction)
         profiles = [profile]
         ramp = profile.ramp_s
         default_duration = 1500.0 if ramp == 0 else onset_s + min(ramp, 84000.0) + 600.0
