@@ -172,19 +172,26 @@ def section_faults(bank, args):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--bank", required=True, help="a calibrated bank folder")
-    parser.add_argument("--seeds", type=int, default=2)
+    parser.add_argument("--seeds", type=int, default=2, help="fault-free records (>= 1)")
     parser.add_argument("--positions", type=int, default=21)
     parser.add_argument("--gap", type=float, default=30.0, help="dropout before onsets [s]")
     parser.add_argument("--gap-end", type=float, default=30.0,
                         help="the dropout ends this long before the onset [s]")  # fmt: skip
     parser.add_argument("--sections", default="dropouts,frozen,faults")
     args = parser.parse_args()
+    sections = {"dropouts": section_dropouts, "frozen": section_frozen, "faults": section_faults}
+    chosen = [name.strip() for name in args.sections.split(",")]
+    unknown = [name for name in chosen if name not in sections]
+    if unknown:
+        parser.error(f"unknown section(s) {', '.join(unknown)}; expected {', '.join(sections)}")
+    if args.seeds < 1 or args.positions < 1:
+        parser.error(f"--seeds and --positions must be at least 1, got {args.seeds}, "
+                     f"{args.positions}")  # fmt: skip
     from nnfdi.nn import ModelBank
 
     bank = ModelBank.load(args.bank)
-    sections = {"dropouts": section_dropouts, "frozen": section_frozen, "faults": section_faults}
-    for name in args.sections.split(","):
-        sections[name.strip()](bank, args)
+    for name in chosen:
+        sections[name](bank, args)
 
 
 if __name__ == "__main__":

@@ -77,6 +77,27 @@ def test_bank_info_text_puts_what_every_model_shares_under_the_table(bank_dir):
     assert "outputs X,F" in shared and "structure (10, 8, 2)" in shared
 
 
+def test_bank_table_of_age_aware_twins_has_one_line_per_model(bank_dir):
+    """A bank with an age-aware twin per faulty model, at the width of a piped command (160
+    columns): each model is one line, its strength not wrapped."""
+    from nnfdi.cli import _app, _models
+    from nnfdi.nn import ModelBank
+    from nnfdi.workflows import bank_summary
+
+    young = bank_summary(ModelBank.load(bank_dir))
+    twins = young[young["fault"] != "fault-free"].assign(strength="0.1-1, age-aware from age 0.06")
+    aged = young.iloc[:1].assign(strength="age-aware, from age 0.06")
+    summary = pd.concat([young, aged, twins], ignore_index=True)
+    summary = pd.concat([summary] * 7, ignore_index=True)  # about the default bank's 40 rows
+    with _app.out.capture() as captured:
+        _app._print_frame(summary.rename(columns=_models._BANK_HEADERS), "bank",
+                          shared_caption="every model")  # fmt: skip
+    rows = [line for line in captured.get().splitlines() if line.startswith("│")]
+    assert len(rows) == len(summary)
+    assert sum("0.1-1, age-aware from age 0.06" in line for line in rows) == 7 * len(twins)
+    assert max(len(line) for line in captured.get().splitlines()) <= 160
+
+
 def test_residuals_table(bank_dir, faulty_record, tmp_path):
     out = tmp_path / "res.parquet"
     result = runner.invoke(app, ["residuals", "--bank", str(bank_dir), "--data",

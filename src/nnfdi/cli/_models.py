@@ -238,7 +238,6 @@ def train(
     """
     from nnfdi.plant_bank import describe_held_out
     from nnfdi.workflows import (
-        bank_summary,
         parse_faults,
         parse_outputs,
         train_damadics_bank,
@@ -300,7 +299,7 @@ def train(
     _save_bank(bank, out_path)
     if fault_effects is None:
         note(f"wrote a bank of {len(bank)} models to {escape(str(out_path))}")
-        _print_frame(bank_summary(bank), "model bank", shared_caption="every model")
+        _print_frame(_bank_table(bank), "model bank", shared_caption="every model")
         return
     note(
         f"wrote a composed bank of {len(bank)} models to {escape(str(out_path))}: "
@@ -312,6 +311,22 @@ def train(
     if figures is not None:
         note(escape(describe_held_out(figures)))
     _print_composed(bank, str(out_path))
+
+
+#: Shorter headers of the bank tables (``bank-info --json`` keeps ``bank_summary``'s names),
+#: so that a bank with age-aware twins fits 160 columns, one line per model.
+_BANK_HEADERS = {
+    "pressure_taps": "taps",
+    "combine_restarts": "combine",
+    "strength_breaks": "breaks",
+}
+
+
+def _bank_table(bank):
+    """``bank_summary(bank)`` with the headers of the printed table."""
+    from nnfdi.workflows import bank_summary
+
+    return bank_summary(bank).rename(columns=_BANK_HEADERS)
 
 
 @app.command("bank-info")
@@ -341,7 +356,8 @@ def bank_info(
                           "models": rows}, indent=2))  # fmt: skip
         return
     calibrated = "calibrated" if "fdi" in b.calibration else "not calibrated"
-    _print_frame(df, f"{bank} ({b.residual_mode}, {calibrated})", shared_caption="every model")
+    _print_frame(df.rename(columns=_BANK_HEADERS), f"{bank} ({b.residual_mode}, {calibrated})",
+                 shared_caption="every model")  # fmt: skip
 
 
 def _composed_info(bank) -> dict:
@@ -380,18 +396,17 @@ def _print_composed(bank, name: str) -> None:
     import numpy as np
 
     from nnfdi.plant_bank import describe_held_out, describe_held_out_check
-    from nnfdi.workflows import bank_summary
 
     calibrated = "calibrated" if "fdi" in bank.calibration else "not calibrated"
     plant = bank.settings.get("plant", {})
     effects = bank.settings.get("fault_effects", {})
     every = "every model"
-    _print_frame(bank_summary(bank), f"{name}: composed bank ({bank.residual_mode}, {calibrated})",
+    _print_frame(_bank_table(bank), f"{name}: composed bank ({bank.residual_mode}, {calibrated})",
                  shared_caption=every)  # fmt: skip
     plant_title = f"plant bank, trained on {plant.get('source', '?')}"
-    _print_frame(bank_summary(bank.plant_bank), plant_title, shared_caption=every)
+    _print_frame(_bank_table(bank.plant_bank), plant_title, shared_caption=every)
     effects_title = f"fault-effect bank, from {effects.get('source', '?')}"
-    _print_frame(bank_summary(bank.effect_bank), effects_title, shared_caption=every)
+    _print_frame(_bank_table(bank.effect_bank), effects_title, shared_caption=every)
     lo, hi = bank.effect_input_range
     clipped = [
         f"{n} [{a:.4g}, {b:.4g}]"
