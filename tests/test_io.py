@@ -3,6 +3,7 @@
 import errno
 import math
 import os
+import re
 import tempfile
 import warnings
 from pathlib import Path
@@ -256,6 +257,70 @@ def test_read_table_bom_and_time_errors(tmp_path):
     pd.DataFrame({"t": [0.0, np.nan], "X": [0.1, 0.2]}).to_parquet(pq)
     with pytest.raises(InputError, match=r"r\.parquet: row 1: time t is not a number"):
         read_table(pq)
+
+
+def test_read_table_names_the_line_of_a_bad_sample_as_the_monitor_does(tmp_path):
+    """A file that ``nnfdi diagnose`` refuses names the line, in the words the monitor's line
+    reader uses for the same line."""
+    path = tmp_path / "r.csv"
+    cases = {
+        HEADER + row(0) + row(1) + row(1) + row(2): "line 4: time t = 1 s does not increase",
+        HEADER + row(0) + row(5) + row(3): "line 4: time t = 3 s does not increase",
+        HEADER + row(0) + row(1, x="abc") + row(2): "line 3: X is not a number ('abc')",
+    }
+    for text, words in cases.items():
+        path.write_text(text)
+        with pytest.raises(InputError, match=rf"^{re.escape(str(path))}: {re.escape(words)}"):
+            read_table(path, record=True)
+        lines = text.splitlines(keepends=True)
+        reader = CsvLineReader(COLUMNS)
+        stream = iter(lines)
+        reader.header(stream)
+        problems = [reader.parse(line, n)[1] for n, line in enumerate(stream, start=2)]
+        assert any(p is not None and p.startswith(words) for p in problems), problems
+    # empty fields and nan are missing values, not problems; other columns are not checked
+    path.write_text(HEADER.rstrip("\n") + ",note\n" + "0,0.5,,0.3,0.4,nan,0.2,ok\n")
+    assert read_table(path, record=True)["note"].tolist() == ["ok"]
+    pq = tmp_path / "r.parquet"
+    pd.DataFrame({"t": [0.0, 2.0, 1.0], "X": [0.1, 0.2, 0.3]}).to_parquet(pq)
+    with pytest.raises(InputError, match=r"r\.parquet: row 2: time t = 1 s does not increase"):
+        read_table(pq, record=True)
+    # a plant's own table is read as it is (its mapping says what its columns hold)
+    path.write_text(HEADER + row(5) + row(3, x="bad"))
+    assert len(read_table(path)) == 2
+
+
+@FUZZ
+@given(st.lists(st.sampled_from([row(0), row(1), row(1, x="abc"), row("nan"), row(-3), "x,y\n",
+                                 "0;1;2\n", ",,,,,,\n", row("2001-10-11 10:00"), "\n"]),
+                max_size=6),
+       st.sampled_from([HEADER, HEADER.replace(",", ";"), "t,X\n", ""]))  # fmt: skip
+def test_fuzz_read_table_raises_only_its_one_line_error(lines, header):
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "r.csv"
+        path.write_text(header + "".join(lines))
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                read_table(path, record=True)
+        except InputError as exc:
+            assert str(path) in str(exc) and "\n" not in str(exc)
+
+
+def test_read_table_says_what_a_misread_file_seems_to_be(tmp_path):
+    path = tmp_path / "r.csv"
+    path.write_text(HEADER.replace(",", ";") + row(0).replace(",", ";"))
+    with pytest.raises(InputError, match="seem separated by ';', expected ','"):
+        read_table(path)
+    path.write_text(HEADER.replace(",", "\t") + row(0).replace(",", "\t"))
+    with pytest.raises(InputError, match="seem separated by tabs"):
+        read_table(path)
+    path.write_text(HEADER + row("2001-10-11T10:00:00Z"))
+    with pytest.raises(InputError, match='time t is not a number .* kind "iso"'):
+        read_table(path)
+    path.write_text(HEADER + row("soon"))
+    with pytest.raises(InputError, match=r"\('soon'\); expected a time in s$"):
+        read_table(path)
 
 
 def test_read_table_os_errors(tmp_path):

@@ -36,6 +36,8 @@ __all__ = [
     "plain_numbers",
     "split_incomplete_line",
     "time_column_problem",
+    "time_order_problem",
+    "number_column_problem",
     "write_table",
 ]
 
@@ -277,9 +279,80 @@ def time_column_problem(t: pd.Series, text: bytes | None = None) -> str | None:
         what = "is infinite; expected a finite time in s"
     elif isinstance(raw, str) and raw.strip() and raw.strip().lower() != "nan":
         what = f"is not a number ({_quoted(raw.strip())}); expected a time in s"
+        if _is_timestamp(raw.strip()):
+            what += (
+                ' (timestamps need a plant mapping, --mapping, whose time is of kind "iso": '
+                "docs/plant-data.md)"
+            )
     else:
         what = "is not a number; expected a time in s"
     return f"{where}: time {t.name} {what}"
+
+
+def _is_timestamp(text: str) -> bool:
+    """Whether ``text`` reads as a date and time (an ISO timestamp, say)."""
+    import warnings
+
+    if not any(c.isdigit() for c in text) or not any(c in text for c in "-/:"):
+        return False
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            pd.Timestamp(text)
+        except (ValueError, TypeError, OverflowError):
+            return False
+    return True
+
+
+def time_order_problem(t: pd.Series, text: bytes | None = None) -> str | None:
+    """Why a time column of finite numbers does not increase ("line N: time t ..."), or None.
+
+    ``text`` as in :func:`time_column_problem`; the wording is the monitor's
+    (:class:`CsvLineReader`) for the same line.
+    """
+    import numpy as np
+
+    values = pd.to_numeric(t, errors="coerce").to_numpy(dtype=float, na_value=np.nan)
+    back = np.flatnonzero(np.diff(values) <= 0)
+    if not len(back):
+        return None
+    row = int(back[0]) + 1
+    where = f"row {row}" if text is None else f"line {_line_of_row(text, row)}"
+    return (
+        f"{where}: time {t.name} = {values[row]:g} s does not increase (the previous sample "
+        f"is at {values[row - 1]:g} s); expected a later time"
+    )
+
+
+def number_column_problem(df: pd.DataFrame, columns, text: bytes | None = None) -> str | None:
+    """Why one of ``columns`` of ``df`` holds a field that is not a number ("line N: X ..."),
+    or None. Empty fields and ``nan`` are missing values, not problems.
+
+    ``text`` as in :func:`time_column_problem`; the wording is the monitor's
+    (:class:`CsvLineReader`) for the same field.
+    """
+    import numpy as np
+
+    first = None
+    for name in columns:
+        if name not in df.columns or pd.api.types.is_numeric_dtype(df[name]):
+            continue
+        column = df[name]
+        numbers = pd.to_numeric(column, errors="coerce")
+        bad = numbers.isna().to_numpy() & column.notna().to_numpy()
+        bad &= ~column.astype(str).str.strip().str.lower().isin(("", "nan")).to_numpy()
+        if bad.any():
+            row = int(np.argmax(bad))
+            if first is None or row < first[0]:
+                first = (row, name, str(column.iloc[row]).strip())
+    if first is None:
+        return None
+    row, name, field = first
+    where = f"row {row}" if text is None else f"line {_line_of_row(text, row)}"
+    return (
+        f"{where}: {name} is not a number ({_quoted(field)}); expected a number, or an empty "
+        "field for a missing value"
+    )
 
 
 def _line_of_row(text: bytes, row: int) -> int:

@@ -176,7 +176,7 @@ def diagnose(
     _writable(out_path)
     b = load_bank(bank)
     if mapping is None:
-        record = read_table(data)
+        record = read_table(data, record=True)
     else:
         from nnfdi.plant_records import read_plant_record
 

@@ -529,7 +529,7 @@ def residuals(
         raise ValueError(f"--mode must be series-parallel or parallel, got {mode!r}")
     _writable(out_path)
     b = load_bank(bank)
-    record = read_table(data)
+    record = read_table(data, record=True)
     missing = [c for c in record_columns(b.outputs) if c not in record.columns]
     if missing:
         raise ValueError(f"{data}: missing column(s) {', '.join(missing)}")

@@ -123,14 +123,19 @@ def constant_inputs(
     return InputSignals(kind="constant", sine=sine, description=desc)
 
 
-def read_table(path: str | Path, sep: str = ",", check_time: bool = True) -> pd.DataFrame:
+def read_table(
+    path: str | Path, sep: str = ",", check_time: bool = True, record: bool = False
+) -> pd.DataFrame:
     """Read a CSV or Parquet file into a DataFrame, with clear errors.
 
     CSV files: a UTF-8 byte-order mark is accepted; a last line without a newline at
     its end is incomplete (a file still being written) and is ignored, with an
     :class:`~nnfdi._io.IncompleteLineWarning` naming the line. In both formats a time
     column ``t`` must hold a finite number on every row (unless ``check_time`` is
-    false: a plant's table may hold ISO timestamps there).
+    false: a plant's table may hold ISO timestamps there). A ``record`` (nnfdi's
+    records and input tables, not a plant's own tables) must also have times that
+    increase, and numbers or empty fields in its signal columns (``CV``, ``P1``,
+    ``P2``, ``T1``, ``X``, ``F``, ``Ps``, where present).
 
     Parameters
     ----------
@@ -140,13 +145,17 @@ def read_table(path: str | Path, sep: str = ",", check_time: bool = True) -> pd.
         Field separator of a text file.
     check_time : bool, default True
         Refuse a column ``t`` that is not finite numbers.
+    record : bool, default False
+        Also refuse times that do not increase and signal fields that are not
+        numbers, naming the line, in the words of ``nnfdi monitor``'s line reader.
 
     Raises
     ------
     InputError
-        A missing file, an unsupported suffix, content that is not a table, or a
-        time ``t`` that is not a number (naming the line of a CSV file, the row of
-        a Parquet file).
+        A missing file, an unsupported suffix, content that is not a table, a
+        time ``t`` that is not a number or does not increase, or a field of a
+        record column that is not a number (naming the line of a CSV file, the
+        row of a Parquet file).
     nnfdi._io.FileOperationError
         The file cannot be read (permission, a folder, ...): ``cannot read <path>:
         <reason>``.
@@ -159,10 +168,13 @@ def read_table(path: str | Path, sep: str = ",", check_time: bool = True) -> pd.
     from nnfdi._io import (
         FileOperationError,
         IncompleteLineWarning,
+        number_column_problem,
         one_line,
         split_incomplete_line,
         time_column_problem,
+        time_order_problem,
     )
+    from nnfdi.schema import KNOWN_OUTPUTS, RECORD_COLUMNS
 
     path = Path(path)
     if not path.exists():
@@ -187,6 +199,14 @@ def read_table(path: str | Path, sep: str = ",", check_time: bool = True) -> pd.
             if not text.strip():
                 raise InputError(f"{path}: no complete line (empty, or still being written)")
             df = pd.read_csv(io.BytesIO(text), sep=sep, encoding="utf-8-sig")
+            if len(df.columns) == 1:
+                other = next((c for c in ";\t|" if c != sep and c in str(df.columns[0])), None)
+                if other is not None:
+                    shown = {"\t": "tabs"}.get(other, repr(other))
+                    raise InputError(
+                        f"{path}: the header is one field ({str(df.columns[0])[:40]!r}); its "
+                        f"fields seem separated by {shown}, expected {sep!r}"
+                    )
     except InputError:
         raise
     except OSError as exc:
@@ -197,6 +217,13 @@ def read_table(path: str | Path, sep: str = ",", check_time: bool = True) -> pd.
         raise InputError(f"cannot read {path}: {one_line(exc)}") from exc
     if check_time and "t" in df.columns:
         problem = time_column_problem(df["t"], text)
+        if problem is None and record:
+            problem = time_order_problem(df["t"], text)
+        if problem is not None:
+            raise InputError(f"{path}: {problem}")
+    if record:
+        signals = [c for c in dict.fromkeys((*RECORD_COLUMNS, *KNOWN_OUTPUTS)) if c != "t"]
+        problem = number_column_problem(df, signals, text)
         if problem is not None:
             raise InputError(f"{path}: {problem}")
     return df
@@ -223,7 +250,7 @@ def series_inputs(data: pd.DataFrame | str | Path, description: str | None = Non
     name = description
     if not isinstance(data, pd.DataFrame):
         name = name or f"series from {Path(data).name}"
-        data = read_table(data)
+        data = read_table(data, record=True)
     name = name or "user time series"
     missing = [c for c in ("t", *INPUT_COLUMNS) if c not in data.columns]
     if missing:

@@ -326,7 +326,7 @@ def diagnose(bank, data, window: float | None = DEFAULT_WINDOW_S, scheme: str = 
     """
     from nnfdi.damadics.inputs import read_table
 
-    record = data if isinstance(data, pd.DataFrame) else read_table(data)
+    record = data if isinstance(data, pd.DataFrame) else read_table(data, record=True)
     return diagnose_record(bank, record, window=window, scheme=scheme, start_s=start_s, **options)
 
 

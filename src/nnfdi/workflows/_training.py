@@ -72,7 +72,7 @@ def read_records(
             raise FileNotFoundError(f"records not found: {path}")
         if not files:
             raise FileNotFoundError(f"no .csv or .parquet records in {path}")
-        named = ((file.name, read_table(file)) for file in files)
+        named = ((file.name, read_table(file, record=True)) for file in files)
     columns = record_columns(tuple(outputs))
     out: dict[int, list[tuple[pd.DataFrame, float | None]]] = {}
     for name, df in named:
