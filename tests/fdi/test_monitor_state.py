@@ -90,8 +90,10 @@ def test_foreign_damaged_and_other_bank_states_are_refused(bank, record, tmp_pat
     path = monitor.save_state(tmp_path / "state.npz")
     garbage = tmp_path / "garbage.npz"
     garbage.write_bytes(b"not a zip file at all")
-    with pytest.raises(MonitorStateError, match="garbage.npz: not a monitor state"):
+    with pytest.raises(MonitorStateError, match="garbage.npz: not a monitor state") as info:
         Diagnoser(bank).monitor().load_state(garbage)
+    # numpy's advice to unpickle the file is not passed on: a state is never pickled
+    assert str(info.value).endswith("(not an .npz archive)") and "pickle" not in str(info.value)
     truncated = tmp_path / "truncated.npz"
     truncated.write_bytes(path.read_bytes()[:200])
     with pytest.raises(MonitorStateError, match="truncated.npz"):

@@ -253,6 +253,7 @@ def test_future_version_and_missing_files_are_refused(saved):
     (saved / "bank.json").write_text(json.dumps(doc))
     _expect_error(saved, "bank.json", "format_version")
     _expect_error(saved / "nowhere", "bank.json", "cannot read")
+    _expect_error(saved / "bank.json", "bank.json", "a file, not a bank; expected the folder")
     (saved / "arrays.npz").unlink()
     doc["format_version"] = 1
     (saved / "bank.json").write_text(json.dumps(doc))

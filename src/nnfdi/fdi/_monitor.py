@@ -452,7 +452,10 @@ class Monitor:
         except FileNotFoundError:
             raise
         except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-            raise MonitorStateError(f"{path}: not a monitor state file ({exc})") from None
+            # numpy says that a file that is no .npz archive "contains pickled data" and how to
+            # unpickle it: advice a state file, which is never pickled, must not pass on
+            reason = "not an .npz archive" if "pickle" in str(exc) else str(exc)
+            raise MonitorStateError(f"{path}: not a monitor state file ({reason})") from None
         try:
             header = json.loads(bytes(arrays.pop("header")).decode())
         except (KeyError, UnicodeDecodeError, json.JSONDecodeError):

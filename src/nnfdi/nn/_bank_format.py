@@ -126,6 +126,11 @@ def read_manifest(jpath, fmt, version, what):
         One line naming the file: unreadable, not JSON, another format (``what``
         says what was expected), or an unsupported ``format_version``.
     """
+    if jpath.parent.is_file():
+        raise BankFormatError(
+            f"{jpath.parent}: a file, not a bank; expected the folder that nnfdi train --out "
+            f"writes (with {jpath.name})"
+        )
     try:
         raw = jpath.read_bytes()
     except OSError as e:
