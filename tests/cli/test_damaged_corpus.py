@@ -135,3 +135,29 @@ def test_random_damage_never_raises_a_fault_in_the_monitor(bank_dir, lines, kind
     assert not any("fault detected at" in line for line in out), (kinds, at, length)
     assert summary.alarms == 0
     assert summary.samples > 0  # the damage leaves samples to diagnose
+
+
+def test_samples_that_data_quality_kept_from_the_decision_are_counted(bank_dir, lines, tmp_path):
+    """A frozen F is no fault, and the output says how many samples were not decided, and why,
+    so that "no fault detected" is not read as a verdict on samples nobody decided."""
+    path = tmp_path / "frozen.csv"
+    path.write_text(_damaged(lines, "F frozen", 300, 40))
+    base = ["diagnose", "--bank", str(bank_dir), "--data", str(path)]
+    verdict = json.loads(runner.invoke(app, [*base, "--json"]).stdout)
+    assert not verdict["detected"] and verdict["samples"] == 680
+    reasons = verdict["undecided_by_quality"]
+    assert reasons.get("frozen: F", 0) > 20 and verdict["undecided"] == sum(reasons.values())
+    states = verdict["quality"]["samples"]
+    assert states["frozen"] == reasons["frozen: F"] and sum(states.values()) == 680
+    assert verdict["quality"]["episodes"][0]["quality"] == "frozen: F"
+    text = runner.invoke(app, base).stdout
+    assert f"not decided (data quality): {verdict['undecided']} of 680 samples (" in text
+    assert f"frozen: F {reasons['frozen: F']}" in text
+    watched = runner.invoke(app, ["monitor", "--bank", str(bank_dir), "--input", str(path)])
+    summary = watched.stderr.splitlines()[-1]
+    assert f"({verdict['undecided']} not decided: data quality)" in summary, summary
+    clean = tmp_path / "clean.csv"
+    clean.write_text("".join(lines))
+    verdict = json.loads(runner.invoke(app, [*base[:-1], str(clean), "--json"]).stdout)
+    assert verdict["undecided"] == 0 and verdict["undecided_by_quality"] == {}
+    assert "not decided" not in runner.invoke(app, [*base[:-1], str(clean)]).stdout

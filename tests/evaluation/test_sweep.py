@@ -11,7 +11,14 @@ import pytest
 
 from _banks import small_bank
 from nnfdi.evaluation import sweep as sweep_module
-from nnfdi.evaluation.sweep import SWEEP_COLUMNS, run_seed, run_sweep, sweep_run, sweep_tasks
+from nnfdi.evaluation.sweep import (
+    SWEEP_COLUMNS,
+    run_seed,
+    run_sweep,
+    sweep_overview,
+    sweep_run,
+    sweep_tasks,
+)
 
 GRID = dict(faults="f1,f7", strengths=[0.4, 0.9], onsets=[200.0], seeds=2, noise=[True, False],
             after_s=250.0)  # fmt: skip
@@ -61,6 +68,26 @@ def test_the_sweep_writes_one_tidy_row_per_run(first):
     assert right["size_error"].notna().all()
     assert (right["strength_low"] <= right["strength_estimate"]).all()
     pd.testing.assert_frame_equal(res.table, table)
+
+
+def test_the_overview_says_what_the_sweep_found_by_fault(first):
+    _, res = first
+    table = res.table
+    overview = sweep_overview(table)
+    # one row per fault and noise setting, then all runs
+    assert overview[["fault", "noise"]].values.tolist() == [
+        ["f1", "on"], ["f1", "off"], ["f7", "on"], ["f7", "off"], ["all", ""]]  # fmt: skip
+    assert overview["runs"].tolist() == [4, 4, 4, 4, 16]
+    every = overview.iloc[-1]
+    assert every["detected"] == table["detected"].mean() and every["right"] == table["right"].mean()
+    assert every["right"] <= every["named"] <= 1
+    assert every["size error"] == table.loc[table["right"], "size_error"].median()
+    assert every["false detections"] == table["false_detection"].sum()
+    assert 0 <= table["undecided_share"].min() and table["undecided_share"].max() <= 1
+    assert every["not decided"] == pytest.approx(table["undecided_share"].mean())
+    one_noise = sweep_overview(table[table["noise"]])
+    assert "noise" not in one_noise.columns and one_noise["fault"].tolist() == ["f1", "f7", "all"]
+    assert sweep_overview(table.iloc[:0]).empty
 
 
 def test_the_summary_has_intervals_over_seeds(first):

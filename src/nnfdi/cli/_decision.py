@@ -192,6 +192,11 @@ def diagnose(
     if out_path is not None:
         write_table(result.table, out_path)
     d = result.diagnosis.to_dict()
+    undecided = result.undecided()
+    d["samples"] = int(result.n_samples)
+    d["undecided"] = int(sum(undecided.values()))
+    d["undecided_by_quality"] = undecided
+    d["quality"] = result.to_dict()["quality"]  # the samples in each state, and the stretches
     if result.chamber_age is not None and len(result.chamber_age):
         d["chamber_age"] = float(result.chamber_age[-1])
         d["age_aware_since"] = result.age_aware_since
@@ -244,6 +249,10 @@ def diagnose(
             out.print(escape(f"cannot be told apart: {named}; CF below 0.5"), highlight=False)
     else:
         out.print("no fault detected (most probable: fault-free)")
+    if d["undecided"]:
+        reasons = "; ".join(f"{why} {n}" for why, n in undecided.items())
+        out.print(escape(f"not decided (data quality): {d['undecided']} of {d['samples']} "
+                         f"samples ({reasons})"), highlight=False)  # fmt: skip
     if "chamber_age" in d:
         since = d["age_aware_since"]
         deciding = (

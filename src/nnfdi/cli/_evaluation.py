@@ -36,6 +36,15 @@ from nnfdi.cli._options import (
 from nnfdi.defaults import DEFAULT_START_S, DEFAULT_WINDOW_S
 
 
+def _shares(overview):
+    """:func:`~nnfdi.evaluation.sweep.sweep_overview` as printed: shares in %."""
+    shown = overview.copy()
+    for column in ("detected", "right", "named", "in interval", "not decided"):
+        shown[column] = [f"{100 * v:.0f} %" if v == v else "" for v in overview[column]]
+    shown["size error"] = [f"{v:.3f}" if v == v else "" for v in overview["size error"]]
+    return shown
+
+
 @app.command()
 @handle_errors
 def sweep(
@@ -85,7 +94,7 @@ def sweep(
     estimate, the DAMADICS indices), a summary with confidence intervals over seeds, and
     figures. A rerun reuses the finished runs; a failed run is retried, then reported.
     """
-    from nnfdi.evaluation.sweep import run_sweep
+    from nnfdi.evaluation.sweep import run_sweep, sweep_overview
 
     _check_window(window)
     _writable(out_dir, directory=True)
@@ -96,6 +105,8 @@ def sweep(
             retries=retries, random_state=seed, progress=update, vote_window=vote_window,
         )  # fmt: skip
     note(escape(res.campaign.report()))
+    if len(res.table):
+        _print_frame(_shares(sweep_overview(res.table)), "what the sweep found, by fault")
     figures = ", ".join(p.name for p in res.figures)
     out.print(escape(f"runs: {res.paths['runs']}; summary: {res.paths['summary_csv']}; "
                      f"figures: {figures}"), highlight=False)  # fmt: skip

@@ -45,6 +45,7 @@ __all__ = [
     "run_seed",
     "run_sweep",
     "sweep_figures",
+    "sweep_overview",
     "sweep_run",
     "sweep_summary_table",
     "sweep_tasks",
@@ -56,6 +57,8 @@ _ROW_COLUMNS = (
     "run_seed",
     "duration_s",
     "t_end",
+    # the share of the run's samples that data quality kept from the decision
+    "undecided_share",
     # detection
     "detected",
     "detection_time",
@@ -203,6 +206,7 @@ def sweep_run(
            "noise": bool(noise), "run_seed": number_seed, "duration_s": duration_s}  # fmt: skip
     for key in _ROW_COLUMNS[2:]:
         out[key] = size[key] if key in size and key not in row else row.get(key)
+    out["undecided_share"] = float(np.mean(result.quality != 0)) if result.n_samples else 0.0
     for method in METHODS:
         for k in INDEX_COLUMNS:
             out[f"{method}_{k}"] = row["indices"][method][k]
@@ -332,6 +336,62 @@ def sweep_summary_table(table: pd.DataFrame, confidence: float = 0.95) -> pd.Dat
             mean, low, high, n = _mean_ci(part[col], confidence)
             row[col], row[f"{col}_low"], row[f"{col}_high"], row[f"{col}_n"] = mean, low, high, n
         rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def sweep_overview(table: pd.DataFrame) -> pd.DataFrame:
+    """What a sweep found, fault by fault: the few figures to read first.
+
+    Parameters
+    ----------
+    table : DataFrame
+        ``runs.parquet`` of :func:`run_sweep`.
+
+    Returns
+    -------
+    DataFrame
+        One row per fault (per fault and noise setting when the sweep has both),
+        then a row ``all``: ``runs``; ``detected``, ``right`` (the most probable
+        fault at the end is the true one) and ``named`` (the true fault is the most
+        probable or in the ambiguous set), shares of the runs; ``size error``, the
+        median absolute error of the size estimate over the right runs;
+        ``in interval``, the share of those whose interval holds the true
+        strength; ``false detections``, runs detected before the onset;
+        ``not decided``, the share of the samples that data quality kept from the
+        decision (a noise-free run given to a bank calibrated with noise is
+        frozen throughout: its constant temperature reads as a stuck sensor).
+    """
+    if not len(table):
+        return pd.DataFrame()
+    both = table["noise"].nunique() > 1
+    keys = ["fault", "noise"] if both else ["fault"]
+
+    def figures(part: pd.DataFrame) -> dict:
+        right = part[part["right"].astype(bool)]
+        return {
+            "runs": int(len(part)),
+            "detected": float(part["detected"].astype(bool).mean()),
+            "right": float(part["right"].astype(bool).mean()),
+            "named": float(
+                (part["right"].astype(bool) | part["right_in_ambiguous"].astype(bool)).mean()
+            ),  # fmt: skip
+            "size error": float(right["size_error"].median()) if len(right) else math.nan,
+            "in interval": float(right["in_interval"].astype(bool).mean())
+            if len(right)
+            else math.nan,
+            "false detections": int(part["false_detection"].astype(bool).sum()),
+            "not decided": float(part["undecided_share"].mean()),
+        }
+
+    order = {f: i for i, f in enumerate(dict.fromkeys(table["fault"]))}
+    rows = []
+    for key, part in sorted(table.groupby(keys, sort=False),
+                            key=lambda item: order[item[0][0]]):  # fmt: skip
+        label = dict(zip(keys, key, strict=True))
+        if both:
+            label["noise"] = "on" if label["noise"] else "off"
+        rows.append({**label, **figures(part)})
+    rows.append({**{k: "all" if k == "fault" else "" for k in keys}, **figures(table)})
     return pd.DataFrame(rows)
 
 

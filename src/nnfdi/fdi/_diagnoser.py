@@ -705,6 +705,30 @@ class DiagnosisResult:
             labels[i] = describe_quality(self.quality[i], self.quality_flags[i], columns)
         return labels
 
+    def undecided(self):
+        """The samples that data quality kept from the decision, counted by reason.
+
+        Returns
+        -------
+        dict of str to int
+            Each data-quality phrase (``"frozen: T1"``, ``"outside the training
+            envelope: P1"``, ``"absent"``, ...) and its number of samples, most
+            frequent first; empty when every sample was decided.
+
+        Notes
+        -----
+        A noise-free record given to a bank calibrated on noisy ones is frozen
+        almost throughout (``"frozen: T1"``): DGen's temperature is constant
+        without noise, which such a bank takes for a stuck sensor.
+        """
+        bad = np.flatnonzero(self.quality != Q_OK)
+        if not len(bad):
+            return {}
+        phrases = self.quality_labels()[bad]
+        names, counts = np.unique(phrases.astype(str), return_counts=True)
+        order = np.argsort(-counts, kind="stable")
+        return {str(names[i]): int(counts[i]) for i in order}
+
     def quality_episodes(self):
         """Stretches of samples whose data quality is not ok.
 

@@ -123,6 +123,9 @@ class MonitorSummary:
     chamber_age : float or None
         For a bank with an age-aware NNFM(0): the estimated chamber age the next
         sample is decided at.
+    undecided : int
+        Samples of ``samples`` whose data quality suspended the decision (absent,
+        invalid, frozen, refilling or outside the training envelope).
     """
 
     lines: int = 0
@@ -135,6 +138,7 @@ class MonitorSummary:
     replayed: int = 0
     events: int = 0
     chamber_age: float | None = None
+    undecided: int = 0
 
     def describe(self, ending: str = "end of input") -> str:
         """One line: ``monitor: <ending> after line N: ...; final decision: ...``."""
@@ -147,7 +151,8 @@ class MonitorSummary:
         age = "" if self.chamber_age is None else f"; estimated chamber age {self.chamber_age:.3g}"
         return (
             f"monitor: {ending} after line {self.lines}: "
-            f"{count(self.samples, 'sample')} diagnosed{upto}{replayed}, "
+            f"{count(self.samples, 'sample')} diagnosed{upto}{replayed}"
+            f"{f' ({self.undecided} not decided: data quality)' if self.undecided else ''}, "
             f"{count(self.skipped, 'line')} skipped, {count(self.changes, 'decision change')}, "
             f"{count(self.alarms, 'alarm')} raised; "
             f"final decision: {self.decision or 'none (no sample)'}{age}"
@@ -283,6 +288,7 @@ def _monitor_lines(session, bank, lines, start, on_problem, summary):
             continue
         decision = decisions[-1]
         summary.samples += 1
+        summary.undecided += decision.quality != "ok"
         summary.last_t = decision.t
         summary.decision = describe_decision(decision, with_time=False)
         key = _decision_key(decision)
