@@ -17,6 +17,8 @@ def test_quick_reproduction_and_cache(tmp_path):
     result = runner.invoke(app, ["reproduce", "--quick", "--out", str(out), "--jobs", "2"])
     assert result.exit_code == 0, result.output
     assert "Table 7 counts" in result.output
+    # the paper names no ambiguous set, so that column has no paper figure beside ours
+    assert "named (ambiguous set; ours only)" in " ".join(result.output.split())
     summary = json.loads((out / "summary.json").read_text())
     faults = {row["fault"] for row in summary}
     assert faults == {f"f{i}" for i in range(1, 20)}

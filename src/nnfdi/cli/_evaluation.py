@@ -143,11 +143,12 @@ def reproduce(
     out.print(escape(f"report: {result.report_html} (and {result.report_md.name}, "
                      f"{result.summary_json.name})"), highlight=False)  # fmt: skip
     table = Table("noise", "detected (thresholds)", "isolated (thresholds)",
-                  "found (probabilities)", "named (ambiguous set)",
+                  "found (probabilities)", "named (ambiguous set; ours only)",
                   title="Table 7 counts: ours (paper)")  # fmt: skip
 
-    def cell(c: dict) -> str:
-        return f"{c['count']}/{n} ({c['percent']:.0f} %) ({c['paper_percent']:.0f} %)"
+    def cell(c: dict, paper: bool = True) -> str:
+        ours = f"{c['count']}/{n} ({c['percent']:.0f} %)"
+        return f"{ours} ({c['paper_percent']:.0f} %)" if paper else ours
 
     for noise, counts in result.counts.items():
         n = counts["n_faults"]
@@ -156,7 +157,10 @@ def reproduce(
             cell(counts["detection_threshold"]),
             cell(counts["isolation_threshold"]),
             cell(counts["fdi_probability"]),
-            cell(counts["fdi_probability_named"]) if "fdi_probability_named" in counts else "",
+            # the paper names no ambiguous set: ours alone
+            cell(counts["fdi_probability_named"], paper=False)
+            if "fdi_probability_named" in counts
+            else "",
         )
     out.print(table)
     stages = ", ".join(f"{k} {v:.0f} s" for k, v in result.timings.items())
