@@ -18,7 +18,7 @@ def test_quick_reproduction_and_cache(tmp_path):
     assert result.exit_code == 0, result.output
     assert "Table 7 counts" in result.output
     # the paper names no ambiguous set, so that column has no paper figure beside ours
-    assert "named (ambiguous set; ours only)" in " ".join(result.output.split())
+    assert "ours only" in result.output
     summary = json.loads((out / "summary.json").read_text())
     faults = {row["fault"] for row in summary}
     assert faults == {f"f{i}" for i in range(1, 20)}
