@@ -221,7 +221,9 @@ def test_monitor_skips_garbage_lines_and_goes_on(bank, tmp_path, lines):
         assert note.startswith(f"warning: line {number}: ") and words in note, note
     summary = result.stderr.splitlines()[-1]
     assert summary.startswith("monitor: end of input after line 401: ")
-    assert "371 samples diagnosed up to t = 399 s, 9 lines skipped" in summary
+    # after each skipped line the next sample refills the models' regressors: not decided
+    diagnosed = "371 samples diagnosed up to t = 399 s (9 not decided: data quality)"
+    assert f"{diagnosed}, 9 lines skipped" in summary
     assert "0 alarms raised; final decision: no fault detected" in summary
     # the same through stdin, with --quiet: notes and summary are still there
     quiet = runner.invoke(app, ["-q", "monitor", "--bank", str(bank)], input=path.read_bytes())
