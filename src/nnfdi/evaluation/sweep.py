@@ -32,6 +32,7 @@ import pandas as pd
 from nnfdi._io import write_table
 from nnfdi.damadics import FaultProfile, SimulationConfig
 from nnfdi.damadics.faults import fault_info
+from nnfdi.fdi._quality import Q_OK
 
 from ._decisions import INDEX_COLUMNS, METHODS
 from ._strength_sweep import SWEEP_STRENGTHS
@@ -206,7 +207,7 @@ def sweep_run(
            "noise": bool(noise), "run_seed": number_seed, "duration_s": duration_s}  # fmt: skip
     for key in _ROW_COLUMNS[2:]:
         out[key] = size[key] if key in size and key not in row else row.get(key)
-    out["undecided_share"] = float(np.mean(result.quality != 0)) if result.n_samples else 0.0
+    out["undecided_share"] = float(np.mean(result.quality != Q_OK)) if result.n_samples else 0.0
     for method in METHODS:
         for k in INDEX_COLUMNS:
             out[f"{method}_{k}"] = row["indices"][method][k]
@@ -339,6 +340,12 @@ def sweep_summary_table(table: pd.DataFrame, confidence: float = 0.95) -> pd.Dat
     return pd.DataFrame(rows)
 
 
+def _flag(column: pd.Series) -> pd.Series:
+    """A column of booleans where undefined (None, NaN) is False, not True as astype(bool)
+    would have it."""
+    return column.map(lambda v: bool(v) if isinstance(v, bool | np.bool_) else False)
+
+
 def sweep_overview(table: pd.DataFrame) -> pd.DataFrame:
     """What a sweep found, fault by fault: the few figures to read first.
 
@@ -372,13 +379,9 @@ def sweep_overview(table: pd.DataFrame) -> pd.DataFrame:
             "runs": int(len(part)),
             "detected": float(part["detected"].astype(bool).mean()),
             "right": float(part["right"].astype(bool).mean()),
-            "named": float(
-                (part["right"].astype(bool) | part["right_in_ambiguous"].astype(bool)).mean()
-            ),  # fmt: skip
+            "named": float((part["right"].astype(bool) | _flag(part["right_in_ambiguous"])).mean()),
             "size error": float(right["size_error"].median()) if len(right) else math.nan,
-            "in interval": float(right["in_interval"].astype(bool).mean())
-            if len(right)
-            else math.nan,
+            "in interval": float(_flag(right["in_interval"]).mean()) if len(right) else math.nan,
             "false detections": int(part["false_detection"].astype(bool).sum()),
             "not decided": float(part["undecided_share"].mean()),
         }
