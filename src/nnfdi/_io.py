@@ -318,10 +318,7 @@ def time_order_problem(t: pd.Series, text: bytes | None = None) -> str | None:
         return None
     row = int(back[0]) + 1
     where = f"row {row}" if text is None else f"line {_line_of_row(text, row)}"
-    return (
-        f"{where}: time {t.name} = {values[row]:g} s does not increase (the previous sample "
-        f"is at {values[row - 1]:g} s); expected a later time"
-    )
+    return f"{where}: {_not_increasing(t.name, values[row], values[row - 1])}"
 
 
 def number_column_problem(df: pd.DataFrame, columns, text: bytes | None = None) -> str | None:
@@ -349,9 +346,22 @@ def number_column_problem(df: pd.DataFrame, columns, text: bytes | None = None) 
         return None
     row, name, field = first
     where = f"row {row}" if text is None else f"line {_line_of_row(text, row)}"
+    return f"{where}: {_not_a_number(name, field)}"
+
+
+def _not_increasing(name, t: float, previous: float) -> str:
+    """The words for a time that does not increase, the same in a file and in a stream."""
     return (
-        f"{where}: {name} is not a number ({_quoted(field)}); expected a number, or an empty "
-        "field for a missing value"
+        f"time {name} = {t:g} s does not increase (the previous sample is at {previous:g} s); "
+        "expected a later time"
+    )
+
+
+def _not_a_number(name, field: str) -> str:
+    """The words for a signal field that is not a number, the same in a file and in a stream."""
+    return (
+        f"{name} is not a number ({_quoted(field)}); expected a number, or an empty field for a "
+        "missing value"
     )
 
 
@@ -546,10 +556,7 @@ class CsvLineReader:
             except ValueError:
                 if [_field(f) for f in fields] == self.fields:
                     return None, f"line {number}: a repeated header; expected a sample"
-                return None, (
-                    f"line {number}: {name} is not a number ({_quoted(field)}); expected "
-                    "a number, or an empty field for a missing value"
-                )
+                return None, f"line {number}: {_not_a_number(name, field)}"
         problem = self._check_time(values[self._t_pos], number)
         if problem is not None:
             return None, problem
@@ -567,10 +574,7 @@ class CsvLineReader:
             return None
         step = t - last
         if step <= 0:
-            return (
-                f"line {number}: time {name} = {t:g} s does not increase (the previous "
-                f"sample is at {last:g} s); expected a later time"
-            )
+            return f"line {number}: {_not_increasing(name, t, last)}"
         ratio = step / self.dt
         k = round(ratio)
         if k < 1 or abs(ratio - k) > _GRID_TOL * max(1.0, k):
