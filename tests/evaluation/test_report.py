@@ -4,6 +4,7 @@ import html
 import importlib.resources
 import re
 from html.parser import HTMLParser
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -276,8 +277,10 @@ def test_reproduction_html_is_offline_escaped_and_well_formed():
     assert parser.seen <= {
         "html", "head", "meta", "title", "style", "body", "h1", "h2", "p", "ul", "li", "table",
         "caption", "thead", "tbody", "tr", "th", "td", "figure", "img", "figcaption", "details",
-        "summary",
+        "summary", "div",
     }  # fmt: skip
+    # every table sits in its own box, which scrolls when the table is wider than the page
+    assert page.count('<div class="table"><table>') == page.count("<table>")
     # data and the template's prose are both escaped, once
     assert "<td>&lt;b&gt;dX &amp; dF&lt;/b&gt; &#x27;small&#x27;</td>" in page
     assert "<li>name = &lt;none&gt;</li>" in page
@@ -328,3 +331,41 @@ def test_fault_models_compared_reads_one_measure_per_row():
         "r_ti prob abrupt-big, visible",
     ]
     assert long.iloc[1]["fixed"] == 0.96
+
+
+CHROMIUM = Path("/usr/bin/chromium")
+
+
+@pytest.mark.skipif(not CHROMIUM.is_file(), reason=f"no Chromium at {CHROMIUM} (Debian 'chromium')")
+def test_a_wide_table_scrolls_in_its_box_and_the_page_keeps_its_width(tmp_path):
+    """In a real headless Chromium: the DAMADICS indices (34 columns) are wider than the page;
+    the page is not, the table's box scrolls and the scenario column stays in view."""
+    from playwright.sync_api import sync_playwright
+
+    columns = {"scenario": ["f1-abrupt-big", "f10-abrupt-medium"], "noise": ["noise-off"] * 2}
+    for index in ("dacc", "r_fd", "r_fi", "r_mi", "r_td", "r_ti", "t_dt", "t_it"):
+        for method in ("amb", "com", "pro", "thr"):
+            columns[f"{index} {method}"] = [0.998333, 0.000833]
+    path = tmp_path / "report.html"
+    path.write_text(render("report.j2", "html", _context(indices=pd.DataFrame(columns))))
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=["--no-sandbox"])
+        page = browser.new_page(viewport={"width": 1300, "height": 900})
+        page.goto(path.as_uri())
+        layout = page.evaluate(
+            """() => {
+            const cell = [...document.querySelectorAll("td")].find(
+                c => c.textContent === "f10-abrupt-medium");
+            const box = cell.closest("div.table");
+            const width = box.clientWidth, before = cell.getBoundingClientRect().left;
+            box.scrollLeft = 600;
+            return {page: document.documentElement.scrollWidth, table: box.scrollWidth, width,
+                    scrolled: box.scrollLeft, moved: cell.getBoundingClientRect().left - before,
+                    height: cell.getBoundingClientRect().height};
+            }"""
+        )
+        browser.close()
+    assert layout["page"] <= 1300, layout
+    assert layout["table"] > layout["width"] and layout["scrolled"] == 600, layout
+    assert layout["moved"] == 0, layout  # the first column is sticky
+    assert layout["height"] < 30, layout  # "f10-abrupt-medium" on one line
