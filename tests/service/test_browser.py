@@ -183,6 +183,12 @@ def test_overview_lists_the_demo_valves(page, live):
     assert row.locator("[data-testid=valve-unack]").inner_text() == "2"
     v7 = page.locator("[data-testid=valve-row][data-valve=V007] [data-testid=valve-state]")
     assert "F" in v7.inner_text().split("data problem", 1)[1]  # which signal is the problem
+    # its decision is suspended: neither a fault nor "fault-free, P = 1.00"
+    v7_row = page.locator("[data-testid=valve-row][data-valve=V007]")
+    assert v7_row.locator("[data-testid=valve-fault]").inner_text() == "not decided"
+    assert v7_row.locator("[data-cell=p]").inner_text() == "–"
+    v1_row = page.locator("[data-testid=valve-row][data-valve=V001]")
+    assert v1_row.locator("[data-testid=valve-fault]").inner_text() == "fault-free"
     tile = page.locator("[data-testid=count-fault-isolated]")
     assert tile.get_attribute("data-count") == "2"
     assert page.locator("[data-testid=count-data-problem]").get_attribute("data-count") == "1"
@@ -335,6 +341,7 @@ def test_valve_page_draws_signals_residuals_probabilities_and_size(page, live):
     page.wait_for_function("Number(document.body.dataset.drawn) > 800")
     assert page.locator("[data-testid=valve-state]").inner_text() == "data problem"
     assert "F" in page.locator("[data-testid=fact-quality]").inner_text()
+    assert page.locator("[data-testid=fact-fault]").inner_text() == "not decided (data quality)"
     assert page.locator("[data-testid=chart-F] svg rect[data-span]").count() >= 1
 
 

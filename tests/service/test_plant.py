@@ -116,9 +116,12 @@ def test_step_refuses_bad_shapes_and_times():
     plant.step(5.0, np.full((1, 6), 0.5))
     with pytest.raises(ValueError, match="not after"):
         plant.step(5.0, np.full((1, 6), 0.5))
-    # a sample of NaN is a data problem, never a fault
+    # a sample of NaN is a data problem, never a fault, and never a fault-free valve either
     plant.step(6.0, np.full((1, 6), np.nan))
-    assert plant.overview()["valves"][0]["state"] == "data problem"
+    entry = plant.overview()["valves"][0]
+    assert entry["state"] == "data problem" and entry["decided"] is False
+    assert entry["most_probable"] is None and entry["probability"] is None
+    assert entry["confidence"] is None and entry["t"] == 6.0
     assert plant.n_quality_problems() == 1
     plant.close()
 

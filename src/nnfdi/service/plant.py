@@ -112,6 +112,17 @@ def _quality_code(quality):
         return 2
 
 
+def decided(decision) -> bool:
+    """Whether a valve's last decision says anything of its faults.
+
+    A fault once detected stays the decision (detection is latched) whatever the data
+    quality of the later samples; before that, a sample whose data quality suspends the
+    decision (absent, frozen, invalid, outside the training envelope, refilling) decides
+    nothing, and the valve is neither faulty nor fault-free.
+    """
+    return bool(decision.detected) or decision.quality == "ok"
+
+
 def valve_state(decision, settings):
     """The overview state of a valve from its last decision.
 
@@ -655,17 +666,19 @@ class Plant:
                 a["active"] and a["state"] not in ("SHELVED", "OUT_OF_SERVICE") for a in alarms
             ),  # fmt: skip
         }
-        if d is None:
-            entry.update(most_probable=_FAULT_FREE, probability=None, confidence=None,
+        if d is None or not decided(d):
+            # a suspended decision says nothing of faults: the page must not read "fault-free,
+            # P = 1, CF = 1" for a valve whose flow transmitter is broken
+            entry.update(decided=False, most_probable=None, probability=None, confidence=None,
                          strength=None, strength_low=None, strength_high=None,
                          growth_per_hour=None, detection_time=None, candidates=[],
-                         isolated="", t=None)  # fmt: skip
+                         isolated="", t=None if d is None else d.t)  # fmt: skip
             return entry
         p = None
         if d.most_probable in d.candidates:
             p = d.candidate_probabilities[d.candidates.index(d.most_probable)]
         entry.update(
-            t=d.t, most_probable=d.most_probable, probability=_none(_float(p)),
+            decided=True, t=d.t, most_probable=d.most_probable, probability=_none(_float(p)),
             confidence=_none(_float(d.confidence)), strength=_none(_float(d.strength)),
             strength_low=_none(_float(d.strength_low)),
             strength_high=_none(_float(d.strength_high)),
@@ -681,12 +694,15 @@ class Plant:
         -------
         dict
             ``t``, ``wall_time``, ``cycle``, ``valves`` (one dict per valve:
-            ``valve``, ``state``, ``severity``, ``most_probable``,
+            ``valve``, ``state``, ``severity``, ``decided``, ``most_probable``,
             ``probability``, ``confidence``, ``strength``, ``strength_low``,
             ``strength_high``, ``growth_per_hour``, ``quality``,
             ``detection_time``, ``candidates``, ``alarms``, ``unacknowledged``),
             ``counts`` (valves per state), ``late_cycles``, ``behind_s``.
-            JSON-able.
+            JSON-able. ``decided`` is False before a valve's first sample and while
+            the data quality suspends its decision with no fault detected
+            (:func:`decided`); ``most_probable``, ``probability`` and ``confidence``
+            are then None.
         """
         with self._lock:
             entries = [self._entry(i) for i in range(len(self.valves))]

@@ -238,7 +238,8 @@
           fault.appendChild(el("span", { cls: "detail", text: "candidates " + v.candidates.join(", ") }));
         }
       } else {
-        fault.appendChild(el("span", { cls: "dim", text: v.most_probable || "–" }));
+        // a decision suspended by the data quality names no fault and no fault-free valve
+        fault.appendChild(el("span", { cls: "dim", text: v.decided === false ? "not decided" : (v.most_probable || "–") }));
       }
       var faulty = isFault(v.most_probable);
       cell("p").textContent = num(v.probability);
@@ -488,7 +489,8 @@
       badge.textContent = d.state;
       badge.setAttribute("data-state", d.state);
       document.body.setAttribute("data-state", d.state);
-      $("[data-testid=fact-fault]").textContent = isFault(d.most_probable) ? d.most_probable : "none";
+      $("[data-testid=fact-fault]").textContent = isFault(d.most_probable) ? d.most_probable
+        : (d.decided === false ? "not decided (data quality)" : "none");
       $("[data-testid=fact-p]").textContent = num(d.probability);
       $("[data-testid=fact-cf]").textContent = num(d.confidence);
       var size = $("[data-testid=fact-size]");
