@@ -39,6 +39,7 @@ __all__ = [
     "FRACTIONS",
     "HIDDEN_LAYER_SIZES",
     "INPUT_LAGS",
+    "MIN_GROWTH_PER_HOUR",
     "N_RESTARTS",
     "OUTPUT_LAGS",
     "PRESSURE_TAPS",
@@ -102,6 +103,11 @@ THRESHOLD_KAPPA = 10.0
 DETECTION_CONFIRMATION = 2
 #: Window T [s] of the cumulative residuals of the decision.
 DEFAULT_WINDOW_S = 50.0
+#: Smallest growth of a fault's size that the diagnosis reports, in strength per hour. A
+#: precise size estimate makes a drift of a few thousandths per hour statistically
+#: significant; at 0.01 per hour a fault takes four days to grow from nothing to full
+#: strength, four times as long as the slowest incipient fault of the benchmark (one day).
+MIN_GROWTH_PER_HOUR = 0.01
 #: Decision scheme: hierarchical detection, then the single-stage probability test.
 DEFAULT_SCHEME = "combined"
 #: A candidate whose probability is at least this share of the most probable fault's is named

@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.stats import chi2
 
+from nnfdi.fdi._strength import RECENT_DIVISOR, RECENT_MIN_SPANS
+
 VAR_FLOOR_RELATIVE = 1e-9
 TIE_RELATIVE = 1e-12
 
@@ -72,8 +74,9 @@ def estimate(grid, v, n_out, q):
     return theta, min(end(False), theta), max(end(True), theta), g
 
 
-def growth(times_h, values, span, z, var_floor):
-    """Slope per hour and its significance of the defined estimates of a growth window."""
+def line(times_h, values, span, var_floor):
+    """Slope per hour of the least-squares line through the estimates, and its standard
+    error (NaN with fewer than 3 estimates)."""
     n = len(values)
     x = times_h - times_h.mean()
     y = values - values[-1]  # an exactly constant estimate gives exactly zero
@@ -81,10 +84,40 @@ def growth(times_h, values, span, z, var_floor):
     sxx = np.sum(x * x)
     slope = np.sum(x * y) / sxx
     if n < 3:
-        return slope, False
+        return slope, np.nan
     var = max(np.sum((y - slope * x) ** 2) / (n - 2), var_floor)
     c = min(span + 1.5 * span * (span - 1) / n, 1.5 * n)
-    return slope, bool(abs(slope) > z * np.sqrt(c * var / sxx))
+    return slope, np.sqrt(c * var / sxx)
+
+
+def growth(times_h, values, recent, span, z, var_floor, recent_samples, window_samples,
+           min_growth=0.0):  # fmt: skip
+    """Slope per hour and its significance of the defined estimates of a growth window.
+
+    ``recent`` marks the estimates of the window's last ``recent_samples`` samples. Where
+    the whole window's slope is significant and the recent part's slope differs from the
+    slope before it by more than z times their combined error, the growth has changed
+    within the window, and the recent slope is the growth. A growth slower than
+    ``min_growth`` per hour is not significant.
+    """
+    slope, significant = _growth(times_h, values, recent, span, z, var_floor, recent_samples,
+                                 window_samples)  # fmt: skip
+    return slope, significant and abs(slope) >= min_growth
+
+
+def _growth(times_h, values, recent, span, z, var_floor, recent_samples, window_samples):
+    slope, se = line(times_h, values, span, var_floor)
+    if not abs(slope) > z * se:  # also False for an undefined error
+        return slope, False
+    n_recent, n_before = int(recent.sum()), int((~recent).sum())
+    if not (recent_samples >= RECENT_MIN_SPANS * span and n_recent >= max(3, recent_samples // 2)
+            and n_before >= max(3, (window_samples - recent_samples) // 2)):  # fmt: skip
+        return slope, True
+    b_recent, se_recent = line(times_h[recent], values[recent], span, var_floor)
+    b_before, se_before = line(times_h[~recent], values[~recent], span, var_floor)
+    if abs(b_recent - b_before) > z * np.hypot(se_recent, se_before):
+        return b_recent, bool(abs(b_recent) > z * se_recent)
+    return slope, True
 
 
 def strength_reference(
@@ -98,6 +131,7 @@ def strength_reference(
     confidence=0.95,
     growth_z=3.0,
     growth_on=None,
+    min_growth_per_hour=0.0,
 ):
     """Per-sample outputs of the estimator, as a dict of the StrengthTrack fields."""
     r = np.asarray(grid_residuals, dtype=np.float64)
@@ -156,7 +190,11 @@ def strength_reference(
             us = [u for u in range(first, t + 1) if np.isfinite(theta_m[u])]
             if len(us) >= max(growth_samples // 2, 2):
                 span = t + 1 if window_samples == 0 else min(window_samples, t + 1)
-                slope, significant = growth(hours[us], theta_m[us], span, growth_z, var_floor)
+                recent_samples = growth_samples // RECENT_DIVISOR
+                recent = np.array([u > t - recent_samples for u in us])
+                slope, significant = growth(hours[us], theta_m[us], recent, span, growth_z,
+                                            var_floor, recent_samples, growth_samples,
+                                            min_growth_per_hour)  # fmt: skip
                 out["growth_per_hour"][t, m] = slope
                 out["growth_significant"][t, m] = significant
     return out

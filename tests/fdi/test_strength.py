@@ -242,6 +242,39 @@ def test_ramp_growth_is_measured_and_significant(dt, window, growth_samples):
     np.testing.assert_allclose(track.strength[warm:, 1], lagged, atol=0.25 / np.sqrt(window))
 
 
+def test_growth_stops_being_reported_soon_after_a_ramp_stops():
+    # 0.2 -> 0.6 at 0.4 per hour, then held: the whole window's line still climbs for a
+    # growth window after the ramp's end; the recent half's slope says it stopped, once it
+    # differs significantly from the slope before it
+    dt, window, growth_samples = 1.0, 50, 1800
+    ramp_end = 3600 + 3600
+    n = ramp_end + 3600
+    t = np.arange(n)
+    theta = np.clip(0.2 + 0.4 * (t - 3600) / 3600.0, 0.2, 0.6)
+    r, sigma, _ = _linear_record(theta, n, seed=4)
+    kw = {"growth_samples": growth_samples, "dt": dt}
+    track = StrengthEstimator(GRID, sigma, window, [False, True], **kw).run(r)
+    reported = track.growth_significant[:, 1]
+    growth = track.growth_per_hour[:, 1]
+    # while it grows, the growth is measured, as before
+    growing = slice(3600 + window + growth_samples, ramp_end)
+    assert reported[growing].mean() > 0.98
+    assert np.median(growth[growing][reported[growing]]) == pytest.approx(0.4, rel=0.05)
+    # once the recent half (900 s) lies after the end, what is still reported is a small
+    # remainder of the ramp, not the straight line's slow descent from its rate (that line
+    # reads 0.19 per hour there); after a whole window, nothing
+    late = slice(ramp_end + growth_samples // 2 + window, ramp_end + growth_samples)
+    assert np.all(growth[late][reported[late]] < 0.1)
+    assert not reported[ramp_end + growth_samples + window :].any()
+    # the same rule, written apart from the kernel, on the part around the ramp's end
+    part = slice(ramp_end - growth_samples - window, ramp_end + growth_samples)
+    ref = strength_reference(r[part], GRID, sigma, window, [False, True], **kw)
+    sub = StrengthEstimator(GRID, sigma, window, [False, True], **kw).run(r[part])
+    np.testing.assert_array_equal(sub.growth_significant, ref["growth_significant"])
+    np.testing.assert_allclose(sub.growth_per_hour, ref["growth_per_hour"], rtol=1e-7,
+                               atol=1e-10 * 3600.0)  # fmt: skip
+
+
 def test_growth_reported_once_half_the_growth_window_is_defined():
     r, sigma, _ = _linear_record(0.5, 100, seed=3)
     r[:10, 1] = np.nan  # no estimate before sample 10 (window 4)

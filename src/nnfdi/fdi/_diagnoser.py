@@ -16,6 +16,7 @@ from nnfdi.defaults import (
     DEFAULT_SCHEME,
     DEFAULT_WINDOW_S,
     DETECTION_CONFIRMATION,
+    MIN_GROWTH_PER_HOUR,
 )
 
 from . import _kernels as K
@@ -379,6 +380,7 @@ class _Plan:
             self.graded,
             growth_samples=max(2, int(round(self.growth_window / self.dt))),
             dt=self.dt,
+            min_growth_per_hour=float(d.min_growth_per_hour),
         )
         self.strength_columns = [f"strength_{self.labels[m]}" for m in np.flatnonzero(self.graded)]
 
@@ -920,7 +922,10 @@ class Diagnoser:
         takes ``window`` when it is finite and > 0, else 50 s.
     growth_window : float, default 1800.0
         Window in s of the straight-line fit that gives each estimate's growth
-        per hour.
+        per hour (where the growth changed within it, the fit over its last
+        half: :class:`nnfdi.fdi.StrengthEstimator`).
+    min_growth_per_hour : float, default ``nnfdi.defaults.MIN_GROWTH_PER_HOUR``
+        Smallest growth reported, in strength per hour.
     refill_samples : int or None, default None
         Samples after an absent, invalid or frozen one during which the
         decision stays suspended while the models' regressors refill with
@@ -986,6 +991,7 @@ class Diagnoser:
         "strength_window": ("real>", 0.0),
         "vote_window": ("real>=", 0.0),
         "growth_window": ("real>", 0.0),
+        "min_growth_per_hour": ("real>=", 0.0),
         "refill_samples": ("int", 0),
         "initial_chamber_age": ("real>=", 0.0),
     }
@@ -1005,6 +1011,7 @@ class Diagnoser:
         mode=None,
         strength_window=None,
         growth_window=DEFAULT_GROWTH_WINDOW,
+        min_growth_per_hour=MIN_GROWTH_PER_HOUR,
         refill_samples=None,
         frozen_limits=None,
         envelope=True,
@@ -1024,6 +1031,7 @@ class Diagnoser:
         self.mode = mode
         self.strength_window = strength_window
         self.growth_window = growth_window
+        self.min_growth_per_hour = min_growth_per_hour
         self.refill_samples = refill_samples
         self.frozen_limits = frozen_limits
         self.envelope = envelope

@@ -30,9 +30,10 @@ from .base import FusableGradedStreamer, FusableStreamer
 __all__ = ["Monitor", "SampleDecision", "MonitorStateError", "STATE_FORMAT", "STATE_VERSION"]
 
 #: Format tag and version of a saved monitor state (version 2: the decision state holds the
-#: isolation vote; version 3: the strength state holds the sums of neighbour products).
+#: isolation vote; version 3: the strength state holds the sums of neighbour products;
+#: version 4: the growth state holds the sums of its recent half and the smallest growth).
 STATE_FORMAT = "nnfdi-monitor-state"
-STATE_VERSION = 3
+STATE_VERSION = 4
 _STRENGTH_FIELDS = ("strength", "low", "high", "grid_index", "growth", "significant")
 
 

@@ -41,7 +41,8 @@ F_DT = 0  # sampling period (s)
 F_QUANTILE = 1  # chi-square quantile (1 dof) of the interval
 F_GROWTH_Z = 2  # growth significant when |slope| > z * SE
 F_VAR_FLOOR = 3  # floor of the growth fit's residual variance (strength^2)
-N_FPARAMS = 4
+F_MIN_GROWTH = 4  # smallest growth reported (strength per hour)
+N_FPARAMS = 5
 
 #: Relative floor of the growth fit's residual standard deviation (times grid[-1]).
 VAR_FLOOR_RELATIVE = 1e-9
@@ -55,7 +56,7 @@ S_SINCE_RECOMPUTE = 1  # samples since the last exact recomputation of the windo
 S_SINCE_REBASE = 2  # samples since the last rebase of the growth sums
 S_ORIGIN = 3  # sample index that is x = 0 of the growth sums
 S_GROWTH_CLEAR = 4  # 1 while the growth state is cleared (ring empty, sums zero)
-S_BASE = 5  # then n_valid (n_models), then n_defined (n_models)
+S_BASE = 5  # then n_valid (n_models), n_defined (n_models), n_defined_recent (n_models)
 
 # ---- window sums: (2, n_models, n_grid) ----
 SUM_S = 0  # S(m, g), Neumaier-compensated: value, then its compensation
@@ -68,7 +69,17 @@ G_SXX = 2
 G_SXY = 3
 G_SYY = 4
 G_YREF = 5
-N_GSUMS = 6
+G_RECENT = 6  # the same five sums over the recent part of the growth window, from here
+N_GSUMS = 11
+
+#: The recent part of the growth window is its last 1 / RECENT_DIVISOR: where its slope
+#: differs significantly from the slope before it, the growth has changed within the window
+#: (a ramp that stopped, or started) and the recent slope is the growth
+#: (benchmarks/bench_growth.py, docs/strength.md).
+RECENT_DIVISOR = 2
+#: The recent part counts only when it spans at least this many estimation windows: its
+#: estimates are then at least as many independent ones, and its slope says something.
+RECENT_MIN_SPANS = 4
 
 # ---- float outputs: (N_OUT_F, n_samples, n_models) ----
 O_STRENGTH = 0
@@ -90,7 +101,7 @@ def new_state(n_models, n_grid, window, growth):
 
     Returns
     -------
-    istate : ndarray of shape (S_BASE + 2 n_models,), int64
+    istate : ndarray of shape (S_BASE + 3 n_models,), int64
         Fresh growth state counts as cleared (``S_GROWTH_CLEAR`` = 1).
     sums : ndarray of shape (2, n_models, 2 n_grid), float64
         Window sums of the terms of a sample: S(g) in columns 0 .. G-1, the
@@ -109,7 +120,7 @@ def new_state(n_models, n_grid, window, growth):
     """
     rows = max(window, 1)
     terms = 2 * n_grid
-    istate = np.zeros(S_BASE + 2 * n_models, dtype=np.int64)
+    istate = np.zeros(S_BASE + 3 * n_models, dtype=np.int64)
     istate[S_GROWTH_CLEAR] = 1
     return (
         istate,
@@ -158,26 +169,17 @@ def _rebase_growth(gring, gdef, gsums, graded, n):
             if gdef[slot, m]:
                 yref = gring[slot, m]
                 break
-        sx = 0.0
-        sy = 0.0
-        sxx = 0.0
-        sxy = 0.0
-        syy = 0.0
+        for i in range(N_GSUMS):
+            gsums[i, m] = 0.0
+        recent = growth // RECENT_DIVISOR
         for j in range(1, growth + 1):
             slot = (n - j) % growth
             if gdef[slot, m]:
                 x = -float(j)
                 y = gring[slot, m] - yref
-                sx += x
-                sy += y
-                sxx += x * x
-                sxy += x * y
-                syy += y * y
-        gsums[G_SX, m] = sx
-        gsums[G_SY, m] = sy
-        gsums[G_SXX, m] = sxx
-        gsums[G_SXY, m] = sxy
-        gsums[G_SYY, m] = syy
+                _add_point(gsums, 0, m, x, y, 1.0)
+                if j <= recent:
+                    _add_point(gsums, G_RECENT, m, x, y, 1.0)
         gsums[G_YREF, m] = yref
 
 
@@ -192,9 +194,43 @@ def _clear_growth(gring, gdef, gsums, istate):
     for i in range(N_GSUMS):
         for m in range(n_models):
             gsums[i, m] = 0.0
-    i_def = S_BASE + n_models
-    for m in range(n_models):
-        istate[i_def + m] = 0
+    for m in range(2 * n_models):
+        istate[S_BASE + n_models + m] = 0
+
+
+@njit(cache=True)
+def _add_point(gsums, base, m, x, y, sign):
+    """Add (sign 1) or remove (sign -1) the point (x, y) to the line-fit sums at ``base``."""
+    gsums[base + G_SX, m] += sign * x
+    gsums[base + G_SY, m] += sign * y
+    gsums[base + G_SXX, m] += sign * x * x
+    gsums[base + G_SXY, m] += sign * x * y
+    gsums[base + G_SYY, m] += sign * y * y
+
+
+@njit(cache=True)
+def _line_fit(sx, sy, sxx, sxy, syy, n_def, span, var_floor):
+    """Slope per sample of the least-squares line through ``n_def`` points, from their
+    sums, and its standard error (NaN with fewer than 3 points; both NaN without spread).
+
+    The error allows for the overlap of successive estimation windows of ``span`` samples
+    (see :class:`StrengthEstimator`).
+    """
+    # x are integers: n Sxx - Sx^2 is exact up to 2^53
+    cxx = (n_def * sxx - sx * sx) / n_def
+    if not cxx > 0.0:
+        return np.nan, np.nan
+    cxy = sxy - sx * sy / n_def
+    b = cxy / cxx
+    if n_def < 3:
+        return b, np.nan
+    var = (syy - sy * sy / n_def - b * cxy) / (n_def - 2)
+    if not var >= var_floor:
+        var = var_floor
+    c = span + 1.5 * span * (span - 1.0) / n_def
+    if c > 1.5 * n_def:
+        c = 1.5 * n_def
+    return b, np.sqrt(var * c / cxx)
 
 
 @njit(cache=True)
@@ -332,6 +368,8 @@ def _strength_sample(
     per_hour = SECONDS_PER_HOUR / fparams[F_DT]
     i_valid = S_BASE
     i_def = S_BASE + n_models
+    i_rdef = S_BASE + 2 * n_models
+    recent = growth // RECENT_DIVISOR
     e = scratch[0]
     s = scratch[1]
 
@@ -359,6 +397,8 @@ def _strength_sample(
         leaving = n - window
     gpos = n % growth
     g_leaving = n - growth
+    r_leaving = n - recent
+    rpos = r_leaving % growth
     # samples spanned by the estimation window at this sample
     span = n + 1
     if window > 0 and window < span:
@@ -487,32 +527,37 @@ def _strength_sample(
             out_i[O_SIGNIFICANT, row, m] = 0
             continue
 
-        # ---- growth: running sums of the line fit theta_hat(t) ----
+        # ---- growth: running sums of the line fit theta_hat(t), over the growth window
+        # and over its recent part ----
         if g_leaving >= 0 and gdef[gpos, m] != 0:
-            x = float(g_leaving - origin)
-            y = gring[gpos, m] - gsums[G_YREF, m]
             istate[i_def + m] -= 1
             if istate[i_def + m] == 0:
-                for i in range(G_YREF):
+                # the recent part, within the window, is empty too
+                for i in range(N_GSUMS):
+                    if i != G_YREF:
+                        gsums[i, m] = 0.0
+            else:
+                x = float(g_leaving - origin)
+                _add_point(gsums, 0, m, x, gring[gpos, m] - gsums[G_YREF, m], -1.0)
+        if recent > 0 and r_leaving >= 0 and gdef[rpos, m] != 0:
+            istate[i_rdef + m] -= 1
+            if istate[i_rdef + m] == 0:
+                for i in range(G_RECENT, N_GSUMS):
                     gsums[i, m] = 0.0
             else:
-                gsums[G_SX, m] -= x
-                gsums[G_SY, m] -= y
-                gsums[G_SXX, m] -= x * x
-                gsums[G_SXY, m] -= x * y
-                gsums[G_SYY, m] -= y * y
+                x = float(r_leaving - origin)
+                _add_point(gsums, G_RECENT, m, x, gring[rpos, m] - gsums[G_YREF, m], -1.0)
         if best >= 0:
             if istate[i_def + m] == 0:
                 # an exactly constant estimate then gives exactly zero sums of y
                 gsums[G_YREF, m] = theta
             x = float(n - origin)
             y = theta - gsums[G_YREF, m]
-            gsums[G_SX, m] += x
-            gsums[G_SY, m] += y
-            gsums[G_SXX, m] += x * x
-            gsums[G_SXY, m] += x * y
-            gsums[G_SYY, m] += y * y
+            _add_point(gsums, 0, m, x, y, 1.0)
             istate[i_def + m] += 1
+            if recent > 0:
+                _add_point(gsums, G_RECENT, m, x, y, 1.0)
+                istate[i_rdef + m] += 1
             gdef[gpos, m] = 1
         else:
             gdef[gpos, m] = 0
@@ -522,25 +567,38 @@ def _strength_sample(
         significant = 0
         n_def = istate[i_def + m]
         if n_def >= 2 and n_def >= growth // 2:
-            sx = gsums[G_SX, m]
-            sy = gsums[G_SY, m]
-            # x are integers: n Sxx - Sx^2 is exact up to 2^53
-            sxx = (n_def * gsums[G_SXX, m] - sx * sx) / n_def
-            if sxx > 0.0:
-                sxy = gsums[G_SXY, m] - sx * sy / n_def
-                b = sxy / sxx
-                slope = b * per_hour
-                if n_def >= 3:
-                    syy = gsums[G_SYY, m] - sy * sy / n_def
-                    var = (syy - b * sxy) / (n_def - 2)
-                    if not var >= fparams[F_VAR_FLOOR]:
-                        var = fparams[F_VAR_FLOOR]
-                    c = span + 1.5 * span * (span - 1.0) / n_def
-                    if c > 1.5 * n_def:
-                        c = 1.5 * n_def
-                    se = np.sqrt(var * c / sxx) * per_hour
-                    if abs(slope) > z * se:
-                        significant = 1
+            floor = fparams[F_VAR_FLOOR]
+            b, se = _line_fit(gsums[G_SX, m], gsums[G_SY, m], gsums[G_SXX, m],
+                              gsums[G_SXY, m], gsums[G_SYY, m], n_def, span, floor)  # fmt: skip
+            slope = b * per_hour
+            if se == se and abs(b) > z * se:
+                significant = 1
+                # has the growth changed within the window? the recent part's slope
+                # against the slope before it, each with its own error
+                n_recent = istate[i_rdef + m]
+                n_before = n_def - n_recent
+                if (recent >= RECENT_MIN_SPANS * span and n_recent >= 3
+                        and n_recent >= recent // 2 and n_before >= 3
+                        and n_before >= (growth - recent) // 2):  # fmt: skip
+                    r0 = G_RECENT
+                    b_recent, se_recent = _line_fit(
+                        gsums[r0 + G_SX, m], gsums[r0 + G_SY, m], gsums[r0 + G_SXX, m],
+                        gsums[r0 + G_SXY, m], gsums[r0 + G_SYY, m], n_recent, span, floor,
+                    )  # fmt: skip
+                    b_before, se_before = _line_fit(
+                        gsums[G_SX, m] - gsums[r0 + G_SX, m],
+                        gsums[G_SY, m] - gsums[r0 + G_SY, m],
+                        gsums[G_SXX, m] - gsums[r0 + G_SXX, m],
+                        gsums[G_SXY, m] - gsums[r0 + G_SXY, m],
+                        gsums[G_SYY, m] - gsums[r0 + G_SYY, m],
+                        n_before, span, floor,
+                    )  # fmt: skip
+                    change = abs(b_recent - b_before)
+                    if change > z * np.sqrt(se_recent * se_recent + se_before * se_before):
+                        slope = b_recent * per_hour
+                        significant = 1 if abs(b_recent) > z * se_recent else 0
+            if significant and not abs(slope) >= fparams[F_MIN_GROWTH]:
+                significant = 0  # significant, but too slow to matter
 
         out_f[O_STRENGTH, row, m] = theta
         out_f[O_LOW, row, m] = low
@@ -754,6 +812,10 @@ class StrengthEstimator:
         Level of the interval, in (0, 1).
     growth_z : float, default 3.0
         The growth is significant when ``|slope| > growth_z * SE``.
+    min_growth_per_hour : float, default 0.0
+        Smallest growth reported as significant, in strength per hour (>= 0):
+        a precise estimate makes a drift of a few thousandths per hour
+        significant, which no operator needs to hear of.
     recompute_every : int, optional
         Running window sums (Neumaier-compensated) are recomputed exactly from
         the ring buffer every this many samples; default ``window_samples``.
@@ -800,6 +862,19 @@ class StrengthEstimator:
       fit then covers the samples since the last False one (at most
       ``growth_samples``), e.g. since the fault was detected, so that the step
       of theta_hat at an abrupt fault's onset does not read as growth.
+    - Change of growth: where the whole window's slope is significant, the
+      slope over its recent part (the last ``growth_samples // 2`` samples,
+      when they span at least four estimation windows: four independent
+      estimates) is compared with the slope over the rest, each with its standard error
+      (below). When they differ by more than ``growth_z`` times their
+      combined error, the growth has changed within the window (a ramp that
+      stopped, or started), and the growth is the recent slope, significant
+      when it is by itself; otherwise the window's slope is the growth. A
+      straight line through a ramp and the hold after it keeps climbing for a
+      whole window; the recent part's slope does not. (Asking the recent part
+      to show growth by itself would end the report sooner after a ramp, but
+      would miss slow ramps, whose recent half is too short to be significant.)
+      A growth below ``min_growth_per_hour`` is never significant.
 
     Standard error of the growth. The fit's residual variance is
     s^2 = (S_yy - S_xy^2 / S_xx) / (n - 2) over the n estimates of the growth
@@ -834,6 +909,7 @@ class StrengthEstimator:
         dt=1.0,
         confidence=0.95,
         growth_z=3.0,
+        min_growth_per_hour=0.0,
         recompute_every=None,
     ):
         what = "a strictly increasing 1-D array of G >= 1 finite strengths in [0, 1]"
@@ -873,6 +949,11 @@ class StrengthEstimator:
             raise ValueError(f"parameter 'confidence' must be a real in (0, 1); got {confidence!r}")
         if not (_is_real(growth_z) and growth_z > 0):
             raise ValueError(f"parameter 'growth_z' must be a finite real > 0; got {growth_z!r}")
+        if not (_is_real(min_growth_per_hour) and min_growth_per_hour >= 0):
+            raise ValueError(
+                "parameter 'min_growth_per_hour' must be a finite real >= 0 (strength per "
+                f"hour); got {min_growth_per_hour!r}"
+            )
         if recompute_every is not None and not (_is_int(recompute_every) and recompute_every >= 1):
             raise ValueError(
                 f"parameter 'recompute_every' must be None or an int >= 1; got {recompute_every!r}"
@@ -887,6 +968,7 @@ class StrengthEstimator:
         self.dt = float(dt)
         self.confidence = float(confidence)
         self.growth_z = float(growth_z)
+        self.min_growth_per_hour = float(min_growth_per_hour)
         self.recompute_every = None if recompute_every is None else int(recompute_every)
         self.quantile = float(chi2.ppf(self.confidence, 1))
         self._graded_i = self.graded.astype(np.int64)
@@ -900,6 +982,7 @@ class StrengthEstimator:
         self._fparams[F_QUANTILE] = self.quantile
         self._fparams[F_GROWTH_Z] = self.growth_z
         self._fparams[F_VAR_FLOOR] = (VAR_FLOOR_RELATIVE * self.grid[-1]) ** 2
+        self._fparams[F_MIN_GROWTH] = self.min_growth_per_hour
 
     @property
     def n_models(self):
