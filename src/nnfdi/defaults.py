@@ -37,6 +37,7 @@ __all__ = [
     "EXCITATIONS",
     "FLOW_FROM_POSITION",
     "FRACTIONS",
+    "GROWTH_WINDOW_S",
     "HIDDEN_LAYER_SIZES",
     "INPUT_LAGS",
     "MIN_GROWTH_PER_HOUR",
@@ -51,6 +52,7 @@ __all__ = [
     "REFERENCE_RECORDS",
     "SEPARATE_OUTPUTS",
     "STRENGTH_SPLIT",
+    "STRENGTH_WINDOW_S",
     "THRESHOLD_KAPPA",
 ]
 
@@ -103,6 +105,11 @@ THRESHOLD_KAPPA = 10.0
 DETECTION_CONFIRMATION = 2
 #: Window T [s] of the cumulative residuals of the decision.
 DEFAULT_WINDOW_S = 50.0
+#: Window [s] of each faulty model's strength estimate when the decision window is unlimited
+#: or 0 (otherwise the decision window).
+STRENGTH_WINDOW_S = 50.0
+#: Window [s] of the straight-line fit of the strength estimates that gives a fault's growth.
+GROWTH_WINDOW_S = 1800.0
 #: Smallest growth of a fault's size that the diagnosis reports, in strength per hour. A
 #: precise size estimate makes a drift of a few thousandths per hour statistically
 #: significant; at 0.01 per hour a fault takes four days to grow from nothing to full

@@ -16,7 +16,9 @@ from nnfdi.defaults import (
     DEFAULT_SCHEME,
     DEFAULT_WINDOW_S,
     DETECTION_CONFIRMATION,
+    GROWTH_WINDOW_S,
     MIN_GROWTH_PER_HOUR,
+    STRENGTH_WINDOW_S,
 )
 
 from . import _kernels as K
@@ -42,10 +44,6 @@ SCHEMES = {
     "single-stage": K.SCHEME_SINGLE_STAGE,
     "combined": K.SCHEME_COMBINED,
 }
-#: Estimation window of the strengths (s) when the decision window is unlimited or 0.
-DEFAULT_STRENGTH_WINDOW = 50.0
-#: Window of the growth fit of the strength estimates (s).
-DEFAULT_GROWTH_WINDOW = 1800.0
 
 
 def _read_aged_thresholds(bank, n_outputs):
@@ -368,7 +366,7 @@ class _Plan:
             scale = np.ones(self.n_outputs)
         else:
             scale = np.asarray(detector.sigma_, dtype=np.float64)
-        window_s = own_window(d.strength_window, self.window, DEFAULT_STRENGTH_WINDOW)
+        window_s = own_window(d.strength_window, self.window, STRENGTH_WINDOW_S)
         self.strength_window = window_s
         self.growth_window = float(d.growth_window)
         section = (getattr(bank, "calibration", None) or {}).get("fdi", {})
@@ -1010,7 +1008,7 @@ class Diagnoser:
         range_tolerance=0.0,
         mode=None,
         strength_window=None,
-        growth_window=DEFAULT_GROWTH_WINDOW,
+        growth_window=GROWTH_WINDOW_S,
         min_growth_per_hour=MIN_GROWTH_PER_HOUR,
         refill_samples=None,
         frozen_limits=None,
