@@ -38,7 +38,7 @@ import numpy as np
 import pandas as pd
 
 from nnfdi.damadics import FaultProfile, simulate
-from nnfdi.fdi import Diagnoser
+from nnfdi.defaults import GROWTH_WINDOW_S
 from nnfdi.nn import ModelBank
 from nnfdi.workflows import diagnose_record
 
@@ -63,7 +63,7 @@ def _run(bank_path, fault, strength, ramp_s, seed):
         rate = strength / ramp_s * 3600.0
         growing = reported & (t >= ONSET_S) & (t < end)
         row["first_s"] = float(t[reported][0] - ONSET_S) if reported.any() else np.nan
-        window = Diagnoser(bank).growth_window
+        window = GROWTH_WINDOW_S  # the diagnosis's default growth window
         late = (t >= ONSET_S + window) & (t < end)
         row["ramp_share"] = float(reported[late].mean()) if late.any() else np.nan
         row["rate_error"] = (
