@@ -43,7 +43,8 @@ def _backend(kind: str):
 
     ``daskN`` is the LocalCluster a user gets (:func:`nnfdi.campaign.open_client`, with its
     dashboard and its start method); ``daskN-spawn`` the same with spawned workers, Dask's
-    default start method.
+    default start method; ``daskN-daskdefaults`` the same with Dask's own bookkeeping
+    intervals (``nnfdi.campaign.BOOKKEEPING``) instead of nnfdi's.
     """
     if kind == "here":
         return None, 1, lambda: None
@@ -51,9 +52,15 @@ def _backend(kind: str):
         return None, 2, lambda: None
     from nnfdi.campaign import open_client
 
-    workers, _, method = kind.removeprefix("dask").partition("-")
-    if method:
-        os.environ["DASK_DISTRIBUTED__WORKER__MULTIPROCESSING_METHOD"] = method
+    workers, _, variant = kind.removeprefix("dask").partition("-")
+    if variant == "daskdefaults":
+        # Dask's own bookkeeping intervals, which nnfdi's LocalCluster would otherwise relax
+        from nnfdi.campaign import BOOKKEEPING
+
+        for key, (default, _ours) in BOOKKEEPING.items():
+            os.environ["DASK_" + key.upper().replace(".", "__").replace("-", "_")] = default
+    elif variant:
+        os.environ["DASK_DISTRIBUTED__WORKER__MULTIPROCESSING_METHOD"] = variant
     stack = contextlib.ExitStack()
     client = stack.enter_context(open_client(int(workers), "local", announce=lambda line: None))
     return client, int(workers), stack.close
@@ -274,6 +281,8 @@ NAMES = {
     "dask1-spawn": "1 worker, spawned",
     "dask2-spawn": "2 workers, spawned",
     "dask2-fork": "2 workers, forked",
+    "dask1-daskdefaults": "1 worker, Dask's bookkeeping",
+    "dask2-daskdefaults": "2 workers, Dask's bookkeeping",
 }
 
 

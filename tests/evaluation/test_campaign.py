@@ -508,6 +508,44 @@ def test_local_workers_are_forked_on_linux_unless_the_user_sets_a_method(client,
     assert set(client.run(opened_by).values()) == {os.getpid()}
 
 
+def bookkeeping_intervals():
+    """A worker's configured bookkeeping intervals (runs on the workers)."""
+    import dask
+
+    from nnfdi.campaign import BOOKKEEPING
+
+    return {key: dask.config.get(key) for key in BOOKKEEPING}
+
+
+def tick_milliseconds(dask_scheduler=None, dask_worker=None):
+    """The period of a server's event-loop tick (runs on the scheduler or a worker)."""
+    server = dask_scheduler if dask_scheduler is not None else dask_worker
+    return server.periodic_callbacks["tick"].callback_time
+
+
+def test_the_local_cluster_relaxes_dasks_bookkeeping_unless_the_user_set_it(client, monkeypatch):
+    import dask
+
+    from nnfdi.campaign import BOOKKEEPING
+    from nnfdi.campaign._runner import _bookkeeping
+
+    relaxed = _bookkeeping()  # every interval, unless this machine's Dask configuration sets one
+    for seen in client.run(bookkeeping_intervals).values():
+        assert {key: seen[key] for key in relaxed} == relaxed
+    # the servers read the intervals as they started: the scheduler and the workers tick at 1 s
+    tick = "distributed.admin.tick.interval"
+    if tick in relaxed:
+        assert client.run_on_scheduler(tick_milliseconds) == 1000
+        assert set(client.run(tick_milliseconds).values()) == {1000}
+    # this process's configuration is left as it was
+    here = bookkeeping_intervals()
+    assert {key: here[key] for key in relaxed} == {key: BOOKKEEPING[key][0] for key in relaxed}
+    with dask.config.set({tick: "50ms"}):
+        assert set(_bookkeeping()) == set(relaxed) - {tick}
+    monkeypatch.setenv("DASK_DISTRIBUTED__WORKER__MEMORY__MONITOR_INTERVAL", "100ms")
+    assert "distributed.worker.memory.monitor-interval" not in _bookkeeping()
+
+
 # --------------------------------------------------------------------------- reproduction
 @pytest.mark.slow
 def test_a_reproduction_on_a_local_cluster_matches_the_pool(tmp_path):

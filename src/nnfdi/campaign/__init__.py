@@ -40,6 +40,7 @@ from ._cache import ResultCache, code_version
 from ._plain import PlainDataError
 from ._records import read_record, record_url, simulate_record, simulate_records, write_record
 from ._runner import (
+    BOOKKEEPING,
     IN_PROCESS,
     LOCAL,
     CampaignError,
@@ -52,6 +53,7 @@ from ._runner import (
 )
 
 __all__ = [
+    "BOOKKEEPING",
     "IN_PROCESS",
     "LOCAL",
     "BanksResult",

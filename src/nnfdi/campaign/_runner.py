@@ -19,6 +19,7 @@ from ._cache import ResultCache, code_version
 from ._plain import check_function, check_plain, describe, fingerprint, function_name
 
 __all__ = [
+    "BOOKKEEPING",
     "CampaignError",
     "CampaignResult",
     "LOCAL",
@@ -332,6 +333,13 @@ def open_client(
     method set in Dask's configuration or in
     ``DASK_DISTRIBUTED__WORKER__MULTIPROCESSING_METHOD``, keep Dask's own.
 
+    A local cluster also runs its bookkeeping less often than Dask's defaults
+    (:data:`BOOKKEEPING`: event-loop ticks every 1 s, the workers' profilers every
+    100 ms, the memory monitors every 1 s, the system monitors every 2 s), since a
+    campaign's tasks are seconds of compiled kernels; an interval set in Dask's
+    configuration or environment is kept. A cluster of the user's own is used as
+    it is configured.
+
     Raises
     ------
     CampaignError
@@ -355,14 +363,16 @@ def open_client(
         n = int(jobs)
         # failures are reported with their settings, so the cluster's own logs stay silent
         common = {"dashboard_address": ":0", "silence_logs": logging.CRITICAL}
-        if processes:
-            # the method only for starting these workers: the user's configuration is kept
-            with dask.config.set({"distributed.worker.multiprocessing-method": _start_method()}):
+        # for this cluster only (its servers read the intervals as they start, and its workers
+        # take this configuration, forked or spawned): the user's configuration is kept
+        started = {**_bookkeeping(), "distributed.worker.multiprocessing-method": _start_method()}
+        with dask.config.set(started):
+            if processes:
                 cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, **common)
-            what = f"{n} workers"
-        else:
-            cluster = LocalCluster(n_workers=1, threads_per_worker=n, processes=False, **common)
-            what = f"1 worker of {n} threads in this process"
+                what = f"{n} workers"
+            else:
+                cluster = LocalCluster(n_workers=1, threads_per_worker=n, processes=False, **common)
+                what = f"1 worker of {n} threads in this process"
         with cluster, Client(cluster) as client:
             announce(f"Dask LocalCluster of {what}; {_dashboard_text(client)}")
             yield client
@@ -379,6 +389,36 @@ def open_client(
         yield client
     finally:
         client.close()
+
+
+#: Dask's bookkeeping intervals on the LocalCluster that nnfdi starts: (Dask's default, ours).
+#: Dask's defaults suit tasks of milliseconds. A campaign's tasks are seconds to minutes of
+#: compiled kernels, and an idle LocalCluster of 2 workers with Dask's defaults takes about
+#: 30 % of one core (its event loops' ticks every 20 ms, the workers' profilers sampling every
+#: 10 ms, the memory monitors every 100 ms), which on 2 cores is taken from the workers.
+#: The measurements are in docs/campaigns.md.
+BOOKKEEPING = {
+    "distributed.admin.tick.interval": ("20ms", "1s"),
+    "distributed.worker.profile.interval": ("10ms", "100ms"),
+    "distributed.worker.memory.monitor-interval": ("100ms", "1s"),
+    "distributed.admin.system-monitor.interval": ("500ms", "2s"),
+}
+
+
+def _bookkeeping() -> dict[str, str]:
+    """The intervals of :data:`BOOKKEEPING` that nnfdi sets on its own LocalCluster.
+
+    An interval that the user has set (Dask's configuration holds another value than Dask's
+    default, or its ``DASK_...`` environment variable is set) is left as it is.
+    """
+    import dask
+
+    chosen = {}
+    for key, (default, ours) in BOOKKEEPING.items():
+        variable = "DASK_" + key.upper().replace(".", "__").replace("-", "_")
+        if variable not in os.environ and dask.config.get(key, default) == default:
+            chosen[key] = ours
+    return chosen
 
 
 def _start_method() -> str:
