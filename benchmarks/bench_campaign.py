@@ -56,9 +56,10 @@ def _backend(kind: str):
     if variant == "daskdefaults":
         # Dask's own bookkeeping intervals, which nnfdi's LocalCluster would otherwise relax
         from nnfdi.campaign import BOOKKEEPING
+        from nnfdi.campaign._runner import dask_variable
 
         for key, (default, _ours) in BOOKKEEPING.items():
-            os.environ["DASK_" + key.upper().replace(".", "__").replace("-", "_")] = default
+            os.environ[dask_variable(key)] = default
     elif variant:
         os.environ["DASK_DISTRIBUTED__WORKER__MULTIPROCESSING_METHOD"] = variant
     stack = contextlib.ExitStack()

@@ -415,10 +415,15 @@ def _bookkeeping() -> dict[str, str]:
 
     chosen = {}
     for key, (default, ours) in BOOKKEEPING.items():
-        variable = "DASK_" + key.upper().replace(".", "__").replace("-", "_")
-        if variable not in os.environ and dask.config.get(key, default) == default:
+        if dask_variable(key) not in os.environ and dask.config.get(key, default) == default:
             chosen[key] = ours
     return chosen
+
+
+def dask_variable(key: str) -> str:
+    """The environment variable of a Dask setting (``distributed.admin.tick.interval`` ->
+    ``DASK_DISTRIBUTED__ADMIN__TICK__INTERVAL``)."""
+    return "DASK_" + key.upper().replace(".", "__").replace("-", "_")
 
 
 def _start_method() -> str:
