@@ -43,14 +43,22 @@ from nnfdi.defaults import DEFAULT_SCHEME, DEFAULT_START_S, DEFAULT_WINDOW_S
 @handle_errors
 def calibrate(
     bank: Annotated[Path, typer.Option("--bank", "-b", help="Bank directory (updated in place).")],
-    kappa: Annotated[float, typer.Option("--kappa", help="Thresholds S = kappa * sigma.")] = 10.0,
+    kappa: Annotated[
+        float, typer.Option("--kappa", help="Thresholds S = kappa * sigma.")
+    ] = D.THRESHOLD_KAPPA,
     data: Annotated[
         Path | None,
         typer.Option("--data", "-d", help="Folder of records instead of simulating (fN columns)."),
     ] = None,
     seed: SeedOpt = 0,
     jobs: Annotated[
-        int | None, typer.Option("--jobs", "-j", help="Simulation threads.", min=1)
+        int | None,
+        typer.Option(
+            "--jobs",
+            "-j",
+            help="Threads that simulate and diagnose the records [all cores].",
+            min=1,
+        ),
     ] = None,
     mapping: MappingOpt = None,
     holdout: Annotated[

@@ -34,7 +34,7 @@ from nnfdi.defaults import DEFAULT_START_S, DETECTION_CONFIRMATION, THRESHOLD_KA
 from ._detection import ThresholdDetector
 from ._envelope import TrainingEnvelope
 from ._quality import learn_frozen_limits
-from ._records import compute_residuals
+from ._records import compute_residuals, map_records
 from ._signatures import SignatureTable
 from .base import (
     CALIBRATION_FORMAT,
@@ -50,7 +50,7 @@ __all__ = ["calibrate", "CalibrationSummary", "write_calibration", "read_calibra
 
 
 def _learn_tolerances(bank, free, faulty, window, margin, strength_runs, frozen_signals,
-                      confirmation):  # fmt: skip
+                      confirmation, n_jobs=None):  # fmt: skip
     """The learnt parts of the decision beyond thresholds and signatures (``_tuning``)."""
     from ._tuning import (
         INTERVAL_QUANTILE,
@@ -66,7 +66,7 @@ def _learn_tolerances(bank, free, faulty, window, margin, strength_runs, frozen_
     columns = record_columns(bank_outputs(bank))[1:]
     limits = learn_frozen_limits(free, columns) if frozen_signals else [0] * len(columns)
     section["frozen_limits"] = dict(zip(columns, limits, strict=True))
-    ratio = learn_single_stage_ratio(bank, free, window=window, margin=margin)
+    ratio = learn_single_stage_ratio(bank, free, window=window, margin=margin, n_jobs=n_jobs)
     if ratio is not None:
         section["single_stage_ratio"] = ratio
         section["single_stage_window_s"] = float(window)
@@ -75,12 +75,13 @@ def _learn_tolerances(bank, free, faulty, window, margin, strength_runs, frozen_
         # their calibration runs at other strengths are not theirs to fit
         runs = [(label, rec, onset) for label, runs_ in faulty.items() for rec, onset in runs_]
         section["outlier_tolerance"] = learn_outlier_tolerance(
-            bank, runs, window=window, confirmation=confirmation
+            bank, runs, window=window, confirmation=confirmation, n_jobs=n_jobs
         )
     if strength_runs:
         # one diagnosis of the runs of known strength serves both (detection does not
         # depend on the interval scale)
-        diagnosed = _constant_runs(bank, strength_runs, window, DEFAULT_START_S, confirmation)
+        diagnosed = _constant_runs(bank, strength_runs, window, DEFAULT_START_S, confirmation,
+                                   n_jobs)  # fmt: skip
         if getattr(bank, "strength_grid", None) is not None:
             section["strength_interval_scale"] = _interval_scale_from(diagnosed, INTERVAL_QUANTILE)
         section["detection_limits"] = _detection_limits_from(diagnosed)
@@ -272,6 +273,7 @@ def calibrate(
     strength_runs=None,
     frozen_signals=True,
     envelope_records=None,
+    n_jobs=None,
 ):
     """Learn thresholds, the signature table and the decision's tolerances into the bank.
 
@@ -324,6 +326,10 @@ def calibrate(
         records and the fault-free ones), for the training envelope
         (:class:`~nnfdi.fdi.TrainingEnvelope`); default ``fault_free_records``.
         The signals a faulty run moves out of it are left out of it.
+    n_jobs : int or None, default None
+        Threads of this process that compute the records' residuals and run
+        the learners' diagnoses side by side (the kernels release the GIL);
+        None or 1: one record after the other. The result is the same.
 
     Returns
     -------
@@ -338,31 +344,32 @@ def calibrate(
             f"faulty runs for {unknown}, which are not faulty models of the bank ({labels[1:]})"
         )
     outputs = bank_outputs(bank)
-    r0_free = []
-    for record in fault_free_records:
-        _, residuals = compute_residuals(bank, record, dt, mode, fill_gaps, range_tolerance)
-        r0_free.append(residuals[:, 0, :])
+
+    def own_residuals(record):
+        """NNFM(0)'s residuals and the time of a record (computed in a thread)."""
+        prepared, residuals = compute_residuals(bank, record, dt, mode, fill_gaps, range_tolerance)
+        return prepared.frame["t"].to_numpy(), residuals[:, 0, :]
+
+    r0_free = [r0 for _, r0 in map_records(own_residuals, fault_free_records, n_jobs)]
     detector = ThresholdDetector(kappa=kappa, confirmation=confirmation, outputs=outputs)
     detector.fit(r0_free)
     aged = _aged_thresholds(bank, fault_free_records, detector, dt, mode, fill_gaps,
-                            range_tolerance)  # fmt: skip
+                            range_tolerance, n_jobs)  # fmt: skip
     alarms = sum(int(detector.detect(r).alarm[np.isfinite(r).all(axis=1)].sum()) for r in r0_free)
+    faulty_runs = [record for fault_runs in faulty_records.values() for record, _ in fault_runs]
+    computed = iter(map_records(own_residuals, faulty_runs, n_jobs))
     runs = {}
     rows = []
     for label, fault_runs in faulty_records.items():
         runs[label] = []
-        for j, (record, onset_time) in enumerate(fault_runs):
-            prepared, residuals = compute_residuals(
-                bank, record, dt, mode, fill_gaps, range_tolerance
-            )
-            t = prepared.frame["t"].to_numpy()
+        for j, (_, onset_time) in enumerate(fault_runs):
+            t, r0 = next(computed)
             after = np.flatnonzero(t >= float(onset_time) - 1e-9 * dt)
             if len(after) == 0:
                 raise ValueError(
                     f"onset {onset_time} s of run {j} of {label!r} is after the record's end"
                 )
             onset = int(after[0])
-            r0 = residuals[:, 0, :]
             runs[label].append((r0, onset))
             detection = detector.detect(r0[onset:], timepts=t[onset:])
             rows.append(
@@ -392,7 +399,7 @@ def calibrate(
             section["envelope"] = envelope.to_dict()
         _learn_tolerances(
             bank, fault_free_records, faulty_records, window, single_stage_margin, strength_runs,
-            frozen_signals, confirmation,
+            frozen_signals, confirmation, n_jobs,
         )  # fmt: skip
     return CalibrationSummary(
         thresholds=detector,
@@ -416,7 +423,7 @@ def calibrate(
 AGED_THRESHOLDS_KEY = "aged_thresholds"
 
 
-def _aged_thresholds(bank, records, detector, dt, mode, fill_gaps, range_tolerance):
+def _aged_thresholds(bank, records, detector, dt, mode, fill_gaps, range_tolerance, n_jobs=None):
     """The thresholds of a bank's age-aware NNFM(0) from its handover on, or None.
 
     The age-aware model at age 0 on the fault-free records, the young plant: its own
@@ -430,8 +437,11 @@ def _aged_thresholds(bank, records, detector, dt, mode, fill_gaps, range_toleran
     own = bank.models[bank.index_of(0)]
     alone = ModelBank([replace(own, model=ageing.at_strength(0.0))],
                       residual_mode=bank.residual_mode)  # fmt: skip
-    r0 = [compute_residuals(alone, record, dt, mode, fill_gaps, range_tolerance)[1][:, 0, :]
-          for record in records]  # fmt: skip
+
+    def own_residuals(record):
+        return compute_residuals(alone, record, dt, mode, fill_gaps, range_tolerance)[1][:, 0, :]
+
+    r0 = map_records(own_residuals, records, n_jobs)
     aged = ThresholdDetector(kappa=detector.kappa, confirmation=detector.confirmation,
                              outputs=detector.outputs)  # fmt: skip
     return aged.fit(r0)

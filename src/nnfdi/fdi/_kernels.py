@@ -483,7 +483,7 @@ def _diagnose_sample(
     istate[S_N] = n + 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _diagnose_record(
     residuals,
     thresholds,

@@ -36,7 +36,7 @@ from .base import (
     record_columns,
 )
 
-__all__ = ["PreparedRecord", "prepare_record", "SampleReader", "HOLD_START"]
+__all__ = ["PreparedRecord", "prepare_record", "SampleReader", "HOLD_START", "map_records"]
 
 #: Value given to the models for a column that has not had a valid value yet.
 HOLD_START = 0.5
@@ -427,3 +427,42 @@ def compute_residuals(
         )
     residuals[prepared.missing] = np.nan
     return prepared, residuals
+
+
+def map_records(function, items, n_jobs=None):
+    """``[function(item) for item in items]``, on ``n_jobs`` threads of this process.
+
+    Calibration diagnoses many records one by one; their time goes to the
+    record-level kernels (the bank's estimates, the strength estimate, the
+    decision), which release the GIL, so records in threads run side by side
+    without a process or a copy of the bank each.
+
+    Parameters
+    ----------
+    function : callable
+        Called with one item; it must not change state that other items read.
+    items : iterable
+    n_jobs : int or None, default None
+        Threads; None or 1: in the calling thread, one item after the other.
+
+    Returns
+    -------
+    list
+        In the order of ``items``, the same for every ``n_jobs``.
+
+    Notes
+    -----
+    Warnings raised in the threads follow the calling thread's filters: set
+    them (``warnings.catch_warnings``) around the whole call, not in
+    ``function``, since the filters are global to the process.
+    """
+    items = list(items)
+    n = 1 if n_jobs is None else int(n_jobs)
+    if n < 1:
+        raise ValueError(f"n_jobs must be None or an int >= 1, got {n_jobs!r}")
+    if n == 1 or len(items) < 2:
+        return [function(item) for item in items]
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=min(n, len(items))) as pool:
+        return list(pool.map(function, items))

@@ -613,7 +613,7 @@ def _strength_sample(
     istate[S_N] = n + 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _strength_record(
     residuals,
     grid,

@@ -18,6 +18,7 @@ from nnfdi.defaults import DEFAULT_START_S, DETECTION_CONFIRMATION
 
 from ._calibration import read_calibration
 from ._diagnoser import Diagnoser
+from ._records import map_records
 
 #: Share of the calibration runs of known strength that the widened strength intervals cover.
 INTERVAL_QUANTILE = 0.9
@@ -30,8 +31,8 @@ __all__ = [
 ]
 
 
-def learn_single_stage_ratio(bank, fault_free_records, window: float = 50.0,
-                             margin: float = 1.5) -> float | None:  # fmt: skip
+def learn_single_stage_ratio(bank, fault_free_records, window: float = 50.0, margin: float = 1.5,
+                             n_jobs: int | None = None) -> float | None:  # fmt: skip
     """Detection ratio of the single-stage test, learnt on fault-free records.
 
     The single-stage test detects when some P_j of the undetectable group
@@ -41,50 +42,67 @@ def learn_single_stage_ratio(bank, fault_free_records, window: float = 50.0,
     the largest P_j / P_0 seen over the fault-free records once the window is
     full (and at least 1, the paper's rule).
 
+    Parameters
+    ----------
+    bank : ModelBank
+        Bank with thresholds and signatures.
+    fault_free_records : list of DataFrame
+    window, margin : float
+        Window T of the diagnosis [s], and the margin over the largest ratio seen.
+    n_jobs : int or None
+        Threads that diagnose the records side by side (``map_records``).
+
     Returns
     -------
     float or None
         None when the bank has no single-stage faults.
     """
     diagnoser = Diagnoser(bank, window=window, scheme="single-stage", single_stage_ratio=1e300)
-    worst = 0.0
-    for record in fault_free_records:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            result = diagnoser.run(record)
-        table = result.table
+
+    def largest_ratio(record) -> float:
+        table = diagnoser.run(record).table
         cols = [c for c in table.columns if c.startswith("P_") and c != "P_fault-free"]
         p = table[cols].to_numpy(dtype=float)
         p0 = table["P_fault-free"].to_numpy(dtype=float)
         usable = np.isfinite(p0) & (p0 > 0)
         usable[: int(round(window)) + 1] = False  # the window is not yet full
         if not usable.any() or not np.isfinite(p[usable]).any():
-            continue
-        worst = max(worst, float(np.nanmax(p[usable] / p0[usable, None])))
+            return 0.0
+        return float(np.nanmax(p[usable] / p0[usable, None]))
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        worst = max(map_records(largest_ratio, fault_free_records, n_jobs), default=0.0)
     if worst == 0.0:
         return None
     return max(1.0, margin * worst)
 
 
-def _own_model_runs(diagnoser, runs, start_s):
-    """Diagnose calibration runs: ``(index of the run's fault model, third item, result)``.
+def _own_model_runs(diagnoser, runs, start_s, n_jobs=None, keep=None):
+    """Diagnose calibration runs: ``(index of the run's fault model, third item, kept)``.
 
     ``runs`` holds ``(fault label, record, x)``; faults without a model are
-    skipped and samples before ``start_s`` left out.
+    skipped and samples before ``start_s`` left out. ``kept`` is the
+    diagnosis result, or ``keep(index, result)`` (computed in the run's
+    thread, so that only what is needed stays in memory). The runs are
+    diagnosed on ``n_jobs`` threads (``map_records``), in order.
     """
     labels = list(diagnoser.bank.fault_labels)
-    for label, record, x in runs:
-        if label not in labels:
-            continue
-        part = record[record["t"].to_numpy(dtype=float) >= start_s]
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            yield labels.index(label), x, diagnoser.run(part)
+    kept = [(labels.index(label), record, x) for label, record, x in runs if label in labels]
+
+    def diagnose(item):
+        m, record, x = item
+        result = diagnoser.run(record[record["t"].to_numpy(dtype=float) >= start_s])
+        return m, x, (result if keep is None else keep(m, result))
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return map_records(diagnose, kept, n_jobs)
 
 
 def learn_outlier_tolerance(bank, runs, window: float = 50.0, quantile: float = 0.9,
-                            start_s: float = 20.0,
-                            confirmation: int = DETECTION_CONFIRMATION) -> int:  # fmt: skip
+                            start_s: float = 20.0, confirmation: int = DETECTION_CONFIRMATION,
+                            n_jobs: int | None = None) -> int:  # fmt: skip
     """Outlaw points a fault's own model may show before threshold isolation drops it.
 
     On each faulty calibration run that the thresholds detect, the samples
@@ -104,6 +122,8 @@ def learn_outlier_tolerance(bank, runs, window: float = 50.0, quantile: float = 
         never eliminated, samples left out at the start [s].
     confirmation : int
         The diagnosis' detection confirmation (``Diagnoser``).
+    n_jobs : int or None
+        Threads that diagnose the runs side by side (``map_records``).
 
     Returns
     -------
@@ -112,13 +132,16 @@ def learn_outlier_tolerance(bank, runs, window: float = 50.0, quantile: float = 
     detector = read_calibration(bank)[0]
     diagnoser = Diagnoser(bank, window=window, scheme="hierarchical", outlier_tolerance=0,
                           confirmation=confirmation)  # fmt: skip
-    counts = []
-    for m, _, result in _own_model_runs(diagnoser, runs, start_s):
+
+    def outlaw_points(m, result) -> int | None:
         after = np.isfinite(result.tau) & (result.timepts >= result.tau)
         if not after.any():
-            continue
+            return None  # not detected: no count
         r = np.abs(result.residuals[after, m, :])
-        counts.append(int(np.sum(np.any(r > detector.thresholds_, axis=1))))
+        return int(np.sum(np.any(r > detector.thresholds_, axis=1)))
+
+    diagnosed = _own_model_runs(diagnoser, runs, start_s, n_jobs, keep=outlaw_points)
+    counts = [count for _, _, count in diagnosed if count is not None]
     if not counts:
         return 0
     return int(math.ceil(np.quantile(counts, quantile)))
@@ -126,7 +149,8 @@ def learn_outlier_tolerance(bank, runs, window: float = 50.0, quantile: float = 
 
 def learn_interval_scale(bank, runs, window: float = 50.0, quantile: float = INTERVAL_QUANTILE,
                          start_s: float = DEFAULT_START_S,
-                         confirmation: int = DETECTION_CONFIRMATION) -> float:  # fmt: skip
+                         confirmation: int = DETECTION_CONFIRMATION,
+                         n_jobs: int | None = None) -> float:  # fmt: skip
     """Factor that widens the strength intervals to cover the models' own errors.
 
     The estimator's interval reflects the sensor noise alone; a faulty model's
@@ -150,15 +174,18 @@ def learn_interval_scale(bank, runs, window: float = 50.0, quantile: float = INT
         Samples before this time are left out.
     confirmation : int
         The diagnosis' detection confirmation (``Diagnoser``).
+    n_jobs : int or None
+        Threads that diagnose the runs side by side (``map_records``).
 
     Returns
     -------
     float
     """
-    return _interval_scale_from(_constant_runs(bank, runs, window, start_s, confirmation), quantile)
+    diagnosed = _constant_runs(bank, runs, window, start_s, confirmation, n_jobs)
+    return _interval_scale_from(diagnosed, quantile)
 
 
-def _constant_runs(bank, runs, window, start_s, confirmation):
+def _constant_runs(bank, runs, window, start_s, confirmation, n_jobs=None):
     """Diagnose runs of constant strength: ``(label, model index, strength, onset, result)``.
 
     The onset is a run's fourth item, else the first sample where the record's
@@ -170,7 +197,7 @@ def _constant_runs(bank, runs, window, start_s, confirmation):
     out = []
     three = [run[:3] for run in runs]
     for run, (m, strength, result) in zip(
-        runs, _own_model_runs(diagnoser, three, start_s), strict=True
+        runs, _own_model_runs(diagnoser, three, start_s, n_jobs), strict=True
     ):
         label, record = run[0], run[1]
         onset = -math.inf
@@ -203,7 +230,8 @@ def _interval_scale_from(diagnosed, quantile):
 
 
 def learn_detection_limits(bank, runs, window: float = 50.0, start_s: float = DEFAULT_START_S,
-                           confirmation: int = DETECTION_CONFIRMATION) -> dict:  # fmt: skip
+                           confirmation: int = DETECTION_CONFIRMATION,
+                           n_jobs: int | None = None) -> dict:  # fmt: skip
     """Each fault's detection limit: the smallest calibrated strength from which it is detected.
 
     On calibration runs of known constant strength, a fault is detected in a
@@ -221,7 +249,7 @@ def learn_detection_limits(bank, runs, window: float = 50.0, start_s: float = DE
         Fault label, record, its constant strength and its onset [s]; without
         the onset, the record's column of the fault (as the simulator writes
         it) gives it.
-    window, start_s, confirmation :
+    window, start_s, confirmation, n_jobs :
         As :func:`learn_interval_scale`.
 
     Returns
@@ -230,7 +258,7 @@ def learn_detection_limits(bank, runs, window: float = 50.0, start_s: float = DE
         ``{"limits": {label: strength or None}, "runs": {label: [[strength,
         detected], ...]}}``, strengths in increasing order, detected 0 or 1.
     """
-    return _detection_limits_from(_constant_runs(bank, runs, window, start_s, confirmation))
+    return _detection_limits_from(_constant_runs(bank, runs, window, start_s, confirmation, n_jobs))
 
 
 def _detection_limits_from(diagnosed):

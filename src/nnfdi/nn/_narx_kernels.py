@@ -321,7 +321,7 @@ def _bank_sample(u, y, out, fc, ic, st, active, parallel, V, a, b, work):
             st[q] = u[q]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def _narx_run(U, Y, out, fc, ic, state, count, parallel, free_from):
     """Estimates of a bank over a block of steps of several streams.
 

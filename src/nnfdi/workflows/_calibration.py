@@ -8,6 +8,7 @@ training envelope).
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -136,7 +137,9 @@ def calibrate_damadics_bank(
         column) for the signatures. A :class:`~nnfdi.nn.ComposedBank` needs it
         and takes fault-free records only (:func:`calibrate_plant_bank`).
     jobs : int, optional
-        Simulation threads (default all cores).
+        Simulation threads (default all cores), and the threads of this process
+        that diagnose the calibration records (those of a ComposedBank are
+        diagnosed one by one).
     progress : callable, optional
         ``progress(done, total)`` while simulating.
     holdout, synthetic_strengths
@@ -230,6 +233,8 @@ def calibrate_damadics_bank(
         strength_runs=constant if data is None else None,
         # a noise-free simulation holds a blocked rod's X exactly: no signal is frozen there
         frozen_signals=noise if data is None else True,
+        # the records are diagnosed in threads of this process, whatever runs the simulations
+        n_jobs=(os.cpu_count() or 1) if jobs is None else int(jobs),
     )  # fmt: skip
     bank.calibration["settings"] = {
         "kappa": settings.kappa,
@@ -245,7 +250,8 @@ def calibrate_damadics_bank(
     return summary
 
 
-def _calibrate_with(bank, free, faulty, settings, training, strength_runs, frozen_signals):
+def _calibrate_with(bank, free, faulty, settings, training, strength_runs, frozen_signals,
+                    n_jobs=None):  # fmt: skip
     """``nnfdi.fdi.calibrate`` with the settings' kappa, counts and single stage; the
     envelope over the NNFM(0) training records and the fault-free ones."""
     from nnfdi.fdi import calibrate
@@ -264,6 +270,7 @@ def _calibrate_with(bank, free, faulty, settings, training, strength_runs, froze
         strength_runs=strength_runs,
         frozen_signals=frozen_signals,
         envelope_records=[r[columns] for r in training] + list(free),
+        n_jobs=n_jobs,
     )
 
 
@@ -333,7 +340,8 @@ def calibrate(bank, settings: CalibrationSettings | None = None, data: str | Pat
         ComposedBank, whose fault-free plant records are enough:
         :func:`calibrate_plant_bank`).
     jobs : int, optional
-        Simulation threads (default all cores).
+        Simulation threads (default all cores), and the threads that diagnose
+        the calibration records.
     mapping : path or PlantMapping, optional
         The files of ``data`` are the plant's own (see :func:`read_records`).
     scheduler : None, "local", address or distributed.Client, optional
