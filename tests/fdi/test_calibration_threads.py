@@ -51,3 +51,15 @@ def test_calibration_on_two_threads_equals_the_calibration_on_one():
     assert json.dumps(one.calibration, sort_keys=True) == json.dumps(
         bank.calibration, sort_keys=True
     )
+
+
+def test_records_simulated_on_threads_are_those_simulated_one_by_one():
+    from nnfdi.damadics.records import RecordSettings, fault_records
+
+    settings = RecordSettings(duration_s=300.0, excitations=("dgen", "multisine", "steps"),
+                              noise=True, random_state=2)  # fmt: skip
+    one = fault_records(0, settings, purpose="calibrate")
+    three = fault_records(0, settings, purpose="calibrate", n_jobs=3)
+    assert len(one) == len(three) == 3
+    for a, b in zip(one, three, strict=True):
+        assert a.equals(b) and a.attrs == b.attrs

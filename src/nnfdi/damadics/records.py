@@ -225,6 +225,7 @@ def fault_records(
     settings: RecordSettings | None = None,
     strength: float | None = None,
     purpose: str = "train",
+    n_jobs: int | None = None,
 ) -> list[pd.DataFrame]:
     """Records for the model of fault ``fault_number`` (0 = fault-free).
 
@@ -239,6 +240,9 @@ def fault_records(
         has abrupt modes and 1.0 otherwise), in the DGen direction.
     purpose : {"train", "calibrate", "test"}
         Selects disjoint seeds.
+    n_jobs : int or None
+        Threads that simulate the records side by side (the simulator's kernel
+        releases the GIL); None or 1: one after the other. Same records.
 
     Returns
     -------
@@ -252,13 +256,22 @@ def fault_records(
         info = fault_info(fault_number)
         s = info.training_strength if strength is None else strength
         profiles = [FaultProfile(info.label, s, onset_s=0.0)]
-    out = []
-    for index, kind in enumerate(settings.excitations):
+
+    def one(index: int) -> pd.DataFrame:
+        kind = settings.excitations[index]
         seed = record_seed(settings.random_state, fault_number, purpose, index)
         df = _record(settings, kind, settings.duration_s, profiles, seed)
         df.attrs.update({"excitation": kind, "fault_number": fault_number, "seed": seed})
-        out.append(df)
-    return out
+        return df
+
+    indices = range(len(settings.excitations))
+    threads = min(int(n_jobs or 1), len(indices))
+    if threads <= 1:
+        return [one(i) for i in indices]
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        return list(pool.map(one, indices))
 
 
 def _record(settings, kind, duration_s, profiles, seed, held_gas_ratio=None):

@@ -184,6 +184,9 @@ def calibrate_damadics_bank(
                                     strengths=synthetic_strengths, mapping=mapping)  # fmt: skip
     faulty_numbers = [f for f in bank.fault_numbers if f != 0]
     columns = record_columns(bank_outputs(bank))
+    # the records diagnosed, and those simulated here, on threads of this process, whatever
+    # runs the faulty runs' simulations
+    threads = (os.cpu_count() or 1) if jobs is None else int(jobs)
     if data is not None:
         table = read_records(data, bank_outputs(bank), mapping=mapping)
         free = [r[columns] for r, _ in table.get(0, [])]
@@ -207,7 +210,7 @@ def calibrate_damadics_bank(
         free_settings = RecordSettings(**{**settings.fault_free.to_dict(), "noise": noise,
                                           "excitations": tuple(settings.fault_free.excitations),
                                           "random_state": settings.random_state})  # fmt: skip
-        free = fault_records(0, free_settings, purpose="calibrate")
+        free = fault_records(0, free_settings, purpose="calibrate", n_jobs=threads)
         strengths = {m.fault_number: m.strength for m in bank.models if m.fault_number}
         graded = getattr(bank, "strength_grid", None) is not None
         runs = calibration_runs(faulty_numbers, strengths, settings, noise, graded)
@@ -227,14 +230,13 @@ def calibrate_damadics_bank(
             faulty.setdefault(label, []).append((rec, cfg.faults[0].onset_s))
             if cfg.faults[0].ramp_s == 0:
                 constant.append((label, rec, cfg.faults[0].strength, cfg.faults[0].onset_s))
-    training = training_records(bank)
+    training = training_records(bank, n_jobs=threads)
     summary = _calibrate_with(
         bank, free, faulty, settings, training,
         strength_runs=constant if data is None else None,
         # a noise-free simulation holds a blocked rod's X exactly: no signal is frozen there
         frozen_signals=noise if data is None else True,
-        # the records are diagnosed in threads of this process, whatever runs the simulations
-        n_jobs=(os.cpu_count() or 1) if jobs is None else int(jobs),
+        n_jobs=threads,
     )  # fmt: skip
     bank.calibration["settings"] = {
         "kappa": settings.kappa,
@@ -274,14 +276,14 @@ def _calibrate_with(bank, free, faulty, settings, training, strength_runs, froze
     )
 
 
-def training_records(bank) -> list:
+def training_records(bank, n_jobs: int | None = None) -> list:
     """The records NNFM(0) of a bank was trained on, as far as they can be had again.
 
     Simulated records are simulated again from the bank's settings (the same seeds give
     the same records); records read from a folder are read again when the folder is
     still there, cut at the holdout of a plant bank. A ComposedBank gives its plant
     bank's. Returns an empty list when they cannot be had (unknown settings, a folder
-    gone).
+    gone). ``n_jobs`` threads simulate them (``fault_records``).
     """
     from nnfdi.nn import ComposedBank
 
@@ -296,7 +298,7 @@ def training_records(bank) -> list:
             settings = RecordSettings(**{k: v for k, v in data.items() if k in names})
             if "reference_records" not in data:  # a bank from before NNFM(0) had records of its own
                 settings = replace(settings, reference_records=1)
-            return fault_records(0, settings.for_reference())
+            return fault_records(0, settings.for_reference(), n_jobs=n_jobs)
         except (TypeError, ValueError):
             return []
     if source is None or not Path(source).exists():
