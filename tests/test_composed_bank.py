@@ -355,3 +355,15 @@ def test_cli_mapping_reads_the_plant_s_own_files(sim, free_folder, tmp_path):
     # without the mapping the plant's columns are not a record
     result = runner.invoke(app, ["calibrate", "--bank", str(plant), "--data", str(raw)])
     assert result.exit_code == 2 and "missing column(s)" in result.output
+
+
+def test_a_composed_bank_calibrated_on_two_threads_equals_one_calibrated_on_one(
+    plant, sim, free_folder, calibrated
+):
+    from nnfdi.plant_bank import calibrate_plant_bank
+
+    one, two = ComposedBank(plant, sim), ComposedBank(plant, sim)
+    calibrate_plant_bank(one, free_folder, CALIBRATION, jobs=1)
+    calibrate_plant_bank(two, free_folder, CALIBRATION, jobs=2)
+    as_json = [json.dumps(b.calibration, sort_keys=True) for b in (one, two, calibrated)]
+    assert as_json[0] == as_json[1] == as_json[2]

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
@@ -535,6 +536,7 @@ def calibrate_plant_bank(
     holdout: float = PLANT_HOLDOUT,
     strengths: Iterable[float] = SYNTHETIC_STRENGTHS,
     mapping=None,
+    jobs: int | None = None,
 ):
     """Calibrate a ComposedBank on a plant's fault-free records.
 
@@ -562,6 +564,10 @@ def calibrate_plant_bank(
         Strengths of the synthetic runs (:func:`synthetic_fault_runs`).
     mapping : path or PlantMapping, optional
         See :func:`read_records`.
+    jobs : int, optional
+        Threads of this process that diagnose the records side by side
+        (``nnfdi.fdi.calibrate``'s ``n_jobs``; default all cores). The
+        calibration is the same.
 
     Returns
     -------
@@ -599,6 +605,7 @@ def calibrate_plant_bank(
     summary = _calibrate_with(
         bank, free, faulty, settings, training,
         strength_runs=constant if bank.strength_grid is not None else None, frozen_signals=True,
+        n_jobs=(os.cpu_count() or 1) if jobs is None else int(jobs),
     )  # fmt: skip
     bank.calibration["settings"] = {
         "kappa": settings.kappa,

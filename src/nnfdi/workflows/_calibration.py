@@ -138,8 +138,7 @@ def calibrate_damadics_bank(
         and takes fault-free records only (:func:`calibrate_plant_bank`).
     jobs : int, optional
         Simulation threads (default all cores), and the threads of this process
-        that diagnose the calibration records (those of a ComposedBank are
-        diagnosed one by one).
+        that diagnose the calibration records.
     progress : callable, optional
         ``progress(done, total)`` while simulating.
     holdout, synthetic_strengths
@@ -181,7 +180,8 @@ def calibrate_damadics_bank(
         from nnfdi.plant_bank import calibrate_plant_bank
 
         return calibrate_plant_bank(bank, data, settings, holdout=holdout,
-                                    strengths=synthetic_strengths, mapping=mapping)  # fmt: skip
+                                    strengths=synthetic_strengths, mapping=mapping,
+                                    jobs=jobs)  # fmt: skip
     faulty_numbers = [f for f in bank.fault_numbers if f != 0]
     columns = record_columns(bank_outputs(bank))
     # the records diagnosed, and those simulated here, on threads of this process, whatever
