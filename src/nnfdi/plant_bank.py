@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import functools
 import math
-import os
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
@@ -35,7 +34,7 @@ from nnfdi.workflows import (
     read_records,
     training_records,
 )
-from nnfdi.workflows._calibration import _calibrate_with
+from nnfdi.workflows._calibration import _calibrate_with, calibration_threads
 from nnfdi.workflows._training import _bank_arguments, _records_from_table
 
 __all__ = [
@@ -605,7 +604,7 @@ def calibrate_plant_bank(
     summary = _calibrate_with(
         bank, free, faulty, settings, training,
         strength_runs=constant if bank.strength_grid is not None else None, frozen_signals=True,
-        n_jobs=(os.cpu_count() or 1) if jobs is None else int(jobs),
+        n_jobs=calibration_threads(jobs),
     )  # fmt: skip
     bank.calibration["settings"] = {
         "kappa": settings.kappa,

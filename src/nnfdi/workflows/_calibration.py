@@ -186,7 +186,7 @@ def calibrate_damadics_bank(
     columns = record_columns(bank_outputs(bank))
     # the records diagnosed, and those simulated here, on threads of this process, whatever
     # runs the faulty runs' simulations
-    threads = (os.cpu_count() or 1) if jobs is None else int(jobs)
+    threads = calibration_threads(jobs)
     if data is not None:
         table = read_records(data, bank_outputs(bank), mapping=mapping)
         free = [r[columns] for r, _ in table.get(0, [])]
@@ -250,6 +250,11 @@ def calibrate_damadics_bank(
         "envelope_training_records": len(training),
     }
     return summary
+
+
+def calibration_threads(jobs: int | None) -> int:
+    """Threads of this process that a calibration diagnoses on: ``jobs``, or all cores."""
+    return (os.cpu_count() or 1) if jobs is None else int(jobs)
 
 
 def _calibrate_with(bank, free, faulty, settings, training, strength_runs, frozen_signals,
